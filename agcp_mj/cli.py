@@ -1,0 +1,77 @@
+"""The ``agcp`` command. Every subcommand's options are generated from its config dataclass (tyro)."""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated
+
+import tyro
+
+from agcp_mj.bench.physics import PhysicsBenchCfg
+from agcp_mj.config import WorldCfg
+from agcp_mj.demo import DemoCfg
+
+NoPrefix = tyro.conf.arg(name="")
+
+
+def demo(cfg: Annotated[DemoCfg, NoPrefix]) -> None:
+    """Build the default scene, simulate one 20 s episode (100 slots) and print a summary."""
+    from agcp_mj.demo import run_demo  # noqa: PLC0415 (keeps `agcp --help` fast)
+
+    run_demo(cfg)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ValidateCfg:
+    """Check scene files against the conventions of docs/scene-authoring.md."""
+
+    scenes: Annotated[tuple[Path, ...], tyro.conf.Positional]
+    """Scene MJCF files to check."""
+    build: bool = True
+    """Also compose a world on each scene with ``world`` (agents spawned) and check the spawn."""
+    world: WorldCfg = field(default_factory=WorldCfg)
+    """World settings for the build check (its ``scene`` is replaced by each file)."""
+
+
+def validate(cfg: Annotated[ValidateCfg, NoPrefix]) -> None:
+    """Check scene files; exit status 1 and one line naming the problem for each broken file."""
+    from agcp_mj.scene import SceneError, World, read_scene
+
+    failed = 0
+    for path in cfg.scenes:
+        try:
+            info = read_scene(path)
+            lanes = ", ".join(f"{lane.name} ({lane.length_m:.0f} m)" for lane in info.lanes)
+            print(f"{path}: OK: lanes {lanes}; routes {', '.join(info.routes) or 'none'}; "
+                  f"{len(info.rsu_places)} RSU places; {len(info.roads)} road surfaces")
+            if cfg.build:
+                world = World.from_mjcf(path, cfg.world)
+                print(f"{path}: OK: composed world with {len(world.plan.vehicles)} vehicles, "
+                      f"{len(world.plan.uavs)} UAVs, {len(world.plan.rsus)} RSUs ({world.model.nbody} bodies)")
+        except (SceneError, ValueError) as exc:
+            failed += 1
+            print(f"error: {exc}", file=sys.stderr)
+    if failed:
+        raise SystemExit(1)
+
+
+def bench(cfg: Annotated[PhysicsBenchCfg, NoPrefix]) -> None:
+    """Physics benchmark of the default world on this machine (table + JSON)."""
+    from agcp_mj.bench.physics import run_physics_bench
+
+    run_physics_bench(cfg)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``agcp`` console script."""
+    tyro.extras.subcommand_cli_from_dict(
+        {"demo": demo, "validate": validate, "bench": bench},
+        args=argv,
+        description="agcp-mj: air-ground cooperative perception testbed in MuJoCo.",
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,221 @@
+"""Frozen, documented configuration dataclasses, one per subsystem.
+
+Every field carries its unit in its name (``_m``, ``_mps``, ``_s``, ...). Ranges are ``(low, high)`` tuples
+sampled per episode from the run's seeded generator. Values are checked in ``__post_init__``; a bad value
+raises ``ValueError`` naming the field. The CLI (tyro) is generated from these classes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from agcp_mj.paths import asset_path
+
+AGENT_TYPES = ("cav", "uav", "rsu")
+"""Cooperating agent types of the paper: connected vehicles, quadrotor UAVs and roadside units."""
+
+UAV_MODES = ("escort", "patrol")
+"""UAV trajectory kinds: ``escort`` hovers above the ego-CAV, ``patrol`` flies back and forth on a route."""
+
+
+def _check(ok: bool, cls: object, name: str, message: str) -> None:
+    if not ok:
+        raise ValueError(f"{type(cls).__name__}.{name}: {message}")
+
+
+def _check_range(cfg: object, name: str, low_bound: float = 0.0, strict: bool = False) -> None:
+    low, high = getattr(cfg, name)
+    ok_low = low > low_bound if strict else low >= low_bound
+    _check(ok_low and high >= low, cfg, name, f"needs {low_bound} {'<' if strict else '<='} low <= high, "
+           f"got {(low, high)}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PhysicsCfg:
+    """MuJoCo stepping."""
+
+    timestep_s: float = 0.005
+    """Physics step; at most 5 ms (the wheel-ground contact needs it)."""
+    slot_s: float = 0.2
+    """One decision time slot (Table I: 200 ms); must be a whole number of physics steps."""
+
+    def __post_init__(self) -> None:
+        _check(0.0 < self.timestep_s <= 0.005, self, "timestep_s", f"must be in (0, 0.005], got {self.timestep_s}")
+        steps = self.slot_s / self.timestep_s
+        _check(self.slot_s > 0 and abs(steps - round(steps)) < 1e-9, self, "slot_s",
+               f"must be a positive multiple of timestep_s={self.timestep_s}, got {self.slot_s}")
+
+    @property
+    def steps_per_slot(self) -> int:
+        return round(self.slot_s / self.timestep_s)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrafficCfg:
+    """Ground vehicles: the CAVs (one of them the ego) and background cars and trucks."""
+
+    num_cavs: int = 5
+    """Connected vehicles including the ego (Table I: 5)."""
+    num_background: int = 24
+    """Non-cooperating background vehicles (cars and trucks) that occlude and are to be detected."""
+    truck_fraction: float = 0.25
+    """Share of background vehicles that are trucks."""
+    ego_lane: str = "eb_1"
+    """Lane the ego-CAV starts on."""
+    ego_start_s_m: tuple[float, float] = (90.0, 130.0)
+    """Arc-length range along the ego lane where the ego starts."""
+    cav_window_m: float = 70.0
+    """Other CAVs start in lanes of the ego's direction within this distance of the ego (ahead or behind)."""
+    cav_speed_mps: tuple[float, float] = (19.0, 24.0)
+    """Desired-speed range of CAVs, sampled per vehicle."""
+    car_speed_mps: tuple[float, float] = (17.0, 27.0)
+    """Desired-speed range of background cars."""
+    truck_speed_mps: tuple[float, float] = (15.0, 21.0)
+    """Desired-speed range of trucks."""
+    min_spawn_gap_m: float = 10.0
+    """Minimum bumper-to-bumper gap between vehicles of one lane at spawn."""
+    recycle_background: bool = True
+    """Background vehicles that reach the end of their lane re-enter at its start when it is clear."""
+
+    def __post_init__(self) -> None:
+        _check(self.num_cavs >= 1, self, "num_cavs", f"needs >= 1 (the ego), got {self.num_cavs}")
+        _check(self.num_background >= 0, self, "num_background", f"must be >= 0, got {self.num_background}")
+        _check(0.0 <= self.truck_fraction <= 1.0, self, "truck_fraction", f"must be in [0, 1], got {self.truck_fraction}")
+        _check(self.cav_window_m > 0, self, "cav_window_m", f"must be > 0, got {self.cav_window_m}")
+        _check(self.min_spawn_gap_m >= 2.0, self, "min_spawn_gap_m", f"must be >= 2, got {self.min_spawn_gap_m}")
+        _check_range(self, "ego_start_s_m")
+        for name in ("cav_speed_mps", "car_speed_mps", "truck_speed_mps"):
+            _check_range(self, name, strict=True)
+
+
+@dataclass(frozen=True, kw_only=True)
+class UavCfg:
+    """Quadrotor UAVs and their trajectories."""
+
+    num_uavs: int = 2
+    """Number of UAVs (Table I: 2)."""
+    modes: tuple[str, ...] = ("escort", "patrol")
+    """Trajectory of each UAV, cycled if shorter than ``num_uavs``: one of ``UAV_MODES``."""
+    escort_altitude_m: tuple[float, float] = (30.0, 60.0)
+    """Altitude range above the ground of escorting UAVs, sampled per UAV."""
+    escort_lead_m: float = 15.0
+    """How far ahead of the ego an escorting UAV holds (along the ego's heading)."""
+    patrol_altitude_m: tuple[float, float] = (40.0, 80.0)
+    """Altitude range of patrolling UAVs, sampled per UAV."""
+    patrol_speed_mps: float = 12.0
+    """Peak ground speed of a patrolling UAV along its route."""
+    patrol_route: str = "patrol_0"
+    """Route of the scene (``route:<name>``) that patrolling UAVs fly."""
+
+    def __post_init__(self) -> None:
+        _check(self.num_uavs >= 0, self, "num_uavs", f"must be >= 0, got {self.num_uavs}")
+        _check(len(self.modes) > 0, self, "modes", "needs at least one mode")
+        for mode in self.modes:
+            _check(mode in UAV_MODES, self, "modes", f"unknown UAV mode {mode!r}; known: {UAV_MODES}")
+        _check_range(self, "escort_altitude_m", low_bound=5.0)
+        _check_range(self, "patrol_altitude_m", low_bound=5.0)
+        _check(self.patrol_speed_mps > 0, self, "patrol_speed_mps", f"must be > 0, got {self.patrol_speed_mps}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RsuCfg:
+    """Roadside units, placed on the scene's ``mount:rsu:<k>`` sites in order."""
+
+    num_rsus: int = 1
+    """Number of RSUs (Table I: 1)."""
+    pole_height_m: float = 6.5
+    """Height of the LiDAR on the pole, 5-8 m."""
+
+    def __post_init__(self) -> None:
+        _check(self.num_rsus >= 0, self, "num_rsus", f"must be >= 0, got {self.num_rsus}")
+        _check(5.0 <= self.pole_height_m <= 8.0, self, "pole_height_m", f"must be in [5, 8], got {self.pole_height_m}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleControlCfg:
+    """Lane keeping (Stanley with curvature feed-forward), car following (IDM) and the speed loop."""
+
+    stanley_gain: float = 3.0
+    """Cross-track gain k of the Stanley law delta = psi_e + atan(k e / (v + v_soft))."""
+    stanley_soft_mps: float = 2.0
+    """Softening speed v_soft of the Stanley law, for low speeds."""
+    lateral_integral_gain: float = 0.05
+    """Integral gain on the cross-track error [rad / (m s)], removes the steady offset on curves."""
+    yaw_rate_damping_s: float = 0.1
+    """Damping of the yaw rate error against the path's yaw rate (v * curvature) [s]."""
+    idm_accel_mps2: float = 1.5
+    """IDM maximum acceleration a."""
+    idm_brake_mps2: float = 2.5
+    """IDM comfortable deceleration b."""
+    idm_headway_s: float = 1.4
+    """IDM desired time headway T."""
+    idm_min_gap_m: float = 4.0
+    """IDM jam distance s0 (bumper to bumper)."""
+    max_brake_mps2: float = 6.0
+    """Hard limit of the commanded deceleration."""
+    speed_gain_per_s: float = 2.0
+    """Proportional gain of the speed loop on (v_ref - v), as an acceleration per m/s of error."""
+    speed_integral_gain_per_s2: float = 0.5
+    """Integral gain of the speed loop."""
+    lookahead_leader_m: float = 150.0
+    """Vehicles farther than this along the path are not considered as leaders."""
+    merge_horizon_m: float = 80.0
+    """Vehicles on merging lanes within this distance of the merge point are mapped onto one another's
+    path (zipper merge)."""
+
+    def __post_init__(self) -> None:
+        for name in ("stanley_gain", "stanley_soft_mps", "idm_accel_mps2", "idm_brake_mps2", "idm_headway_s",
+                     "idm_min_gap_m", "max_brake_mps2", "speed_gain_per_s", "lookahead_leader_m", "merge_horizon_m"):
+            _check(getattr(self, name) > 0, self, name, f"must be > 0, got {getattr(self, name)}")
+        for name in ("lateral_integral_gain", "yaw_rate_damping_s", "speed_integral_gain_per_s2"):
+            _check(getattr(self, name) >= 0, self, name, f"must be >= 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class QuadControlCfg:
+    """Cascaded quadrotor controller: position PD -> thrust vector -> geometric attitude PD on SO(3)."""
+
+    pos_gain_per_s2: tuple[float, float, float] = (2.0, 2.0, 4.0)
+    """Position gains (x, y, z) [1/s^2]."""
+    vel_gain_per_s: tuple[float, float, float] = (2.5, 2.5, 4.0)
+    """Velocity gains (x, y, z) [1/s]."""
+    max_tilt_rad: float = 0.6
+    """Limit of the commanded tilt of the thrust vector from vertical."""
+    att_natural_freq_radps: float = 12.0
+    """Natural frequency of the attitude loop (the inner loop must be much faster than the position loop)."""
+    att_damping_ratio: float = 0.8
+    """Damping ratio of the attitude loop."""
+
+    def __post_init__(self) -> None:
+        for name in ("pos_gain_per_s2", "vel_gain_per_s"):
+            vals = getattr(self, name)
+            _check(len(vals) == 3 and all(v > 0 for v in vals), self, name, f"needs three gains > 0, got {vals}")
+        _check(0.0 < self.max_tilt_rad < 1.4, self, "max_tilt_rad", f"must be in (0, 1.4), got {self.max_tilt_rad}")
+        for name in ("att_natural_freq_radps", "att_damping_ratio"):
+            _check(getattr(self, name) > 0, self, name, f"must be > 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class WorldCfg:
+    """A whole simulated world: scene, agents, physics and controllers."""
+
+    scene: Path = field(default_factory=lambda: asset_path("scenes", "expressway.xml"))
+    """Scene MJCF (see docs/scene-authoring.md)."""
+    seed: int = 0
+    """The run's one seed: spawn lanes, gaps, speeds, colours, UAV altitudes."""
+    physics: PhysicsCfg = field(default_factory=PhysicsCfg)
+    traffic: TrafficCfg = field(default_factory=TrafficCfg)
+    uav: UavCfg = field(default_factory=UavCfg)
+    rsu: RsuCfg = field(default_factory=RsuCfg)
+    vehicle_control: VehicleControlCfg = field(default_factory=VehicleControlCfg)
+    quad_control: QuadControlCfg = field(default_factory=QuadControlCfg)
+
+    def __post_init__(self) -> None:
+        _check(self.seed >= 0, self, "seed", f"must be >= 0, got {self.seed}")
+        object.__setattr__(self, "scene", Path(self.scene))
+
+    def replace(self, **changes: object) -> WorldCfg:
+        """A copy with some fields changed (the config itself is frozen)."""
+        return dataclasses.replace(self, **changes)

@@ -1,0 +1,20 @@
+"""Where the shipped assets live, for a source checkout and for an installed wheel alike."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def assets_root() -> Path:
+    """The ``assets/`` folder: inside the package when installed from a wheel, the repository's otherwise."""
+    for candidate in (_PACKAGE / "assets", _PACKAGE.parent / "assets"):
+        if (candidate / "mjcf").is_dir():
+            return candidate
+    raise FileNotFoundError(f"agcp-mj assets not found next to {_PACKAGE}; reinstall the package")
+
+
+def asset_path(*parts: str) -> Path:
+    """Path of a shipped asset, e.g. ``asset_path("mjcf", "car.xml")``."""
+    return assets_root().joinpath(*parts)
