@@ -18,7 +18,7 @@ NoPrefix = tyro.conf.arg(name="")
 
 def demo(cfg: Annotated[DemoCfg, NoPrefix]) -> None:
     """Build the default scene, simulate one 20 s episode (100 slots) and print a summary."""
-    from agcp_mj.demo import run_demo  # noqa: PLC0415 (keeps `agcp --help` fast)
+    from agcp_mj.demo import run_demo
 
     run_demo(cfg)
 
@@ -44,12 +44,16 @@ def validate(cfg: Annotated[ValidateCfg, NoPrefix]) -> None:
         try:
             info = read_scene(path)
             lanes = ", ".join(f"{lane.name} ({lane.length_m:.0f} m)" for lane in info.lanes)
-            print(f"{path}: OK: lanes {lanes}; routes {', '.join(info.routes) or 'none'}; "
-                  f"{len(info.rsu_places)} RSU places; {len(info.roads)} road surfaces")
+            print(
+                f"{path}: OK: lanes {lanes}; routes {', '.join(info.routes) or 'none'}; "
+                f"{len(info.rsu_places)} RSU places; {len(info.roads)} road surfaces"
+            )
             if cfg.build:
                 world = World.from_mjcf(path, cfg.world)
-                print(f"{path}: OK: composed world with {len(world.plan.vehicles)} vehicles, "
-                      f"{len(world.plan.uavs)} UAVs, {len(world.plan.rsus)} RSUs ({world.model.nbody} bodies)")
+                print(
+                    f"{path}: OK: composed world with {len(world.plan.vehicles)} vehicles, "
+                    f"{len(world.plan.uavs)} UAVs, {len(world.plan.rsus)} RSUs ({world.model.nbody} bodies)"
+                )
         except (SceneError, ValueError) as exc:
             failed += 1
             print(f"error: {exc}", file=sys.stderr)

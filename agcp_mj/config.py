@@ -28,8 +28,9 @@ def _check(ok: bool, cls: object, name: str, message: str) -> None:
 def _check_range(cfg: object, name: str, low_bound: float = 0.0, strict: bool = False) -> None:
     low, high = getattr(cfg, name)
     ok_low = low > low_bound if strict else low >= low_bound
-    _check(ok_low and high >= low, cfg, name, f"needs {low_bound} {'<' if strict else '<='} low <= high, "
-           f"got {(low, high)}")
+    _check(
+        ok_low and high >= low, cfg, name, f"needs {low_bound} {'<' if strict else '<='} low <= high, got {(low, high)}"
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -44,8 +45,12 @@ class PhysicsCfg:
     def __post_init__(self) -> None:
         _check(0.0 < self.timestep_s <= 0.005, self, "timestep_s", f"must be in (0, 0.005], got {self.timestep_s}")
         steps = self.slot_s / self.timestep_s
-        _check(self.slot_s > 0 and abs(steps - round(steps)) < 1e-9, self, "slot_s",
-               f"must be a positive multiple of timestep_s={self.timestep_s}, got {self.slot_s}")
+        _check(
+            self.slot_s > 0 and abs(steps - round(steps)) < 1e-9,
+            self,
+            "slot_s",
+            f"must be a positive multiple of timestep_s={self.timestep_s}, got {self.slot_s}",
+        )
 
     @property
     def steps_per_slot(self) -> int:
@@ -82,7 +87,9 @@ class TrafficCfg:
     def __post_init__(self) -> None:
         _check(self.num_cavs >= 1, self, "num_cavs", f"needs >= 1 (the ego), got {self.num_cavs}")
         _check(self.num_background >= 0, self, "num_background", f"must be >= 0, got {self.num_background}")
-        _check(0.0 <= self.truck_fraction <= 1.0, self, "truck_fraction", f"must be in [0, 1], got {self.truck_fraction}")
+        _check(
+            0.0 <= self.truck_fraction <= 1.0, self, "truck_fraction", f"must be in [0, 1], got {self.truck_fraction}"
+        )
         _check(self.cav_window_m > 0, self, "cav_window_m", f"must be > 0, got {self.cav_window_m}")
         _check(self.min_spawn_gap_m >= 2.0, self, "min_spawn_gap_m", f"must be >= 2, got {self.min_spawn_gap_m}")
         _check_range(self, "ego_start_s_m")
@@ -166,8 +173,18 @@ class VehicleControlCfg:
     path (zipper merge)."""
 
     def __post_init__(self) -> None:
-        for name in ("stanley_gain", "stanley_soft_mps", "idm_accel_mps2", "idm_brake_mps2", "idm_headway_s",
-                     "idm_min_gap_m", "max_brake_mps2", "speed_gain_per_s", "lookahead_leader_m", "merge_horizon_m"):
+        for name in (
+            "stanley_gain",
+            "stanley_soft_mps",
+            "idm_accel_mps2",
+            "idm_brake_mps2",
+            "idm_headway_s",
+            "idm_min_gap_m",
+            "max_brake_mps2",
+            "speed_gain_per_s",
+            "lookahead_leader_m",
+            "merge_horizon_m",
+        ):
             _check(getattr(self, name) > 0, self, name, f"must be > 0, got {getattr(self, name)}")
         for name in ("lateral_integral_gain", "yaw_rate_damping_s", "speed_integral_gain_per_s2"):
             _check(getattr(self, name) >= 0, self, name, f"must be >= 0, got {getattr(self, name)}")

@@ -61,15 +61,20 @@ def run_demo(cfg: DemoCfg) -> dict:
         "slots": cfg.slots,
         "simulated_s": world.time_s,
         "agents": {k: sum(a.type == k for a in agents) for k in ("cav", "uav", "rsu")},
-        "background_vehicles": {"cars": sum(v.kind == "car" and v.role == "background" for v in world.plan.vehicles),
-                                "trucks": sum(v.kind == "truck" for v in world.plan.vehicles)},
-        "distance_m": {"ego": float(odo[roles == "ego"].sum()),
-                       "cav_mean": float(odo[roles == "cav"].mean()) if np.any(roles == "cav") else 0.0,
-                       "background_mean": float(odo[roles == "background"].mean()) if np.any(roles == "background")
-                       else 0.0},
+        "background_vehicles": {
+            "cars": sum(v.kind == "car" and v.role == "background" for v in world.plan.vehicles),
+            "trucks": sum(v.kind == "truck" for v in world.plan.vehicles),
+        },
+        "distance_m": {
+            "ego": float(odo[roles == "ego"].sum()),
+            "cav_mean": float(odo[roles == "cav"].mean()) if np.any(roles == "cav") else 0.0,
+            "background_mean": float(odo[roles == "background"].mean()) if np.any(roles == "background") else 0.0,
+        },
         "max_lane_offset_m": float(np.abs(world.lateral_errors_m()).max()) if len(odo) else 0.0,
         "recycled_background": int(world.recycled.sum()),
-        "uav_tracking_rms_m": {u.name: float(e) for u, e in zip(world.plan.uavs, world.uav_tracking_rms_m())},
+        "uav_tracking_rms_m": {
+            u.name: float(e) for u, e in zip(world.plan.uavs, world.uav_tracking_rms_m(), strict=True)
+        },
         "mujoco_warnings": world.warnings(),
         "wall_s": {"build": build_s, "simulate": sim_s, "per_slot": sim_s / cfg.slots},
         "real_time_factor": world.time_s / sim_s,
@@ -84,20 +89,26 @@ def run_demo(cfg: DemoCfg) -> dict:
 
 def _print_summary(s: dict, agents, cfg: DemoCfg) -> None:
     print(f"agcp demo: {Path(s['scene']).name}, seed {s['seed']}, {s['slots']} slots = {s['simulated_s']:.1f} s")
-    print(f"  agents: {s['agents']['cav']} CAVs (ego included), {s['agents']['uav']} UAVs, {s['agents']['rsu']} RSUs; "
-          f"background: {s['background_vehicles']['cars']} cars, {s['background_vehicles']['trucks']} trucks")
+    print(
+        f"  agents: {s['agents']['cav']} CAVs (ego included), {s['agents']['uav']} UAVs, {s['agents']['rsu']} RSUs; "
+        f"background: {s['background_vehicles']['cars']} cars, {s['background_vehicles']['trucks']} trucks"
+    )
     for a in agents:
         tag = " (ego)" if a.is_ego else ""
         print(f"    {a.name:<8} {a.type}{tag:<6} lidar at ({a.pos[0]:7.1f}, {a.pos[1]:6.1f}, {a.pos[2]:5.1f}) m")
     d = s["distance_m"]
-    print(f"  distance driven: ego {d['ego']:.1f} m, CAVs {d['cav_mean']:.1f} m (mean), "
-          f"background {d['background_mean']:.1f} m (mean), {s['recycled_background']} re-entries")
+    print(
+        f"  distance driven: ego {d['ego']:.1f} m, CAVs {d['cav_mean']:.1f} m (mean), "
+        f"background {d['background_mean']:.1f} m (mean), {s['recycled_background']} re-entries"
+    )
     print(f"  max lane offset now: {s['max_lane_offset_m']:.2f} m")
     for name, e in s["uav_tracking_rms_m"].items():
         print(f"  UAV tracking error {name}: {e:.3f} m RMS")
     print(f"  MuJoCo warnings: {s['mujoco_warnings'] or 'none'}")
     w = s["wall_s"]
-    print(f"  wall time: build {w['build']:.2f} s, simulate {w['simulate']:.2f} s "
-          f"({1e3 * w['per_slot']:.1f} ms/slot, {s['real_time_factor']:.1f}x real time)")
+    print(
+        f"  wall time: build {w['build']:.2f} s, simulate {w['simulate']:.2f} s "
+        f"({1e3 * w['per_slot']:.1f} ms/slot, {s['real_time_factor']:.1f}x real time)"
+    )
     if cfg.out is not None:
         print(f"  wrote {cfg.out / 'summary.json'} and {cfg.out / 'config.json'}")

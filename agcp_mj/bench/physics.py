@@ -35,7 +35,7 @@ class PhysicsBenchCfg:
 def run_physics_bench(cfg: PhysicsBenchCfg) -> dict:
     steps_per_slot = WorldCfg().physics.steps_per_slot
     bare, full = [], []
-    for r in range(cfg.repeats):
+    for _r in range(cfg.repeats):
         world = World.build(WorldCfg(seed=cfg.seed))
         m, d = world.model, world.data
         t0 = time.perf_counter()
@@ -50,19 +50,33 @@ def run_physics_bench(cfg: PhysicsBenchCfg) -> dict:
     m = world.model
     bare_s, full_s = float(np.median(bare)), float(np.median(full))
     rows = [
-        {"what": "mj_step only (anchor)", "ms/slot": f"{1e3 * bare_s:.2f}", "steps/s": f"{steps_per_slot / bare_s:,.0f}",
-         "x real time": f"{0.2 / bare_s:.1f}"},
-        {"what": "World.step_slot", "ms/slot": f"{1e3 * full_s:.2f}", "steps/s": f"{steps_per_slot / full_s:,.0f}",
-         "x real time": f"{0.2 / full_s:.1f}"},
+        {
+            "what": "mj_step only (anchor)",
+            "ms/slot": f"{1e3 * bare_s:.2f}",
+            "steps/s": f"{steps_per_slot / bare_s:,.0f}",
+            "x real time": f"{0.2 / bare_s:.1f}",
+        },
+        {
+            "what": "World.step_slot",
+            "ms/slot": f"{1e3 * full_s:.2f}",
+            "steps/s": f"{steps_per_slot / full_s:,.0f}",
+            "x real time": f"{0.2 / full_s:.1f}",
+        },
     ]
-    print(f"default world: {m.nbody} bodies, {m.nv} dofs, {m.ngeom} geoms, {m.nu} actuators; "
-          f"{steps_per_slot} steps of {m.opt.timestep * 1e3:.1f} ms per slot; median of {cfg.repeats} x {cfg.slots} slots")
+    print(
+        f"default world: {m.nbody} bodies, {m.nv} dofs, {m.ngeom} geoms, {m.nu} actuators; "
+        f"{steps_per_slot} steps of {m.opt.timestep * 1e3:.1f} ms per slot; median of {cfg.repeats} x {cfg.slots} slots"
+    )
     print_table(rows, ["what", "ms/slot", "steps/s", "x real time"])
     print(f"World.step_slot / mj_step = {full_s / bare_s:.2f}")
-    payload = {"benchmark": "physics", "machine": machine(), "config": {"slots": cfg.slots, "repeats": cfg.repeats,
-               "seed": cfg.seed}, "model": {"nbody": m.nbody, "nv": m.nv, "ngeom": m.ngeom, "nu": m.nu},
-               "mj_step_only": {"s_per_slot": bare_s, "steps_per_s": steps_per_slot / bare_s},
-               "world_step_slot": {"s_per_slot": full_s, "steps_per_s": steps_per_slot / full_s},
-               "ratio_full_over_anchor": full_s / bare_s}
+    payload = {
+        "benchmark": "physics",
+        "machine": machine(),
+        "config": {"slots": cfg.slots, "repeats": cfg.repeats, "seed": cfg.seed},
+        "model": {"nbody": m.nbody, "nv": m.nv, "ngeom": m.ngeom, "nu": m.nu},
+        "mj_step_only": {"s_per_slot": bare_s, "steps_per_s": steps_per_slot / bare_s},
+        "world_step_slot": {"s_per_slot": full_s, "steps_per_s": steps_per_slot / full_s},
+        "ratio_full_over_anchor": full_s / bare_s,
+    }
     write_json(cfg.out, payload)
     return payload

@@ -17,8 +17,14 @@ from agcp_mj.scene.scenefile import Place, SceneError, SceneInfo
 
 EGO_RGBA = (0.12, 0.35, 0.92, 1.0)
 CAV_RGBA = (0.10, 0.68, 0.32, 1.0)
-BACKGROUND_RGBA = ((0.75, 0.75, 0.77, 1.0), (0.08, 0.08, 0.09, 1.0), (0.92, 0.92, 0.9, 1.0),
-                   (0.55, 0.08, 0.08, 1.0), (0.35, 0.36, 0.4, 1.0), (0.6, 0.5, 0.35, 1.0))
+BACKGROUND_RGBA = (
+    (0.75, 0.75, 0.77, 1.0),
+    (0.08, 0.08, 0.09, 1.0),
+    (0.92, 0.92, 0.9, 1.0),
+    (0.55, 0.08, 0.08, 1.0),
+    (0.35, 0.36, 0.4, 1.0),
+    (0.6, 0.5, 0.35, 1.0),
+)
 SPAWN_LIFT_M = 0.01
 LANE_END_MARGIN_M = 40.0
 SAME_DIRECTION_RAD = np.pi / 4
@@ -75,8 +81,10 @@ def load_agent_asset(path: str | Path, root: str) -> AgentAsset:
 
 def agent_assets() -> dict[str, AgentAsset]:
     """The shipped agent assets by kind: car, truck, quadrotor, rsu."""
-    return {kind: load_agent_asset(str(asset_path("mjcf", f"{name}.xml")), name)
-            for kind, name in (("car", "car"), ("truck", "truck"), ("quadrotor", "quadrotor"), ("rsu", "rsu"))}
+    return {
+        kind: load_agent_asset(str(asset_path("mjcf", f"{name}.xml")), name)
+        for kind, name in (("car", "car"), ("truck", "truck"), ("quadrotor", "quadrotor"), ("rsu", "rsu"))
+    }
 
 
 @dataclass(frozen=True)
@@ -160,8 +168,9 @@ class _Spawner:
         xy, yaw = self.network.position(np.array([lane]), np.array([s]))
         self.placed.append((lane, s, float(half[0]), _footprint(xy[0], float(yaw[0]), half + 0.5)))
 
-    def sample(self, rng: np.random.Generator, lanes: list[int], s_range: list[tuple[float, float]],
-               half: np.ndarray) -> tuple[int, float] | None:
+    def sample(
+        self, rng: np.random.Generator, lanes: list[int], s_range: list[tuple[float, float]], half: np.ndarray
+    ) -> tuple[int, float] | None:
         weights = np.array([hi - lo for lo, hi in s_range], dtype=float)
         if weights.sum() <= 0:
             return None
@@ -185,8 +194,10 @@ def plan_agents(info: SceneInfo, network: LaneNetwork, cfg: WorldCfg, rng: np.ra
     """Where every agent starts and how it moves, drawn from ``rng``."""
     traffic, assets = cfg.traffic, agent_assets()
     if traffic.ego_lane not in network.index:
-        raise ValueError(f"TrafficCfg.ego_lane: scene {info.path.name} has no lane '{traffic.ego_lane}' "
-                         f"(lanes: {', '.join(network.index)})")
+        raise ValueError(
+            f"TrafficCfg.ego_lane: scene {info.path.name} has no lane '{traffic.ego_lane}' "
+            f"(lanes: {', '.join(network.index)})"
+        )
     spawner = _Spawner(network, traffic.min_spawn_gap_m)
     vehicles: list[VehiclePlan] = []
     car_half = assets["car"].half_size_m
@@ -195,12 +206,13 @@ def plan_agents(info: SceneInfo, network: LaneNetwork, cfg: WorldCfg, rng: np.ra
     lo, hi = _spawn_range(network, ego_lane)
     ego_s = float(np.clip(rng.uniform(*traffic.ego_start_s_m), lo, hi))
     spawner.place(ego_lane, ego_s, car_half)
-    vehicles.append(VehiclePlan("ego", "car", "ego", traffic.ego_lane, ego_s, float(rng.uniform(*traffic.cav_speed_mps)),
-                                EGO_RGBA))
+    vehicles.append(
+        VehiclePlan("ego", "car", "ego", traffic.ego_lane, ego_s, float(rng.uniform(*traffic.cav_speed_mps)), EGO_RGBA)
+    )
     # Other CAVs: lanes of the ego's direction near the ego, within the CAV window.
     ego_xy, ego_yaw = network.position(np.array([ego_lane]), np.array([ego_s]))
     near_lanes, near_ranges = [], []
-    for i, lane in enumerate(network.lanes):
+    for i, _lane in enumerate(network.lanes):
         proj = network.project(np.array([i]), ego_xy)
         heading_ok = abs((proj.heading[0] - ego_yaw[0] + np.pi) % (2 * np.pi) - np.pi) < SAME_DIRECTION_RAD
         if heading_ok and abs(proj.lateral_m[0]) < NEARBY_LANE_M:
@@ -212,37 +224,63 @@ def plan_agents(info: SceneInfo, network: LaneNetwork, cfg: WorldCfg, rng: np.ra
     for k in range(1, traffic.num_cavs):
         spot = spawner.sample(rng, near_lanes, near_ranges, car_half)
         if spot is None:
-            raise ValueError(f"TrafficCfg.num_cavs: could not place {traffic.num_cavs} CAVs within "
-                             f"cav_window_m={traffic.cav_window_m} of the ego with min_spawn_gap_m="
-                             f"{traffic.min_spawn_gap_m}")
-        vehicles.append(VehiclePlan(f"cav_{k}", "car", "cav", network.lanes[spot[0]].name, spot[1],
-                                    float(rng.uniform(*traffic.cav_speed_mps)), CAV_RGBA))
+            raise ValueError(
+                f"TrafficCfg.num_cavs: could not place {traffic.num_cavs} CAVs within "
+                f"cav_window_m={traffic.cav_window_m} of the ego with min_spawn_gap_m="
+                f"{traffic.min_spawn_gap_m}"
+            )
+        vehicles.append(
+            VehiclePlan(
+                f"cav_{k}",
+                "car",
+                "cav",
+                network.lanes[spot[0]].name,
+                spot[1],
+                float(rng.uniform(*traffic.cav_speed_mps)),
+                CAV_RGBA,
+            )
+        )
     all_lanes = list(range(len(network.lanes)))
     all_ranges = [_spawn_range(network, i) for i in all_lanes]
     for k in range(traffic.num_background):
         kind = "truck" if rng.random() < traffic.truck_fraction else "car"
         spot = spawner.sample(rng, all_lanes, all_ranges, assets[kind].half_size_m)
         if spot is None:
-            raise ValueError(f"TrafficCfg.num_background: could not place {traffic.num_background} background "
-                             f"vehicles on the lanes of {info.path.name} with min_spawn_gap_m={traffic.min_spawn_gap_m}")
+            raise ValueError(
+                f"TrafficCfg.num_background: could not place {traffic.num_background} background "
+                f"vehicles on the lanes of {info.path.name} with min_spawn_gap_m={traffic.min_spawn_gap_m}"
+            )
         speed_range = traffic.truck_speed_mps if kind == "truck" else traffic.car_speed_mps
         rgba = BACKGROUND_RGBA[int(rng.integers(len(BACKGROUND_RGBA)))]
-        vehicles.append(VehiclePlan(f"bg_{k:02d}", kind, "background", network.lanes[spot[0]].name, spot[1],
-                                    float(rng.uniform(*speed_range)), rgba))
+        vehicles.append(
+            VehiclePlan(
+                f"bg_{k:02d}",
+                kind,
+                "background",
+                network.lanes[spot[0]].name,
+                spot[1],
+                float(rng.uniform(*speed_range)),
+                rgba,
+            )
+        )
 
     uav_cfg = cfg.uav
     uavs = []
     for k in range(uav_cfg.num_uavs):
         mode = uav_cfg.modes[k % len(uav_cfg.modes)]
         if mode == "patrol" and uav_cfg.patrol_route not in info.routes:
-            raise ValueError(f"UavCfg.patrol_route: scene {info.path.name} has no route '{uav_cfg.patrol_route}'"
-                             f" (routes: {', '.join(info.routes) or 'none'})")
+            raise ValueError(
+                f"UavCfg.patrol_route: scene {info.path.name} has no route '{uav_cfg.patrol_route}'"
+                f" (routes: {', '.join(info.routes) or 'none'})"
+            )
         altitude = rng.uniform(*(uav_cfg.escort_altitude_m if mode == "escort" else uav_cfg.patrol_altitude_m))
         uavs.append(UavPlan(f"uav_{k}", mode, float(altitude), float(rng.uniform(0.0, 1.0))))
 
     if cfg.rsu.num_rsus > len(info.rsu_places):
-        raise ValueError(f"RsuCfg.num_rsus: scene {info.path.name} has {len(info.rsu_places)} RSU places, "
-                         f"asked for {cfg.rsu.num_rsus}")
+        raise ValueError(
+            f"RsuCfg.num_rsus: scene {info.path.name} has {len(info.rsu_places)} RSU places, "
+            f"asked for {cfg.rsu.num_rsus}"
+        )
     rsus = [RsuPlan(f"rsu_{k}", place) for k, place in enumerate(info.rsu_places[: cfg.rsu.num_rsus])]
     return ScenePlan(vehicles, uavs, rsus)
 
@@ -256,8 +294,9 @@ def _yaw_quat(yaw: float) -> list[float]:
     return [float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))]
 
 
-def compose(spec: mujoco.MjSpec, network: LaneNetwork, plan: ScenePlan, cfg: WorldCfg,
-            uav_start: dict[str, np.ndarray]) -> mujoco.MjSpec:
+def compose(
+    spec: mujoco.MjSpec, network: LaneNetwork, plan: ScenePlan, cfg: WorldCfg, uav_start: dict[str, np.ndarray]
+) -> mujoco.MjSpec:
     """Attaches the planned agents to the scene ``spec`` (in place) and returns it.
 
     Agent elements are prefixed with the agent's name: ``ego/car``, ``bg_03/wheel_fl``, ``uav_0/lidar``.

@@ -10,8 +10,9 @@ LANE_SPACING_M = 0.5
 """Arc-length spacing of a lane's resampled points."""
 
 
-CORNER_SMOOTHING_M = 8.0
-"""Corners of a lane polyline are rounded by a moving average over this length; straight runs stay straight."""
+CORNER_SMOOTHING_M = 20.0
+"""Corners of a lane polyline are rounded by a moving average over at most this length (and at most twice
+the median vertex spacing, so that a densely sampled curve keeps its radius); straight runs stay straight."""
 
 
 def _smooth_polyline(points: np.ndarray, closed: bool, window_m: float) -> np.ndarray:
@@ -26,7 +27,9 @@ def _smooth_polyline(points: np.ndarray, closed: bool, window_m: float) -> np.nd
         head = dense[0] + (dense[0] - dense[1]) * np.arange(half, 0, -1)[:, None]
         tail = dense[-1] + (dense[-1] - dense[-2]) * np.arange(1, half + 1)[:, None]
         padded = np.concatenate([head, dense, tail])
-    kernel = np.ones(2 * half + 1) / (2 * half + 1)
+    # Two passes of a box filter: a triangular kernel, so that curvature (not only heading) is continuous.
+    kernel = np.convolve(np.ones(half + 1), np.ones(half + 1))
+    kernel /= kernel.sum()
     return np.stack([np.convolve(padded[:, k], kernel, mode="valid") for k in range(2)], axis=1)
 
 
@@ -36,7 +39,7 @@ def _resample(points: np.ndarray, closed: bool, spacing: float) -> tuple[np.ndar
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     length = float(cum[-1])
-    n = max(int(round(length / spacing)), 1)
+    n = max(round(length / spacing), 1)
     s = np.linspace(0.0, length, n, endpoint=not closed) if closed else np.linspace(0.0, length, n + 1)
     return np.stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])], axis=1), length
 
@@ -66,16 +69,23 @@ class Lane:
     merge_into: str | None
 
     @staticmethod
-    def from_polyline(name: str, vertices: np.ndarray, *, closed: bool = False, speed_limit_mps: float = 27.8,
-                      merge_into: str | None = None) -> Lane:
+    def from_polyline(
+        name: str,
+        vertices: np.ndarray,
+        *,
+        closed: bool = False,
+        speed_limit_mps: float = 27.8,
+        merge_into: str | None = None,
+    ) -> Lane:
         """Builds a lane along ``vertices`` [P, 2], corners rounded over ``CORNER_SMOOTHING_M``."""
         vertices = np.asarray(vertices, dtype=float)
-        dense = _smooth_polyline(vertices, closed, CORNER_SMOOTHING_M) if len(vertices) > 2 else vertices
-        points, length = _resample(dense, closed, LANE_SPACING_M)
-        if closed:
-            tangent = np.roll(points, -1, axis=0) - np.roll(points, 1, axis=0)
+        if len(vertices) > 2:
+            spacing = float(np.median(np.linalg.norm(np.diff(vertices, axis=0), axis=1)))
+            dense = _smooth_polyline(vertices, closed, min(CORNER_SMOOTHING_M, 2.0 * spacing))
         else:
-            tangent = np.gradient(points, axis=0)
+            dense = vertices
+        points, length = _resample(dense, closed, LANE_SPACING_M)
+        tangent = np.roll(points, -1, axis=0) - np.roll(points, 1, axis=0) if closed else np.gradient(points, axis=0)
         heading = np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0]))
         ds = length / (len(points) if closed else max(len(points) - 1, 1))
         if closed:
@@ -87,8 +97,9 @@ class Lane:
         kernel = np.ones(9) / 9
         padded = np.pad(curvature, 4, mode="wrap" if closed else "edge")
         curvature = np.convolve(padded, kernel, mode="valid")
-        return Lane(name, points, np.angle(np.exp(1j * heading)), curvature, length, closed, speed_limit_mps,
-                    merge_into)
+        return Lane(
+            name, points, np.angle(np.exp(1j * heading)), curvature, length, closed, speed_limit_mps, merge_into
+        )
 
     @property
     def spacing_m(self) -> float:
@@ -139,8 +150,9 @@ class LaneNetwork:
     def __getitem__(self, name: str) -> Lane:
         return self.lanes[self.index[name]]
 
-    def project(self, lane_idx: np.ndarray, xy: np.ndarray, hint: np.ndarray | None = None,
-                window: tuple[int, int] = (-8, 24)) -> Projection:
+    def project(
+        self, lane_idx: np.ndarray, xy: np.ndarray, hint: np.ndarray | None = None, window: tuple[int, int] = (-8, 24)
+    ) -> Projection:
         """Projects positions ``xy`` [N, 2] onto lanes ``lane_idx`` [N].
 
         With ``hint`` [N] (the previous ``Projection.index``) only a window of lane points around it is

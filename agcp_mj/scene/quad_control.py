@@ -71,12 +71,13 @@ class QuadController:
             force[:2] *= limit / horizontal
         return force
 
-    def __call__(self, data: mujoco.MjData, qvel_adr: int, ref: Reference) -> np.ndarray:
-        """Rotor thrusts [4] for the current state and reference."""
-        pos = data.xpos[self.body]
-        rot = data.xmat[self.body].reshape(3, 3)
-        vel = data.qvel[qvel_adr : qvel_adr + 3]
-        omega = data.qvel[qvel_adr + 3 : qvel_adr + 6]  # body frame for a free joint
+    def __call__(self, qpos: np.ndarray, qvel: np.ndarray, ref: Reference) -> np.ndarray:
+        """Rotor thrusts [4] for the free-joint state ``qpos`` [7] (pos, wxyz) and ``qvel`` [6] (linear
+        velocity in the world frame, angular velocity in the body frame) and the reference."""
+        pos, vel, omega = qpos[:3], qvel[:3], qvel[3:]
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, qpos[3:])
+        rot = rot.reshape(3, 3)
         force = self.thrust_vector(pos, vel, ref)
         z_des = force / np.linalg.norm(force)
         x_c = np.array([np.cos(ref.yaw), np.sin(ref.yaw), 0.0])

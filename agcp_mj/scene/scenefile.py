@@ -87,8 +87,9 @@ def _parse_meta(path: Path, name: str, text: str) -> dict:
     for token in text.split():
         key, sep, value = token.partition("=")
         if not sep or key not in LANE_KEYS:
-            raise _fail(path, f"text 'lane:{name}': bad entry {token!r}; expected key=value with key in "
-                              f"{sorted(LANE_KEYS)}")
+            raise _fail(
+                path, f"text 'lane:{name}': bad entry {token!r}; expected key=value with key in {sorted(LANE_KEYS)}"
+            )
         try:
             meta[key] = LANE_KEYS[key](value)
         except ValueError as exc:
@@ -112,7 +113,7 @@ def _lanes(path: Path, spec: mujoco.MjSpec) -> list[Lane]:
     metas = {t.name[5:]: _parse_meta(path, t.name[5:], t.data) for t in spec.texts if t.name.startswith("lane:")}
     raw = {n.name[5:]: _polyline(path, n.name, n.data) for n in spec.numerics if n.name.startswith("lane:")}
     if not raw:
-        raise _fail(path, "no lane: add at least one <numeric name=\"lane:<id>\" data=\"x0 y0 x1 y1 ...\"/>")
+        raise _fail(path, 'no lane: add at least one <numeric name="lane:<id>" data="x0 y0 x1 y1 ..."/>')
     for name in metas:
         if name not in raw:
             raise _fail(path, f"text 'lane:{name}' describes a missing lane (no numeric 'lane:{name}')")
@@ -163,8 +164,9 @@ def _check_lanes_on_road(path: Path, lanes: list[Lane], roads: list[RoadPatch]) 
             on |= road.contains(pts)
         if not on.all():
             x, y = pts[np.argmin(on)]
-            raise _fail(path, f"lane '{lane.name}' leaves the road at (x, y) = ({x:.1f}, {y:.1f}) m: "
-                              "no 'road:*' geom under it")
+            raise _fail(
+                path, f"lane '{lane.name}' leaves the road at (x, y) = ({x:.1f}, {y:.1f}) m: no 'road:*' geom under it"
+            )
 
 
 def _agent_name(path: Path, kind: str, name: str, allowed: tuple[str, ...]) -> tuple[str, str]:
@@ -174,8 +176,11 @@ def _agent_name(path: Path, kind: str, name: str, allowed: tuple[str, ...]) -> t
     if parts[1] not in AGENT_TYPES:
         raise _fail(path, f"{kind} '{name}': unknown agent type '{parts[1]}' (known: {', '.join(AGENT_TYPES)})")
     if parts[1] not in allowed:
-        raise _fail(path, f"{kind} '{name}': agents of type '{parts[1]}' are added by the builder from config; "
-                          f"a scene may only hold {', '.join(allowed)}")
+        raise _fail(
+            path,
+            f"{kind} '{name}': agents of type '{parts[1]}' are added by the builder from config; "
+            f"a scene may only hold {', '.join(allowed)}",
+        )
     return parts[1], parts[2]
 
 

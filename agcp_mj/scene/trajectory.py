@@ -68,8 +68,7 @@ def patrol(route_xy: np.ndarray, altitude_m: float, speed_mps: float) -> Waypoin
     return WaypointTrajectory(np.concatenate([there, back]), speed_mps, loop=True)
 
 
-def escort(ego_pos: np.ndarray, ego_vel: np.ndarray, ego_yaw: float, altitude_m: float,
-           lead_m: float) -> Reference:
+def escort(ego_pos: np.ndarray, ego_vel: np.ndarray, ego_yaw: float, altitude_m: float, lead_m: float) -> Reference:
     """Holds ``lead_m`` ahead of the ego (along its heading) at ``altitude_m`` above the ground."""
     fwd = np.array([np.cos(ego_yaw), np.sin(ego_yaw), 0.0])
     pos = np.array([ego_pos[0], ego_pos[1], altitude_m]) + lead_m * fwd

@@ -43,12 +43,14 @@ class VehicleParams:
     desired_speed_mps: np.ndarray
 
 
-def idm_acceleration(v: np.ndarray, v0: np.ndarray, gap: np.ndarray, dv: np.ndarray,
-                     cfg: VehicleControlCfg) -> np.ndarray:
+def idm_acceleration(
+    v: np.ndarray, v0: np.ndarray, gap: np.ndarray, dv: np.ndarray, cfg: VehicleControlCfg
+) -> np.ndarray:
     """Intelligent Driver Model acceleration [V] for speed v, desired speed v0, bumper gap and closing
     speed dv = v - v_leader (gap = inf for a free road)."""
     s_star = cfg.idm_min_gap_m + np.maximum(
-        0.0, v * cfg.idm_headway_s + v * dv / (2.0 * np.sqrt(cfg.idm_accel_mps2 * cfg.idm_brake_mps2)))
+        0.0, v * cfg.idm_headway_s + v * dv / (2.0 * np.sqrt(cfg.idm_accel_mps2 * cfg.idm_brake_mps2))
+    )
     free = 1.0 - (np.maximum(v, 0.0) / np.maximum(v0, 0.1)) ** 4
     interaction = (s_star / np.maximum(gap, 0.1)) ** 2
     return cfg.idm_accel_mps2 * (free - interaction)
@@ -65,8 +67,14 @@ def ackermann(delta: np.ndarray, wheelbase: np.ndarray, track: np.ndarray) -> tu
 class VehicleController:
     """Lane keeping and car following for V vehicles, one call per physics step."""
 
-    def __init__(self, network: LaneNetwork, params: VehicleParams, lane_idx: np.ndarray, cfg: VehicleControlCfg,
-                 stop_at_lane_end: np.ndarray):
+    def __init__(
+        self,
+        network: LaneNetwork,
+        params: VehicleParams,
+        lane_idx: np.ndarray,
+        cfg: VehicleControlCfg,
+        stop_at_lane_end: np.ndarray,
+    ):
         self.network = network
         self.params = params
         self.cfg = cfg
@@ -89,9 +97,10 @@ class VehicleController:
                 self.merge_s_m[i] = network.project(np.array([j]), lane.points[-1:]).s_m[0]
 
     def state_dict(self) -> dict[str, np.ndarray]:
-        return {k: getattr(self, k).copy() for k in ("lane_idx", "v_ref", "speed_integral", "lateral_integral",
-                                                      "s_m", "lateral_m")} | {
-            "hint": np.full(len(self.lane_idx), -1) if self.hint is None else self.hint.copy()}
+        return {
+            k: getattr(self, k).copy()
+            for k in ("lane_idx", "v_ref", "speed_integral", "lateral_integral", "s_m", "lateral_m")
+        } | {"hint": np.full(len(self.lane_idx), -1) if self.hint is None else self.hint.copy()}
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         for k in ("lane_idx", "v_ref", "speed_integral", "lateral_integral", "s_m", "lateral_m"):
@@ -143,8 +152,9 @@ class VehicleController:
         finite_merge = np.where(near, to_merge, 0.0)
         d = np.where(both, finite_merge[:, None] - finite_merge[None, :], d)
         np.fill_diagonal(d, np.nan)
-        end_gap = np.where(self.stop_at_lane_end & ~net.closed[lane] & (target < 0),
-                           length - s - self.params.half_length_m, np.inf)
+        end_gap = np.where(
+            self.stop_at_lane_end & ~net.closed[lane] & (target < 0), length - s - self.params.half_length_m, np.inf
+        )
         return d, end_gap
 
     def leaders(self, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -162,8 +172,9 @@ class VehicleController:
         leader = np.where(has & ~use_end, leader, -1)
         return leader, gap, v_lead
 
-    def update(self, pos: np.ndarray, yaw: np.ndarray, speed: np.ndarray, yaw_rate: np.ndarray,
-               dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def update(
+        self, pos: np.ndarray, yaw: np.ndarray, speed: np.ndarray, yaw_rate: np.ndarray, dt: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Controls for one physics step.
 
         Args:
@@ -199,17 +210,19 @@ class VehicleController:
 
         heading_error = wrap_angle(proj.heading - yaw)
         self.lateral_integral = np.clip(self.lateral_integral + proj.lateral_m * dt, -5.0, 5.0)
-        delta = (np.arctan(p.wheelbase_m * proj.curvature) + heading_error
-                 - np.arctan(cfg.stanley_gain * proj.lateral_m / (np.abs(speed) + cfg.stanley_soft_mps))
-                 - cfg.lateral_integral_gain * self.lateral_integral
-                 - cfg.yaw_rate_damping_s * (yaw_rate - speed * proj.curvature))
+        delta = (
+            np.arctan(p.wheelbase_m * proj.curvature)
+            + heading_error
+            - np.arctan(cfg.stanley_gain * proj.lateral_m / (np.abs(speed) + cfg.stanley_soft_mps))
+            - cfg.lateral_integral_gain * self.lateral_integral
+            - cfg.yaw_rate_damping_s * (yaw_rate - speed * proj.curvature)
+        )
         delta = np.clip(delta, -p.max_steer_rad, p.max_steer_rad)
         left, right = ackermann(delta, p.wheelbase_m, p.track_m)
 
         _, gap, v_lead = self.leaders(speed)
         v0 = np.minimum(p.desired_speed_mps, net.speed_limit_mps[self.lane_idx])
-        accel = np.clip(idm_acceleration(speed, v0, gap, speed - v_lead, cfg), -cfg.max_brake_mps2,
-                        cfg.idm_accel_mps2)
+        accel = np.clip(idm_acceleration(speed, v0, gap, speed - v_lead, cfg), -cfg.max_brake_mps2, cfg.idm_accel_mps2)
         self.v_ref = np.clip(self.v_ref + accel * dt, 0.0, np.maximum(speed + 2.0, 0.0))
         error = self.v_ref - speed
         self.speed_integral = np.clip(self.speed_integral + error * dt, -2.0, 2.0)

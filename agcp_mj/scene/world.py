@@ -20,6 +20,8 @@ WHEELS = ("fl", "fr", "rl", "rr")
 RECYCLE_ZONE_M = 15.0
 RECYCLE_SLOTS_M = np.arange(5.0, 105.0, 5.0)
 PENETRATION_M = 1e-3
+PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+"""Everything mj_step reads: time, qpos, qvel, act, warm start, controls, applied forces, mocap."""
 
 
 class SimulationError(RuntimeError):
@@ -46,6 +48,19 @@ class Agent:
 def _mat_to_yaw(xmat: np.ndarray) -> np.ndarray:
     """Yaw [N] of rotation matrices [N, 9]."""
     return np.arctan2(xmat[:, 3], xmat[:, 0])
+
+
+def quat_to_mat(quat: np.ndarray) -> np.ndarray:
+    """Rotation matrices [N, 3, 3] of unit quaternions [N, 4] (wxyz)."""
+    w, x, y, z = quat.T
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=1,
+    )
 
 
 class World:
@@ -99,8 +114,9 @@ class World:
         act = lambda v, n: m.actuator(f"{v.name}/{n}").id  # noqa: E731
         self.steer_act = np.array([[act(v, "steer_fl"), act(v, "steer_fr")] for v in vs], dtype=int).reshape(-1, 2)
         self.drive_act = np.array([[act(v, f"drive_{w}") for w in WHEELS] for v in vs], dtype=int).reshape(-1, 4)
-        self.wheel_dof = np.array([[m.jnt_dofadr[m.joint(f"{v.name}/wheel_{w}").id] for w in WHEELS] for v in vs],
-                                  dtype=int).reshape(-1, 4)
+        self.wheel_dof = np.array(
+            [[m.jnt_dofadr[m.joint(f"{v.name}/wheel_{w}").id] for w in WHEELS] for v in vs], dtype=int
+        ).reshape(-1, 4)
         body_x = lambda v, n: m.body_pos[m.body(f"{v.name}/{n}").id]  # noqa: E731
         self.box_center = np.array([assets[v.kind].box_center_m for v in vs]).reshape(-1, 3)
         self.box_half = np.array([assets[v.kind].half_size_m for v in vs]).reshape(-1, 3)
@@ -125,8 +141,11 @@ class World:
         self.uav_dof = m.jnt_dofadr[m.body_jntadr[self.uav_body]] if len(self.uav_body) else np.zeros(0, int)
         self.uav_qpos = m.jnt_qposadr[m.body_jntadr[self.uav_body]] if len(self.uav_body) else np.zeros(0, int)
         self.uav_controllers = [
-            QuadController(m, int(b), [m.actuator(f"{u.name}/thrust_{k}").id for k in range(1, 5)], self.cfg.quad_control)
-            for u, b in zip(self.plan.uavs, self.uav_body)]
+            QuadController(
+                m, int(b), [m.actuator(f"{u.name}/thrust_{k}").id for k in range(1, 5)], self.cfg.quad_control
+            )
+            for u, b in zip(self.plan.uavs, self.uav_body, strict=True)
+        ]
 
     def _init_uav_trajectories(self) -> None:
         self._patrols: dict[int, WaypointTrajectory] = {}
@@ -142,9 +161,13 @@ class World:
         mujoco.mj_resetData(m, d)
         self.time_s = 0.0
         self.slot = 0
-        self.controller = VehicleController(self.network, self.vehicle_params, self.vehicle_lane0,
-                                            self.cfg.vehicle_control, stop_at_lane_end=~self.is_background
-                                            | (not self.cfg.traffic.recycle_background))
+        self.controller = VehicleController(
+            self.network,
+            self.vehicle_params,
+            self.vehicle_lane0,
+            self.cfg.vehicle_control,
+            stop_at_lane_end=~self.is_background | (not self.cfg.traffic.recycle_background),
+        )
         speed = self.vehicle_params.desired_speed_mps
         yaw = _mat_to_yaw(self._root_xmat0())
         for i in range(len(self.vehicle_body)):
@@ -159,7 +182,6 @@ class World:
         self.recycled = np.zeros(len(self.vehicle_body), dtype=int)
         self._uav_sq_error = np.zeros(len(self.uav_body))
         self._uav_samples = 0
-        self._ego_ref = (d.xpos[self.vehicle_body[0]].copy(), d.qvel[self.vehicle_dof[0] : self.vehicle_dof[0] + 3].copy())
 
     def _root_xmat0(self) -> np.ndarray:
         data = mujoco.MjData(self.model)
@@ -178,10 +200,14 @@ class World:
             if planes[g1] or planes[g2]:
                 continue  # wheels on the ground
             b1, b2 = root[m.geom_bodyid[g1]], root[m.geom_bodyid[g2]]
+            if b1 == 0:  # name the agent first
+                (g1, b1), (g2, b2) = (g2, b2), (g1, b1)
             n1 = m.body(b1).name if b1 else m.geom(g1).name
             n2 = m.body(b2).name if b2 else m.geom(g2).name
-            raise SceneError(f"{self.info.path}: spawn overlap: '{n1}' starts inside '{n2}' "
-                             f"(penetration {-c.dist:.2f} m); move the lane, mount or building")
+            raise SceneError(
+                f"{self.info.path}: spawn overlap: '{n1}' starts inside '{n2}' "
+                f"(penetration {-c.dist:.2f} m); move the lane, mount or building"
+            )
         for r in self.plan.rsus:
             foot = r.place.pos[:2]
             for g in range(m.ngeom):
@@ -189,19 +215,23 @@ class World:
                     continue
                 local = (foot - d.geom_xpos[g, :2]) @ d.geom_xmat[g].reshape(3, 3)[:2, :2]
                 if np.all(np.abs(local) < m.geom_size[g, :2]):
-                    raise SceneError(f"{self.info.path}: spawn overlap: RSU on '{r.place.name}' stands inside "
-                                     f"'{m.geom(g).name}'")
+                    raise SceneError(
+                        f"{self.info.path}: spawn overlap: RSU on '{r.place.name}' stands inside '{m.geom(g).name}'"
+                    )
 
     # ------------------------------------------------------------------ stepping
     def _vehicle_state(self) -> tuple[np.ndarray, ...]:
+        """Position [V, 2], yaw, forward speed and yaw rate [V], read from qpos/qvel (the current state:
+        ``xpos`` after ``mj_step`` still describes the state before the step's integration)."""
         d = self.data
-        xmat = d.xmat[self.vehicle_body]
-        yaw = _mat_to_yaw(xmat)
+        q = d.qpos[self.vehicle_qpos[:, None] + np.arange(7)]
+        rot = quat_to_mat(q[:, 3:])
+        yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])
         lin = d.qvel[self.vehicle_dof[:, None] + np.arange(3)]
         speed = lin[:, 0] * np.cos(yaw) + lin[:, 1] * np.sin(yaw)
         omega_body = d.qvel[self.vehicle_dof[:, None] + np.arange(3, 6)]
-        yaw_rate = np.einsum("nj,nj->n", xmat.reshape(-1, 3, 3)[:, 2, :], omega_body)
-        return d.xpos[self.vehicle_body, :2], yaw, speed, yaw_rate
+        yaw_rate = np.einsum("nj,nj->n", rot[:, 2, :], omega_body)
+        return q[:, :2], yaw, speed, yaw_rate
 
     def _uav_reference(self, i: int, t: float) -> Reference:
         u = self.plan.uavs[i]
@@ -211,8 +241,9 @@ class World:
         ego = 0
         if hasattr(self, "data"):
             d = self.data
-            pos, vel = d.xpos[self.vehicle_body[ego]], d.qvel[self.vehicle_dof[ego] : self.vehicle_dof[ego] + 3]
-            yaw = float(_mat_to_yaw(d.xmat[self.vehicle_body[ego]][None])[0])
+            q = d.qpos[self.vehicle_qpos[ego] : self.vehicle_qpos[ego] + 7]
+            pos, vel = q[:3], d.qvel[self.vehicle_dof[ego] : self.vehicle_dof[ego] + 3]
+            yaw = float(_mat_to_yaw(quat_to_mat(q[None, 3:]).reshape(1, 9))[0])
         else:  # before the model exists: the ego's spawn point on its lane
             v = self.plan.vehicles[ego]
             xy, heading = self.network.position(np.array([self.network.index[v.lane]]), np.array([v.s_m]))
@@ -231,8 +262,9 @@ class World:
             self.odometer_m += np.abs(speed) * dt
         for i, ctrl in enumerate(self.uav_controllers):
             ref = self._uav_reference(i, d.time)
-            d.ctrl[ctrl.actuators] = ctrl(d, int(self.uav_dof[i]), ref)
-            self._uav_sq_error[i] += float(np.sum((d.xpos[ctrl.body] - ref.pos) ** 2))
+            q = d.qpos[self.uav_qpos[i] : self.uav_qpos[i] + 7]
+            d.ctrl[ctrl.actuators] = ctrl(q, d.qvel[self.uav_dof[i] : self.uav_dof[i] + 6], ref)
+            self._uav_sq_error[i] += float(np.sum((q[:3] - ref.pos) ** 2))
         self._uav_samples += 1 if self.uav_controllers else 0
         mujoco.mj_step(m, d)
 
@@ -240,9 +272,15 @@ class World:
         """Advances one decision slot (``cfg.physics.slot_s``, 200 ms by default)."""
         for _ in range(self.cfg.physics.steps_per_slot):
             self._physics_step()
+        mujoco.mj_kinematics(self.model, self.data)  # poses of bodies, geoms and sites at the slot's end
         if not np.all(np.isfinite(self.data.qpos)):
-            bad = sorted({self.model.body(self.model.body_rootid[b]).name for b in range(1, self.model.nbody)
-                          if not np.all(np.isfinite(self.data.xpos[b]))})
+            bad = sorted(
+                {
+                    self.model.body(self.model.body_rootid[b]).name
+                    for b in range(1, self.model.nbody)
+                    if not np.all(np.isfinite(self.data.xpos[b]))
+                }
+            )
             raise SimulationError(f"slot {self.slot}: non-finite state in bodies {bad}")
         if self.cfg.traffic.recycle_background:
             self._recycle()
@@ -253,8 +291,12 @@ class World:
         """Background vehicles at the end of an open lane re-enter near its start where there is room."""
         ctrl, net = self.controller, self.network
         lane = ctrl.lane_idx
-        at_end = self.is_background & ~net.closed[lane] & (ctrl.merge_target[lane] < 0) & (
-            ctrl.s_m > net.length_m[lane] - RECYCLE_ZONE_M)
+        at_end = (
+            self.is_background
+            & ~net.closed[lane]
+            & (ctrl.merge_target[lane] < 0)
+            & (ctrl.s_m > net.length_m[lane] - RECYCLE_ZONE_M)
+        )
         _, _, speed, _ = self._vehicle_state()
         for i in np.flatnonzero(at_end):
             same = np.flatnonzero((lane == lane[i]) & (np.arange(len(lane)) != i))
@@ -294,7 +336,7 @@ class World:
         for i, v in enumerate(self.plan.vehicles):
             if v.role != "background":
                 add(v.name, "cav", int(self.vehicle_body[i]), f"{v.name}/lidar", v.role == "ego")
-        for u, b in zip(self.plan.uavs, self.uav_body):
+        for u, b in zip(self.plan.uavs, self.uav_body, strict=True):
             add(u.name, "uav", int(b), f"{u.name}/lidar")
         for r in self.plan.rsus:
             if r.place.body is None:
@@ -327,19 +369,26 @@ class World:
     def state_dict(self) -> dict[str, np.ndarray]:
         """Everything needed to continue this world bit-identically (with ``load_state_dict``)."""
         d = self.data
-        state = {"time_s": np.array(self.time_s), "slot": np.array(self.slot), "sim_time": np.array(d.time),
-                 "qpos": d.qpos.copy(), "qvel": d.qvel.copy(), "act": d.act.copy(), "ctrl": d.ctrl.copy(),
-                 "qacc_warmstart": d.qacc_warmstart.copy(), "odometer_m": self.odometer_m.copy(),
-                 "recycled": self.recycled.copy(), "uav_sq_error": self._uav_sq_error.copy(),
-                 "uav_samples": np.array(self._uav_samples), "boxes": self.boxes()}
+        physics = np.zeros(mujoco.mj_stateSize(self.model, PHYSICS_STATE))
+        mujoco.mj_getState(self.model, d, physics, PHYSICS_STATE)
+        state = {
+            "time_s": np.array(self.time_s),
+            "slot": np.array(self.slot),
+            "physics": physics,
+            "qpos": d.qpos.copy(),
+            "odometer_m": self.odometer_m.copy(),
+            "recycled": self.recycled.copy(),
+            "uav_sq_error": self._uav_sq_error.copy(),
+            "uav_samples": np.array(self._uav_samples),
+            "boxes": self.boxes(),
+        }
         state.update({f"controller/{k}": v for k, v in self.controller.state_dict().items()})
         return state
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         d = self.data
-        self.time_s, self.slot, d.time = float(state["time_s"]), int(state["slot"]), float(state["sim_time"])
-        for k in ("qpos", "qvel", "act", "ctrl", "qacc_warmstart"):
-            getattr(d, k)[:] = state[k]
+        self.time_s, self.slot = float(state["time_s"]), int(state["slot"])
+        mujoco.mj_setState(self.model, d, state["physics"], PHYSICS_STATE)
         self.odometer_m, self.recycled = state["odometer_m"].copy(), state["recycled"].copy()
         self._uav_sq_error, self._uav_samples = state["uav_sq_error"].copy(), int(state["uav_samples"])
         self.controller.load_state_dict({k[11:]: v for k, v in state.items() if k.startswith("controller/")})
