@@ -42,8 +42,18 @@ class PhysicsCfg:
     slot_s: float = 0.2
     """One decision time slot (Table I: 200 ms); must be a whole number of physics steps."""
 
+    vehicle_control_every: int = 2
+    """Ground-vehicle controllers run every this many physics steps (2: at 100 Hz), holding their commands in
+    between; quadrotor controllers run every step."""
+
     def __post_init__(self) -> None:
         _check(0.0 < self.timestep_s <= 0.005, self, "timestep_s", f"must be in (0, 0.005], got {self.timestep_s}")
+        _check(
+            self.vehicle_control_every >= 1,
+            self,
+            "vehicle_control_every",
+            f"must be >= 1, got {self.vehicle_control_every}",
+        )
         steps = self.slot_s / self.timestep_s
         _check(
             self.slot_s > 0 and abs(steps - round(steps)) < 1e-9,

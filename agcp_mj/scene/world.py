@@ -161,6 +161,7 @@ class World:
         mujoco.mj_resetData(m, d)
         self.time_s = 0.0
         self.slot = 0
+        self._steps = 0
         self.controller = VehicleController(
             self.network,
             self.vehicle_params,
@@ -253,13 +254,15 @@ class World:
 
     def _physics_step(self) -> None:
         m, d, dt = self.model, self.data, self.cfg.physics.timestep_s
-        if len(self.vehicle_body):
+        every = self.cfg.physics.vehicle_control_every
+        if len(self.vehicle_body) and self._steps % every == 0:
             pos, yaw, speed, yaw_rate = self._vehicle_state()
-            left, right, torque = self.controller.update(pos, yaw, speed, yaw_rate, dt)
+            left, right, torque = self.controller.update(pos, yaw, speed, yaw_rate, dt * every)
             d.ctrl[self.steer_act[:, 0]] = left
             d.ctrl[self.steer_act[:, 1]] = right
             d.ctrl[self.drive_act] = torque[:, None]
-            self.odometer_m += np.abs(speed) * dt
+            self.odometer_m += np.abs(speed) * dt * every
+        self._steps += 1
         for i, ctrl in enumerate(self.uav_controllers):
             ref = self._uav_reference(i, d.time)
             q = d.qpos[self.uav_qpos[i] : self.uav_qpos[i] + 7]
@@ -374,6 +377,7 @@ class World:
         state = {
             "time_s": np.array(self.time_s),
             "slot": np.array(self.slot),
+            "steps": np.array(self._steps),
             "physics": physics,
             "qpos": d.qpos.copy(),
             "odometer_m": self.odometer_m.copy(),
@@ -387,7 +391,7 @@ class World:
 
     def load_state_dict(self, state: dict[str, np.ndarray]) -> None:
         d = self.data
-        self.time_s, self.slot = float(state["time_s"]), int(state["slot"])
+        self.time_s, self.slot, self._steps = float(state["time_s"]), int(state["slot"]), int(state["steps"])
         mujoco.mj_setState(self.model, d, state["physics"], PHYSICS_STATE)
         self.odometer_m, self.recycled = state["odometer_m"].copy(), state["recycled"].copy()
         self._uav_sq_error, self._uav_samples = state["uav_sq_error"].copy(), int(state["uav_samples"])
