@@ -1,5 +1,7 @@
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from agcp_mj.scene.lanes import CORNER_SMOOTHING_M, Lane, LaneNetwork
 from tests.scene.factory import circle
@@ -42,3 +44,16 @@ def test_position_inverts_projection():
     back = net.project(np.zeros(4, dtype=int), xy)
     assert back.s_m == pytest.approx(np.mod(s, net.length_m[0]), abs=0.05)
     assert np.abs(back.lateral_m).max() < 0.02
+
+
+@settings(max_examples=60, deadline=None)
+@given(radius=st.floats(20.0, 200.0), s_frac=st.floats(0.0, 0.999), offset=st.floats(-3.0, 3.0))
+def test_projection_recovers_arc_length_and_offset_on_any_circle(radius, s_frac, offset):
+    net = LaneNetwork([Lane.from_polyline("c", circle(radius, n=180), closed=True)])
+    s = s_frac * net.length_m[0]
+    xy, heading = net.position(np.zeros(1, dtype=int), np.array([s]))
+    normal = np.array([-np.sin(heading[0]), np.cos(heading[0])])
+    p = net.project(np.zeros(1, dtype=int), xy + offset * normal)
+    ds = (p.s_m[0] - s + net.length_m[0] / 2) % net.length_m[0] - net.length_m[0] / 2
+    assert abs(ds) < 0.05 + 0.01 * abs(offset)
+    assert p.lateral_m[0] == pytest.approx(offset, abs=0.02)
