@@ -246,3 +246,60 @@ class WorldCfg:
     def replace(self, **changes: object) -> WorldCfg:
         """A copy with some fields changed (the config itself is frozen)."""
         return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LidarCfg:
+    """The batched Warp LiDAR caster (agcp_mj.lidar).
+
+    Intensity model: a return's intensity is ``rho_g * |cos(incidence)|``, with the per-geom reflectivity
+    ``rho_g = 0.05 + 0.9 * luminance(rgba)`` (Rec. 709 luma of the geom's material colour, or of its own
+    rgba without a material): bright paint and concrete return more than asphalt and tyres, grazing hits
+    less than head-on ones. Range independent, like the calibrated reflectivity channel of current sensors.
+    """
+
+    device: str = "cpu"
+    """Warp device: ``cpu`` or ``cuda:N``."""
+    cav_pattern: str = "vlp32"
+    """Scan pattern of CAV roof sensors (a preset of ``agcp_mj.lidar.patterns.PATTERNS``)."""
+    rsu_pattern: str = "vlp32"
+    """Scan pattern of RSU sensors."""
+    uav_pattern: str = "uav_down32"
+    """Scan pattern of UAV sensors (their site's z axis points down)."""
+    geom_groups: tuple[int, ...] = (0, 1, 2)
+    """Geom groups the sensors see: static structure, agents, road surfaces (not markings, group 3)."""
+    frame: str = "sensor"
+    """Frame of the returned points: ``sensor`` (the LiDAR site) or ``world``."""
+    accel: str = "sectors"
+    """Scan acceleration. ``sectors``: per sensor and azimuth sector, a list of the geoms whose bounding
+    sphere the sector sees, sorted by nearest possible distance, built each scan (a ray stops at the first
+    candidate farther than its best hit; sectors whose list overflows fall back to the BVH). ``bvh``: every
+    ray traverses the world's BVH. Segment queries always use the BVH."""
+    azimuth_sectors: int = 64
+    """Number of azimuth sectors per sensor (``accel="sectors"``)."""
+    sector_capacity: int = 96
+    """Geoms a sector's list holds before the sector falls back to the BVH."""
+    range_noise_std_m: float = 0.0
+    """Standard deviation of Gaussian range noise (0: exact geometry)."""
+    dropout_prob: float = 0.0
+    """Probability that a return is dropped."""
+
+    def __post_init__(self) -> None:
+        _check(
+            self.device == "cpu" or self.device.startswith("cuda"),
+            self,
+            "device",
+            f"must be 'cpu' or 'cuda:N', got {self.device!r}",
+        )
+        _check(self.frame in ("sensor", "world"), self, "frame", f"must be 'sensor' or 'world', got {self.frame!r}")
+        _check(
+            len(self.geom_groups) > 0 and all(0 <= g <= 5 for g in self.geom_groups),
+            self,
+            "geom_groups",
+            f"needs groups in 0..5, got {self.geom_groups}",
+        )
+        _check(self.accel in ("sectors", "bvh"), self, "accel", f"must be 'sectors' or 'bvh', got {self.accel!r}")
+        _check(self.azimuth_sectors >= 1, self, "azimuth_sectors", f"must be >= 1, got {self.azimuth_sectors}")
+        _check(self.sector_capacity >= 1, self, "sector_capacity", f"must be >= 1, got {self.sector_capacity}")
+        _check(self.range_noise_std_m >= 0, self, "range_noise_std_m", f"must be >= 0, got {self.range_noise_std_m}")
+        _check(0.0 <= self.dropout_prob < 1.0, self, "dropout_prob", f"must be in [0, 1), got {self.dropout_prob}")
