@@ -313,8 +313,8 @@ class LidarCaster:
                     self.geom_root, self.geom_body, self.geom_reflectivity, self.mesh_ids, self.pattern_elevation,
                     self.pattern_azimuth, self.pattern_channels, self.pattern_steps, self.pattern_range,
                     self.sensor_pattern, self.pattern_sector, self.world_root, *self._lists, self.geom_xpos,
-                    self.geom_xmat, pose_wp, exclude_wp, int(use_sectors), int(self.cfg.frame == "world"), float(self.cfg.range_noise_std_m), float(self.cfg.dropout_prob),
-                    int(noise_seed)],
+                    self.geom_xmat, pose_wp, exclude_wp, int(use_sectors), int(self.cfg.frame == "world"),
+                    float(self.cfg.range_noise_std_m), float(self.cfg.dropout_prob), int(noise_seed)],
             outputs=[b["points"], b["dist"], b["geom"], b["body"], b["valid"]],
         )  # fmt: skip
         return self._scan_out

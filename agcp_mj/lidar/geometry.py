@@ -140,9 +140,9 @@ def ray_box(p: wp.vec3, v: wp.vec3, size: wp.vec3) -> float:
             for k in range(2):
                 side = float(2 * k - 1)
                 sol = (side * size[i] - p[i]) / v[i]
-                if sol >= 0.0:
-                    if wp.abs(p[i1] + sol * v[i1]) <= size[i1] and wp.abs(p[i2] + sol * v[i2]) <= size[i2]:
-                        x = _take(x, sol)
+                inside = wp.abs(p[i1] + sol * v[i1]) <= size[i1] and wp.abs(p[i2] + sol * v[i2]) <= size[i2]
+                if sol >= 0.0 and inside:
+                    x = _take(x, sol)
     return x
 
 

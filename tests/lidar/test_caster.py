@@ -202,9 +202,9 @@ def test_bad_inputs_are_rejected():
         caster.scan(np.zeros((1, 2, 7)))
     with pytest.raises(ValueError, match="unknown scan pattern 'vlp33'"):
         LidarCaster(model, LidarCfg(), ["vlp33"])
-    with pytest.raises(ValueError, match="LidarCfg.accel"):
+    with pytest.raises(ValueError, match=r"LidarCfg\.accel"):
         LidarCfg(accel="octree")
-    with pytest.raises(ValueError, match="ScanPattern.elevation_deg"):
+    with pytest.raises(ValueError, match=r"ScanPattern\.elevation_deg"):
         ScanPattern(name="x", elevation_deg=(100.0,))
 
 
