@@ -78,7 +78,7 @@ def _quad_roots(a: float, b: float, c: float) -> wp.vec2:
 def ray_capsule(p: wp.vec3, v: wp.vec3, size: wp.vec3) -> float:
     r = size[0]
     h = size[1]
-    x = -1.0
+    x = float(-1.0)
     # cylindrical side, between the flat sides
     a = v[0] * v[0] + v[1] * v[1]
     if a > MINVAL:
@@ -112,7 +112,7 @@ def ray_ellipsoid(p: wp.vec3, v: wp.vec3, size: wp.vec3) -> float:
 def ray_cylinder(p: wp.vec3, v: wp.vec3, size: wp.vec3) -> float:
     r = size[0]
     h = size[1]
-    x = -1.0
+    x = float(-1.0)
     if wp.abs(v[2]) > MINVAL:  # flat sides
         for k in range(2):
             side = float(2 * k - 1)
@@ -132,7 +132,7 @@ def ray_cylinder(p: wp.vec3, v: wp.vec3, size: wp.vec3) -> float:
 
 @wp.func
 def ray_box(p: wp.vec3, v: wp.vec3, size: wp.vec3) -> float:
-    x = -1.0
+    x = float(-1.0)
     for i in range(3):
         if wp.abs(v[i]) > MINVAL:
             i1 = (i + 1) % 3
@@ -176,7 +176,7 @@ def primitive_normal(geom_type: int, q: wp.vec3, size: wp.vec3) -> wp.vec3:
     if geom_type == GEOM_BOX:
         # the face whose plane the point is closest to, relative to the half size
         rel = wp.vec3(wp.abs(q[0]) - size[0], wp.abs(q[1]) - size[1], wp.abs(q[2]) - size[2])
-        axis = 0
+        axis = int(0)
         if rel[1] > rel[axis]:
             axis = 1
         if rel[2] > rel[axis]:

@@ -84,12 +84,12 @@ def test_geom(
     gt = geom_type[g]
     out = hit
     if gt == GEOM_MESH:
-        t = 0.0
-        u = 0.0
-        v = 0.0
-        sign = 0.0
+        t = float(0.0)
+        u = float(0.0)
+        v = float(0.0)
+        sign = float(0.0)
         n = wp.vec3()
-        face = 0
+        face = int(0)
         if wp.mesh_query_ray(mesh_ids[geom_dataid[g]], local_p, local_v, hit.dist, t, u, v, sign, n, face):
             out.dist = t
             out.geom = g
@@ -154,7 +154,7 @@ def hit_bvh(
     if ngeom == 0:
         return out
     query = wp.bvh_query_ray(bvh_id, origin, direction, root)
-    item = 0
+    item = int(0)
     while wp.bvh_query_next(query, item, out.dist):
         g = bvh_geom[item - world * ngeom]
         r = geom_root[g]
@@ -261,8 +261,8 @@ def sector_lists(
     width = 2.0 * wp.pi / float(nsector)
     s0 = -wp.pi + width * float(sector)
     s1 = s0 + width
-    count = 0
-    overflow = 0
+    count = int(0)
+    overflow = int(0)
     for item in range(near_in.shape[2]):
         near = near_in[world, sensor, item]
         if near == wp.inf:
@@ -378,7 +378,7 @@ def scan(
     steps = pattern_steps[pat]
     channel = ray / steps
     valid = channel < pattern_channels[pat]
-    dist = -1.0
+    dist = float(-1.0)
     geom = NO_HIT
     p_out = wp.vec4(0.0, 0.0, 0.0, 0.0)
     if valid:
@@ -392,8 +392,8 @@ def scan(
         rng = pattern_range[pat]
         exclude = sensor_exclude_in[world, sensor]
         hit = hit_planes(plane_geom, geom_size, geom_xpos_in, geom_xmat_in, world, origin, d_w, rng[1])
-        count = -1
-        sector = 0
+        count = int(-1)
+        sector = int(0)
         if use_sectors != 0:
             sector = pattern_sector[pat, ray - channel * steps]
             count = list_count[world, sensor, sector]
@@ -453,7 +453,7 @@ def scan(
             else:
                 p_out = wp.vec4(dist * d_s[0], dist * d_s[1], dist * d_s[2], intensity)
         else:
-            dist = -1.0
+            dist = float(-1.0)
             geom = NO_HIT
     points_out[world, sensor, ray] = p_out
     dist_out[world, sensor, ray] = dist
@@ -489,7 +489,7 @@ def segments(
     a = start_in[world, seg]
     d = end_in[world, seg] - a
     length = wp.length(d)
-    dist = -1.0
+    dist = float(-1.0)
     geom = NO_HIT
     cls = CLASS_NONE
     if length > 0.0:
