@@ -9,6 +9,7 @@ from typing import Annotated
 
 import tyro
 
+from agcp_mj.bench.lidar import LidarBenchCfg
 from agcp_mj.bench.physics import PhysicsBenchCfg
 from agcp_mj.config import WorldCfg
 from agcp_mj.demo import DemoCfg
@@ -61,11 +62,23 @@ def validate(cfg: Annotated[ValidateCfg, NoPrefix]) -> None:
         raise SystemExit(1)
 
 
-def bench(cfg: Annotated[PhysicsBenchCfg, NoPrefix]) -> None:
-    """Physics benchmark of the default world on this machine (table + JSON)."""
-    from agcp_mj.bench.physics import run_physics_bench
+def bench(
+    cfg: Annotated[
+        Annotated[PhysicsBenchCfg, tyro.conf.subcommand("physics")]
+        | Annotated[LidarBenchCfg, tyro.conf.subcommand("lidar")],
+        NoPrefix,
+    ],
+) -> None:
+    """Benchmarks (table + JSON): ``physics`` (default world, steps/s) or ``lidar`` (rays/s against
+    mj_multiRay and mujoco_warp)."""
+    if isinstance(cfg, PhysicsBenchCfg):
+        from agcp_mj.bench.physics import run_physics_bench
 
-    run_physics_bench(cfg)
+        run_physics_bench(cfg)
+    else:
+        from agcp_mj.bench.lidar import run_lidar_bench
+
+        run_lidar_bench(cfg)
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -42,7 +42,8 @@ def print_table(rows: list[dict], columns: list[str]) -> None:
         print("  ".join(str(r[c]).ljust(w) for c, w in zip(columns, widths, strict=True)))
 
 
-def write_json(path: Path, payload: dict) -> None:
+def write_json(path: Path | str, payload: dict) -> None:
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(payload, indent=2))
     print(f"wrote {path}")

@@ -159,7 +159,7 @@ def test_validate_command(tmp_path, capsys):
     main(["validate", str(asset_path("scenes", "expressway.xml"))])
 
 
-@pytest.mark.parametrize("command", [[], ["demo"], ["validate"], ["bench"]])
+@pytest.mark.parametrize("command", [[], ["demo"], ["validate"], ["bench"], ["bench", "physics"], ["bench", "lidar"]])
 def test_every_subcommand_has_help(command, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main([*command, "--help"])
