@@ -1,6 +1,14 @@
 """Batched LiDAR ray casting with Warp against MuJoCo geometry (CPU and CUDA)."""
 
-from agcp_mj.lidar.caster import BLOCKER_DYNAMIC, BLOCKER_NONE, BLOCKER_STATIC, LidarCaster, Scan, SegmentHits
+from agcp_mj.lidar.caster import (
+    BLOCKER_DYNAMIC,
+    BLOCKER_NONE,
+    BLOCKER_STATIC,
+    LidarCaster,
+    Scan,
+    SegmentHits,
+    WorldLidar,
+)
 from agcp_mj.lidar.patterns import PATTERNS, ScanPattern, get_pattern
 
 __all__ = [
@@ -12,5 +20,6 @@ __all__ = [
     "Scan",
     "ScanPattern",
     "SegmentHits",
+    "WorldLidar",
     "get_pattern",
 ]

@@ -393,6 +393,26 @@ class LidarCaster:
         return SegmentHits(**{k: wp.to_torch(v) for k, v in out.items()})
 
 
+class WorldLidar:
+    """Every agent's LiDAR of one ``World``: patterns by agent type (``LidarCfg``), each sensor blind to its
+    own agent, poses read from the world's sites at each ``scan()``."""
+
+    def __init__(self, world, cfg: LidarCfg | None = None, seed: int | None = None):
+        cfg = LidarCfg() if cfg is None else cfg
+        self.world = world
+        self.agents = world.agents()
+        patterns = [getattr(cfg, f"{a.type}_pattern") for a in self.agents]
+        self.caster = LidarCaster(world.model, cfg, patterns, nworld=1, seed=world.cfg.seed if seed is None else seed)
+        self.exclude_root = self.caster.root_of([a.body_id for a in self.agents])[None]
+
+    def scan(self) -> Scan:
+        """Scans all agents' sensors at the world's current state: ``Scan`` with B = 1, S = agents."""
+        self.caster.update_from_data([self.world.data])
+        self.agents = self.world.agents()
+        poses = np.array([[np.concatenate([a.pos, a.quat]) for a in self.agents]])
+        return self.caster.scan(poses, self.exclude_root)
+
+
 @wp.kernel
 def _group_roots(bvh_id: wp.uint64, root_out: wp.array(dtype=int)):
     world = wp.tid()

@@ -8,7 +8,7 @@ import warp as wp
 
 from agcp_mj import World, WorldCfg
 from agcp_mj.config import LidarCfg
-from agcp_mj.lidar import BLOCKER_DYNAMIC, BLOCKER_NONE, BLOCKER_STATIC, LidarCaster, ScanPattern
+from agcp_mj.lidar import BLOCKER_DYNAMIC, BLOCKER_NONE, BLOCKER_STATIC, LidarCaster, ScanPattern, WorldLidar
 from agcp_mj.lidar.reference import multiray_scan
 from agcp_mj.paths import asset_path
 from tests.lidar.scenes import TYPES, random_scene
@@ -225,3 +225,21 @@ def test_cuda_scan_equals_cpu_scan():
         out.append((scan.geom.cpu().numpy(), scan.dist.cpu().numpy()))
     assert (out[0][0] == out[1][0]).mean() > 0.9999
     assert np.abs(out[0][1] - out[1][1])[out[0][0] >= 0].max() < 1e-3
+
+
+def test_world_lidar_scans_every_agent_of_the_default_world():
+    world = World.build(WorldCfg(seed=1))
+    lidar = WorldLidar(world)
+    first = lidar.scan().points[0, :, :, :3].clone()
+    for _ in range(5):
+        world.step_slot()
+    scan = lidar.scan()
+    assert scan.points.shape == (1, 8, 32 * 1024, 4)
+    types = [a.type for a in lidar.agents]
+    valid = scan.valid[0].float().mean(dim=1)
+    assert all(valid[i] > 0.99 for i, t in enumerate(types) if t == "uav")  # looking down at the ground
+    assert all(valid[i] > 0.6 for i, t in enumerate(types) if t != "uav")  # upper beams see the sky
+    moved = (scan.points[0, :, :, :3] - first).abs().amax(dim=(1, 2))
+    assert all(moved[i] > 0.5 for i, t in enumerate(types) if t != "rsu")  # moving agents see a new scene
+    hit_bodies = {world.model.body(int(b)).name for b in scan.body[0, 0].unique() if b >= 0}
+    assert any(name.startswith(("cav_", "bg_")) for name in hit_bodies)  # the ego sees other vehicles
