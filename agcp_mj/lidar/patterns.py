@@ -81,6 +81,15 @@ class ScanPattern:
                 f"ScanPattern.min_range_m/max_range_m: need 0 <= min < max, got {(self.min_range_m, self.max_range_m)}"
             )
 
+    @staticmethod
+    def from_fov(name: str, channels: int, fov_deg: tuple[float, float], **kwargs) -> ScanPattern:
+        """A pattern with ``channels`` elevations spread uniformly over the vertical field of view
+        ``fov_deg`` = (lowest, highest) degrees; other fields as keyword arguments."""
+        if channels < 1:
+            raise ValueError(f"ScanPattern.from_fov: channels must be >= 1, got {channels}")
+        elevations = np.linspace(fov_deg[0], fov_deg[1], channels) if channels > 1 else np.array([fov_deg[0]])
+        return ScanPattern(name=name, elevation_deg=tuple(float(e) for e in np.round(elevations, 4)), **kwargs)
+
     @property
     def channels(self) -> int:
         return len(self.elevation_deg)
@@ -106,8 +115,8 @@ PATTERNS: dict[str, ScanPattern] = {
     p.name: p
     for p in (
         ScanPattern(name="vlp32", elevation_deg=VLP32C_ELEVATION_DEG, min_range_m=1.0, max_range_m=200.0),
-        ScanPattern(name="hdl64", elevation_deg=tuple(np.round(np.linspace(-24.9, 2.0, 64), 4)), max_range_m=120.0),
-        ScanPattern(name="uniform32", elevation_deg=tuple(np.round(np.linspace(-25.0, 15.0, 32), 4))),
+        ScanPattern.from_fov("hdl64", 64, (-24.9, 2.0), max_range_m=120.0),
+        ScanPattern.from_fov("uniform32", 32, (-25.0, 15.0)),
         # Mounted with its +z pointing down (the UAV's lidar site): 30-89 degrees below the horizon.
         ScanPattern(
             name="uav_down32",

@@ -8,7 +8,15 @@ import warp as wp
 
 from agcp_mj import World, WorldCfg
 from agcp_mj.config import LidarCfg
-from agcp_mj.lidar import BLOCKER_DYNAMIC, BLOCKER_NONE, BLOCKER_STATIC, LidarCaster, ScanPattern, WorldLidar
+from agcp_mj.lidar import (
+    BLOCKER_DYNAMIC,
+    BLOCKER_NONE,
+    BLOCKER_STATIC,
+    LidarCaster,
+    ScanPattern,
+    WorldLidar,
+    get_pattern,
+)
 from agcp_mj.lidar.reference import multiray_scan
 from agcp_mj.paths import asset_path
 from tests.lidar.scenes import TYPES, random_scene
@@ -243,3 +251,13 @@ def test_world_lidar_scans_every_agent_of_the_default_world():
     assert all(moved[i] > 0.5 for i, t in enumerate(types) if t != "rsu")  # moving agents see a new scene
     hit_bodies = {world.model.body(int(b)).name for b in scan.body[0, 0].unique() if b >= 0}
     assert any(name.startswith(("cav_", "bg_")) for name in hit_bodies)  # the ego sees other vehicles
+
+
+def test_patterns_from_a_table_or_a_field_of_view():
+    p = ScanPattern.from_fov("fov", 16, (-15.0, 15.0), azimuth_steps=900)
+    assert p.num_rays == 16 * 900 and p.elevation_deg[0] == -15.0 and p.elevation_deg[-1] == 15.0
+    d = p.directions()
+    assert np.allclose(np.linalg.norm(d, axis=1), 1.0)
+    assert np.degrees(np.arcsin(d[:, 2])).min() == pytest.approx(-15.0)
+    vlp = get_pattern("vlp32")
+    assert vlp.channels == 32 and min(vlp.elevation_deg) == -25.0 and max(vlp.elevation_deg) == 15.0
