@@ -303,3 +303,132 @@ class LidarCfg:
         _check(self.sector_capacity >= 1, self, "sector_capacity", f"must be >= 1, got {self.sector_capacity}")
         _check(self.range_noise_std_m >= 0, self, "range_noise_std_m", f"must be >= 0, got {self.range_noise_std_m}")
         _check(0.0 <= self.dropout_prob < 1.0, self, "dropout_prob", f"must be in [0, 1), got {self.dropout_prob}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RadioCfg:
+    """Radio parameters of the paper's Table I (ranges sampled per episode) and of the channel models.
+
+    Model parameters and their sources (see docs/models.md):
+    - UAV-CAV: Al-Hourani LoS probability (Eq. 7) with the urban (a, b) = (9.61, 0.16) of Al-Hourani,
+      Kandeepan and Lardner, "Optimal LAP altitude for maximum coverage", IEEE WCL 3(6), 2014 (theta in
+      degrees); log-distance path loss (Eqs. 8-9) with exponents and shadowing from 3GPP TR 36.777 Table B-2
+      (UMa-AV at about 50 m: LoS 22 log10 d, sigma 4.64 exp(-0.0066 h) = 3.4 dB; NLoS about 33 log10 d,
+      sigma 6 dB).
+    - RSU-CAV: 3GPP TR 38.901 UMi street canyon (Eqs. 10-12), shadowing 4 dB (LoS) and 7.82 dB (NLoS).
+    - CAV-CAV: 3GPP TR 37.885 (Eqs. 13-15): LoS exponent 2.0 (highway LoS, sigma 3 dB), NLoS exponent 3.0
+      (urban NLoS, sigma 4 dB), vehicle blockage for NLoSv 9 dB mean with 4.5 dB sigma (blocker taller than
+      both antennas).
+    """
+
+    carrier_ghz: float = 5.9
+    """Carrier frequency (Table I: 5.9 GHz V2X band)."""
+    noise_density_w_per_hz: float = 1e-20
+    """Noise power spectral density N0 (Table I)."""
+    interference_w: float = 0.0
+    """Interference power I of Eq. 6."""
+    antenna_gain_dbi: float = 0.0
+    """Transmit and receive antenna gains G_t, G_r."""
+    misc_loss_db: float = 0.0
+    """Miscellaneous losses L_misc of Eq. 5."""
+    p_tx_dbm_cav: tuple[float, float] = (18.0, 23.0)
+    """Transmit power range of CAVs (Table I)."""
+    p_tx_dbm_uav: tuple[float, float] = (23.0, 28.0)
+    """Transmit power range of UAVs (Table I)."""
+    p_tx_dbm_rsu: tuple[float, float] = (28.0, 33.0)
+    """Transmit power range of RSUs (Table I)."""
+    bandwidth_mhz_cav: tuple[float, float] = (40.0, 100.0)
+    """Bandwidth pool range shared by transmitting CAVs (Table I)."""
+    bandwidth_mhz_uav: tuple[float, float] = (40.0, 80.0)
+    """Bandwidth pool range shared by transmitting UAVs (Table I)."""
+    bandwidth_mhz_rsu: tuple[float, float] = (80.0, 160.0)
+    """Bandwidth pool range of the RSU link (Table I)."""
+    uav_los_a: float = 9.61
+    """Al-Hourani urban a."""
+    uav_los_b: float = 0.16
+    """Al-Hourani urban b (1/degree)."""
+    uav_exponent_los: float = 2.2
+    """UAV-CAV LoS path-loss exponent n_L."""
+    uav_exponent_nlos: float = 3.3
+    """UAV-CAV NLoS path-loss exponent n_N."""
+    uav_sigma_los_db: float = 3.4
+    """UAV-CAV LoS shadowing sigma."""
+    uav_sigma_nlos_db: float = 6.0
+    """UAV-CAV NLoS shadowing sigma."""
+    rsu_sigma_los_db: float = 4.0
+    """RSU-CAV LoS shadowing sigma (TR 38.901 UMi)."""
+    rsu_sigma_nlos_db: float = 7.82
+    """RSU-CAV NLoS shadowing sigma (TR 38.901 UMi)."""
+    cav_exponent_los: float = 2.0
+    """CAV-CAV LoS path-loss exponent beta_L."""
+    cav_exponent_nlos: float = 3.0
+    """CAV-CAV NLoS path-loss exponent beta_N."""
+    cav_sigma_los_db: float = 3.0
+    """CAV-CAV LoS (and NLoSv) shadowing sigma."""
+    cav_sigma_nlos_db: float = 4.0
+    """CAV-CAV NLoS shadowing sigma."""
+    cav_blockage_db: float = 9.0
+    """Extra vehicle-blockage loss L_blk of NLoSv."""
+    cav_blockage_sigma_db: float = 4.5
+    """Shadowing sigma of the blockage loss (adds to the LoS sigma in quadrature)."""
+    cav_antenna_height_m: float = 1.5
+    """Antenna height of CAVs, h_CAV of Eq. 12."""
+    comm_range_m: float = 300.0
+    """A candidate farther than this from the ego is out of communication range."""
+
+    def __post_init__(self) -> None:
+        _check(self.carrier_ghz > 0, self, "carrier_ghz", f"must be > 0, got {self.carrier_ghz}")
+        _check(
+            self.noise_density_w_per_hz > 0,
+            self,
+            "noise_density_w_per_hz",
+            f"must be > 0, got {self.noise_density_w_per_hz}",
+        )
+        _check(self.interference_w >= 0, self, "interference_w", f"must be >= 0, got {self.interference_w}")
+        for name in ("p_tx_dbm_cav", "p_tx_dbm_uav", "p_tx_dbm_rsu"):
+            _check_range(self, name, low_bound=-100.0)
+        for name in ("bandwidth_mhz_cav", "bandwidth_mhz_uav", "bandwidth_mhz_rsu"):
+            _check_range(self, name, strict=True)
+        for name in (
+            "uav_los_a",
+            "uav_los_b",
+            "uav_exponent_los",
+            "uav_exponent_nlos",
+            "cav_exponent_los",
+            "cav_exponent_nlos",
+            "comm_range_m",
+        ):
+            _check(getattr(self, name) > 0, self, name, f"must be > 0, got {getattr(self, name)}")
+        for name in (
+            "uav_sigma_los_db",
+            "uav_sigma_nlos_db",
+            "rsu_sigma_los_db",
+            "rsu_sigma_nlos_db",
+            "cav_sigma_los_db",
+            "cav_sigma_nlos_db",
+            "cav_blockage_db",
+            "cav_blockage_sigma_db",
+        ):
+            _check(getattr(self, name) >= 0, self, name, f"must be >= 0, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ComputeCfg:
+    """Computing capabilities (Table I, sampled per episode) and the latency synthesis constants."""
+
+    tflops_cav: tuple[float, float] = (6.0, 15.0)
+    """Computing capability range of CAVs (Table I)."""
+    tflops_uav: tuple[float, float] = (6.0, 12.0)
+    """Computing capability range of UAVs (Table I)."""
+    tflops_rsu: tuple[float, float] = (30.0, 80.0)
+    """Computing capability range of RSUs (Table I)."""
+    switch_latency_s: float = 0.010
+    """Switching latency when the partner set changes (Table I: 10 ms)."""
+    slot_s: float = 0.2
+    """Decision slot (Table I: 200 ms)."""
+
+    def __post_init__(self) -> None:
+        for name in ("tflops_cav", "tflops_uav", "tflops_rsu"):
+            _check_range(self, name, strict=True)
+        _check(self.switch_latency_s >= 0, self, "switch_latency_s", f"must be >= 0, got {self.switch_latency_s}")
+        _check(self.slot_s > 0, self, "slot_s", f"must be > 0, got {self.slot_s}")

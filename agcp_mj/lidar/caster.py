@@ -365,11 +365,11 @@ class LidarCaster:
             return 0.0
         return float((self._lists[3].numpy() < 0).mean())
 
-    def segment_hits(self, start, end, exclude_root=None) -> SegmentHits:
+    def segment_hits(self, start, end, exclude_root=None, static_only: bool = False) -> SegmentHits:
         """First blocker along each segment from ``start`` [B, L, 3] to ``end`` [B, L, 3] (world frame).
 
         ``exclude_root`` [B, L, 2] (or broadcastable): the root bodies at the two ends (the antennas' own
-        agents), which never block their own link.
+        agents), which never block their own link. ``static_only``: only static structure can block.
         """
         a = np.ascontiguousarray(_as_numpy(start), dtype=np.float32)
         b = np.ascontiguousarray(_as_numpy(end), dtype=np.float32)
@@ -387,7 +387,7 @@ class LidarCaster:
             inputs=[self.bvh_id, self.bvh_geom, self.plane_geom, self.geom_type, self.geom_size, self.geom_dataid,
                     self.geom_root, self.geom_body, self.geom_static, self.mesh_ids, self.world_root, self.geom_xpos,
                     self.geom_xmat, wp.array(a, dtype=wp.vec3, device=dev), wp.array(b, dtype=wp.vec3, device=dev),
-                    wp.array(ex, dtype=wp.vec2i, device=dev)],
+                    wp.array(ex, dtype=wp.vec2i, device=dev), int(static_only)],
             outputs=[out["dist"], out["geom"], out["body"], out["blocker"]],
         )  # fmt: skip
         return SegmentHits(**{k: wp.to_torch(v) for k, v in out.items()})

@@ -146,9 +146,11 @@ def hit_bvh(
     direction: wp.vec3,
     exclude_a: int,
     exclude_b: int,
+    geom_static: wp.array(dtype=int),
+    static_only: int,
 ) -> Hit:
     """Closest hit through the world's BVH, pruned by the best distance so far; geoms whose root body is
-    excluded are skipped."""
+    excluded are skipped, and with ``static_only`` every geom not welded to the world."""
     out = hit
     ngeom = bvh_geom.shape[0]
     if ngeom == 0:
@@ -158,7 +160,7 @@ def hit_bvh(
     while wp.bvh_query_next(query, item, out.dist):
         g = bvh_geom[item - world * ngeom]
         r = geom_root[g]
-        if r != exclude_a and r != exclude_b:
+        if r != exclude_a and r != exclude_b and (static_only == 0 or geom_static[g] != 0):
             out = test_geom(
                 out, g, geom_type, geom_size, geom_dataid, mesh_ids, geom_xpos, geom_xmat, world, origin, direction
             )
@@ -306,6 +308,8 @@ def closest_hit(
     max_dist: float,
     exclude_a: int,
     exclude_b: int,
+    geom_static: wp.array(dtype=int),
+    static_only: int,
 ) -> Hit:
     """Closest geom along a ray within ``max_dist`` (planes, then the BVH), with its surface normal."""
     hit = hit_planes(plane_geom, geom_size, geom_xpos, geom_xmat, world, origin, direction, max_dist)
@@ -326,6 +330,8 @@ def closest_hit(
         direction,
         exclude_a,
         exclude_b,
+        geom_static,
+        static_only,
     )
     return with_normal(hit, geom_type, geom_size, geom_xpos, geom_xmat, world, origin, direction)
 
@@ -415,6 +421,8 @@ def scan(
                 d_w,
                 exclude,
                 exclude,
+                geom_root,
+                0,
             )
         else:
             for j in range(count):
@@ -480,6 +488,7 @@ def segments(
     start_in: wp.array(dtype=wp.vec3, ndim=2),  # [B, L]
     end_in: wp.array(dtype=wp.vec3, ndim=2),  # [B, L]
     exclude_in: wp.array(dtype=wp.vec2i, ndim=2),  # [B, L] root bodies of the two ends
+    static_only: int,  # 1: only static structure blocks
     dist_out: wp.array(dtype=float, ndim=2),  # [B, L] distance to the first blocker, -1 for none
     geom_out: wp.array(dtype=int, ndim=2),
     body_out: wp.array(dtype=int, ndim=2),
@@ -512,6 +521,8 @@ def segments(
             length,
             ex[0],
             ex[1],
+            geom_static,
+            static_only,
         )
         if hit.geom != NO_HIT and hit.dist < length:
             dist = hit.dist

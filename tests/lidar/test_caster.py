@@ -261,3 +261,19 @@ def test_patterns_from_a_table_or_a_field_of_view():
     assert np.degrees(np.arcsin(d[:, 2])).min() == pytest.approx(-15.0)
     vlp = get_pattern("vlp32")
     assert vlp.channels == 32 and min(vlp.elevation_deg) == -25.0 and max(vlp.elevation_deg) == 15.0
+
+
+def test_static_only_segment_query_sees_the_building_behind_a_truck():
+    xml = """<mujoco><worldbody><geom name="ground" type="plane" size="0 0 1"/>
+      <body name="truck" pos="-10 0 2"><freejoint/><geom type="box" size="1.25 4 2"/></body>
+      <geom name="building" type="box" size="5 5 10" pos="10 0 10"/>
+    </worldbody></mujoco>"""
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    caster = LidarCaster(model, LidarCfg(), ["vlp32"])
+    caster.update_from_data([data])
+    start, end = np.array([[[-30.0, 0.0, 1.5]]]), np.array([[[30.0, 0.0, 1.5]]])
+    assert caster.segment_hits(start, end).blocker[0, 0] == BLOCKER_DYNAMIC  # the truck is first
+    behind = caster.segment_hits(start, end, static_only=True)
+    assert behind.blocker[0, 0] == BLOCKER_STATIC and float(behind.dist[0, 0]) == pytest.approx(35.0, abs=1e-4)

@@ -1,0 +1,41 @@
+"""CAV-CAV link state from the scene's actual geometry (issue 4, point 4): the LiDAR caster's segment
+query between the two antennas decides LoS / NLoSv / NLoS."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
+from agcp_mj.lidar import BLOCKER_DYNAMIC, BLOCKER_NONE, BLOCKER_STATIC, LidarCaster
+
+
+def cav_state_from_blocker(blocker: torch.Tensor) -> torch.Tensor:
+    """A building, pole or other static structure on the segment -> NLoS; only vehicles -> NLoSv; nothing
+    -> LoS. ``blocker`` holds the segment query's classes (``agcp_mj.lidar.BLOCKER_*``)."""
+    state = torch.full_like(blocker, CAV_LOS)
+    state = torch.where(blocker == BLOCKER_DYNAMIC, torch.full_like(blocker, CAV_NLOSV), state)
+    state = torch.where(blocker == BLOCKER_STATIC, torch.full_like(blocker, CAV_NLOS), state)
+    return torch.where(blocker == BLOCKER_NONE, torch.full_like(blocker, CAV_LOS), state)
+
+
+def cav_link_states(
+    caster: LidarCaster, ego_pos: np.ndarray, partner_pos: np.ndarray, ego_root: np.ndarray, partner_root: np.ndarray
+) -> torch.Tensor:
+    """Link states [B, C] between the ego antenna ``ego_pos`` [B, 3] and partner antennas ``partner_pos``
+    [B, C, 3]; ``ego_root`` [B] and ``partner_root`` [B, C] are the two ends' root bodies (never blockers).
+
+    The caster's geometry must be current (``update``). A static blocker wins over vehicles because the
+    query returns the closest blocker and the stronger state: the segment is re-cast past a vehicle only
+    when needed, so a building behind a truck still gives NLoS."""
+    ego_pos, partner_pos = np.asarray(ego_pos, np.float64), np.asarray(partner_pos, np.float64)
+    start = np.broadcast_to(ego_pos[:, None, :], partner_pos.shape)
+    exclude = np.stack(np.broadcast_arrays(np.asarray(ego_root)[:, None], np.asarray(partner_root)), axis=-1)
+    hits = caster.segment_hits(start, partner_pos, exclude)
+    state = cav_state_from_blocker(hits.blocker)
+    vehicle = hits.blocker == BLOCKER_DYNAMIC
+    if torch.any(vehicle):
+        # look for static structure behind the first vehicle: static blockers never move with the query
+        again = caster.segment_hits(start, partner_pos, exclude, static_only=True)
+        state = torch.where(vehicle & (again.blocker == BLOCKER_STATIC), torch.full_like(state, CAV_NLOS), state)
+    return state

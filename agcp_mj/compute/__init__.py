@@ -1,0 +1,25 @@
+"""FLOP counting of perception modules, computation latency and the end-to-end latency synthesis."""
+
+from agcp_mj.compute.flops import count_flops, fusion_flops_table, workload_flops
+from agcp_mj.compute.latency import (
+    comp_latency_s,
+    data_ready_latency_s,
+    ego_flops,
+    sender_flops,
+    sender_task_latency_s,
+    switching_latency_s,
+    total_latency_s,
+)
+
+__all__ = [
+    "comp_latency_s",
+    "count_flops",
+    "data_ready_latency_s",
+    "ego_flops",
+    "fusion_flops_table",
+    "sender_flops",
+    "sender_task_latency_s",
+    "switching_latency_s",
+    "total_latency_s",
+    "workload_flops",
+]
