@@ -29,7 +29,7 @@ def payload_bits(
     cells_sent: torch.Tensor, height: int, width: int, channels: int, bits_per_value: int = 8
 ) -> torch.Tensor:
     """Bits sent for ``cells_sent`` transmitted cells of an H x W x channels BEV map (0 cells: nothing)."""
-    cells = cells_sent.to(torch.float64) if not cells_sent.is_floating_point() else cells_sent
+    cells = cells_sent.to(torch.float64)
     bits = cells * float(channels * bits_per_value) + index_bits(cells, height, width)
     return torch.where(cells > 0, bits, torch.zeros_like(bits))
 

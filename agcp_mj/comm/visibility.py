@@ -25,9 +25,9 @@ def cav_link_states(
     """Link states [B, C] between the ego antenna ``ego_pos`` [B, 3] and partner antennas ``partner_pos``
     [B, C, 3]; ``ego_root`` [B] and ``partner_root`` [B, C] are the two ends' root bodies (never blockers).
 
-    The caster's geometry must be current (``update``). A static blocker wins over vehicles because the
-    query returns the closest blocker and the stronger state: the segment is re-cast past a vehicle only
-    when needed, so a building behind a truck still gives NLoS."""
+    The caster's geometry must be current (``update``). Static structure anywhere on the segment gives
+    NLoS, even behind a vehicle: links whose first blocker is a vehicle are queried again with
+    ``static_only``."""
     ego_pos, partner_pos = np.asarray(ego_pos, np.float64), np.asarray(partner_pos, np.float64)
     start = np.broadcast_to(ego_pos[:, None, :], partner_pos.shape)
     exclude = np.stack(np.broadcast_arrays(np.asarray(ego_root)[:, None], np.asarray(partner_root)), axis=-1)
@@ -35,7 +35,6 @@ def cav_link_states(
     state = cav_state_from_blocker(hits.blocker)
     vehicle = hits.blocker == BLOCKER_DYNAMIC
     if torch.any(vehicle):
-        # look for static structure behind the first vehicle: static blockers never move with the query
         again = caster.segment_hits(start, partner_pos, exclude, static_only=True)
         state = torch.where(vehicle & (again.blocker == BLOCKER_STATIC), torch.full_like(state, CAV_NLOS), state)
     return state
