@@ -1,6 +1,6 @@
 """Plots the expected rate vs distance of the three link types at Table I's mid values (docs/models.md).
 
-    python tools/plot_rates.py [--out docs/img/rate_vs_distance.png]
+python tools/plot_rates.py [--out docs/img/rate_vs_distance.png]
 """
 
 from __future__ import annotations
@@ -11,13 +11,13 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import torch  # noqa: E402
-import tyro  # noqa: E402
+import matplotlib.pyplot as plt
+import torch
+import tyro
 
-from agcp_mj.comm import TYPE_CAV, TYPE_RSU, TYPE_UAV, link_rate_bps, link_states  # noqa: E402
-from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV  # noqa: E402
-from agcp_mj.config import RadioCfg  # noqa: E402
+from agcp_mj.comm import TYPE_CAV, TYPE_RSU, TYPE_UAV, link_rate_bps, link_states
+from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
+from agcp_mj.config import RadioCfg
 
 
 @dataclass(frozen=True)
@@ -36,23 +36,57 @@ def main(cfg: PlotCfg) -> None:
     d = torch.linspace(5.0, 400.0, 400, dtype=torch.float64)
     rx = torch.tensor([[0.0, 0.0, radio.cav_antenna_height_m]], dtype=torch.float64)
     curves = [  # (label, type, height, CAV state, power, bandwidth)
-        ("UAV-CAV (altitude %.0f m)" % cfg.uav_altitude_m, TYPE_UAV, cfg.uav_altitude_m, CAV_LOS,
-         mid(radio.p_tx_dbm_uav), mid(radio.bandwidth_mhz_uav)),
-        ("RSU-CAV (pole %.1f m)" % cfg.rsu_height_m, TYPE_RSU, cfg.rsu_height_m, CAV_LOS, mid(radio.p_tx_dbm_rsu),
-         mid(radio.bandwidth_mhz_rsu)),
-        ("CAV-CAV LoS", TYPE_CAV, radio.cav_antenna_height_m, CAV_LOS, mid(radio.p_tx_dbm_cav),
-         mid(radio.bandwidth_mhz_cav)),
-        ("CAV-CAV NLoSv", TYPE_CAV, radio.cav_antenna_height_m, CAV_NLOSV, mid(radio.p_tx_dbm_cav),
-         mid(radio.bandwidth_mhz_cav)),
-        ("CAV-CAV NLoS", TYPE_CAV, radio.cav_antenna_height_m, CAV_NLOS, mid(radio.p_tx_dbm_cav),
-         mid(radio.bandwidth_mhz_cav)),
+        (
+            f"UAV-CAV (altitude {cfg.uav_altitude_m:.0f} m)",
+            TYPE_UAV,
+            cfg.uav_altitude_m,
+            CAV_LOS,
+            mid(radio.p_tx_dbm_uav),
+            mid(radio.bandwidth_mhz_uav),
+        ),
+        (
+            f"RSU-CAV (pole {cfg.rsu_height_m:.1f} m)",
+            TYPE_RSU,
+            cfg.rsu_height_m,
+            CAV_LOS,
+            mid(radio.p_tx_dbm_rsu),
+            mid(radio.bandwidth_mhz_rsu),
+        ),
+        (
+            "CAV-CAV LoS",
+            TYPE_CAV,
+            radio.cav_antenna_height_m,
+            CAV_LOS,
+            mid(radio.p_tx_dbm_cav),
+            mid(radio.bandwidth_mhz_cav),
+        ),
+        (
+            "CAV-CAV NLoSv",
+            TYPE_CAV,
+            radio.cav_antenna_height_m,
+            CAV_NLOSV,
+            mid(radio.p_tx_dbm_cav),
+            mid(radio.bandwidth_mhz_cav),
+        ),
+        (
+            "CAV-CAV NLoS",
+            TYPE_CAV,
+            radio.cav_antenna_height_m,
+            CAV_NLOS,
+            mid(radio.p_tx_dbm_cav),
+            mid(radio.bandwidth_mhz_cav),
+        ),
     ]
     fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=120)
     for label, kind, height, state, p_dbm, bw_mhz in curves:
         tx = torch.stack([d, torch.zeros_like(d), torch.full_like(d, height)], dim=-1)[None]
         states = link_states(radio, torch.full((len(d),), kind), tx, rx, torch.full((1, len(d)), state))
-        _, rate = link_rate_bps(radio, states, torch.full((1, len(d)), p_dbm, dtype=torch.float64),
-                                torch.full((1, len(d)), bw_mhz * 1e6, dtype=torch.float64))
+        _, rate = link_rate_bps(
+            radio,
+            states,
+            torch.full((1, len(d)), p_dbm, dtype=torch.float64),
+            torch.full((1, len(d)), bw_mhz * 1e6, dtype=torch.float64),
+        )
         ax.plot(d.numpy(), rate[0].numpy() / 1e6, label=f"{label}: {p_dbm:.1f} dBm, {bw_mhz:.0f} MHz")
     ax.set_xlabel("horizontal distance to the ego (m)")
     ax.set_ylabel("expected rate R_exp (Mbit/s)")
