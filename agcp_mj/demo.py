@@ -95,7 +95,9 @@ def _print_summary(s: dict, agents, cfg: DemoCfg) -> None:
     )
     for a in agents:
         tag = " (ego)" if a.is_ego else ""
-        print(f"    {a.name:<8} {a.type}{tag:<6} lidar at ({a.pos[0]:7.1f}, {a.pos[1]:6.1f}, {a.pos[2]:5.1f}) m")
+        print(
+            f"    {a.name:<8} {a.type}{tag:<6} LiDAR at the end ({a.pos[0]:7.1f}, {a.pos[1]:6.1f}, {a.pos[2]:5.1f}) m"
+        )
     d = s["distance_m"]
     print(
         f"  distance driven: ego {d['ego']:.1f} m, CAVs {d['cav_mean']:.1f} m (mean), "
