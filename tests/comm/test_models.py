@@ -65,6 +65,7 @@ def test_sinr_rate_and_latency_eq6():
     assert float(sinr(T(1e-12), T(1e6), 1e-20, 1e-14)) == pytest.approx(50.0)
     assert float(expected_rate_bps(T(1e6), s)) == pytest.approx(1e6 * math.log2(101.0))
     assert float(comm_latency_s(T(2e6), T(1e6))) == pytest.approx(2.0)
+    assert float(expected_rate_bps(T(20e6), T(3.0))) == pytest.approx(40e6)
     assert math.isinf(float(comm_latency_s(T(1.0), T(0.0))))
 
 
@@ -76,6 +77,8 @@ def test_uav_cav_eqs_7_to_9():
     pl0 = free_space_loss_db(5.9)
     assert pl0 == pytest.approx(20 * math.log10(4 * math.pi * 5.9e9 / 299_792_458.0))
     assert float(uav_path_loss_db(T(100.0), 5.9, 2.2)) == pytest.approx(pl0 + 44.0)
+    assert float(uav_path_loss_db(T(1000.0), 5.9, 3.3)) == pytest.approx(pl0 + 99.0)
+    assert float(uav_los_probability(T(0.0), 9.61, 0.16)) == pytest.approx(1 / (1 + 9.61 * math.exp(0.16 * 9.61)))
 
 
 def test_rsu_cav_eqs_10_to_12():
@@ -84,6 +87,8 @@ def test_rsu_cav_eqs_10_to_12():
     nlos = 22.4 + 35.3 * 2 + 21.3 * math.log10(5.9) - 0.3 * (2.0 - 1.5)
     assert float(rsu_nlos_loss_db(T(100.0), 5.9, 2.0)) == pytest.approx(nlos)
     assert float(rsu_nlos_loss_db(T(2.0), 5.9, 1.5)) == pytest.approx(float(rsu_los_loss_db(T(2.0), 5.9)))
+    assert float(rsu_los_loss_db(T(10.0), 2.0)) == pytest.approx(32.4 + 21.0 + 20 * math.log10(2.0))
+    assert float(rsu_los_probability(T(72.0))) == pytest.approx(0.25 + math.exp(-2.0) * 0.75)
 
 
 def test_cav_cav_eqs_13_to_15():
@@ -91,6 +96,8 @@ def test_cav_cav_eqs_13_to_15():
     assert float(cav_los_loss_db(T(100.0), 5.9, 2.0)) == pytest.approx(pl0 + 40.0)
     assert float(cav_nlosv_loss_db(T(100.0), 5.9, 2.0, 9.0)) == pytest.approx(pl0 + 49.0)
     assert float(cav_nlos_loss_db(T(100.0), 5.9, 3.0)) == pytest.approx(pl0 + 60.0)
+    assert float(cav_los_loss_db(T(10.0), 5.9, 2.0)) == pytest.approx(pl0 + 20.0)
+    assert float(cav_los_loss_db(T(0.5), 5.9, 2.0)) == pytest.approx(pl0)  # clamped at d_0 = 1 m
 
 
 def test_fair_share_bandwidth():
