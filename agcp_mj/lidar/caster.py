@@ -109,13 +109,7 @@ class LidarCaster:
         )
         self._scan_out: Scan | None = None
         self._candidates = None
-        dummy = wp.zeros((1, 1, 1, 1), dtype=int, device=self.device)
-        self._lists = (
-            dummy,
-            wp.zeros((1, 1, 1, 1), dtype=float, device=self.device),
-            wp.zeros((1, 1, 1, 1), dtype=wp.vec2, device=self.device),
-            wp.full((1, 1, 1), -1, dtype=int, device=self.device),
-        )
+        self._lists = _sector_lists((1, 1, 1, 1), self.device)  # unused until the first sector scan
 
     # ------------------------------------------------------------------ set-up
     def _select_geoms(self) -> None:
@@ -138,17 +132,19 @@ class LidarCaster:
     def _upload_model(self) -> None:
         m, dev = self.model, self.device
         arr = lambda x, dtype: wp.array(np.ascontiguousarray(x), dtype=dtype, device=dev)  # noqa: E731
-        self.geom_type = arr(m.geom_type.astype(np.int32), int)
-        self.geom_size = arr(m.geom_size.astype(np.float32), wp.vec3)
-        self.geom_dataid = arr(np.maximum(m.geom_dataid, 0).astype(np.int32), int)
-        self.geom_root_np = m.body_rootid[m.geom_bodyid].astype(np.int32)
-        self.geom_root = arr(self.geom_root_np, int)
-        self.geom_body = arr(m.geom_bodyid.astype(np.int32), int)
-        self.geom_static = arr((m.body_weldid[m.geom_bodyid] == 0).astype(np.int32), int)
-        self.geom_reflectivity = arr(reflectivity(m), float)
+        scene = kernels.Scene()
+        scene.bvh_id = wp.uint64(0)
+        scene.bvh_geom = arr(self.bvh_geoms, int)
+        scene.plane_geom = arr(self.plane_geoms, int)
+        scene.geom_type = arr(m.geom_type.astype(np.int32), int)
+        scene.geom_size = arr(m.geom_size.astype(np.float32), wp.vec3)
+        scene.geom_dataid = arr(np.maximum(m.geom_dataid, 0).astype(np.int32), int)
+        scene.geom_root = arr(m.body_rootid[m.geom_bodyid].astype(np.int32), int)
+        scene.geom_body = arr(m.geom_bodyid.astype(np.int32), int)
+        scene.geom_static = arr((m.body_weldid[m.geom_bodyid] == 0).astype(np.int32), int)
+        scene.geom_reflectivity = arr(reflectivity(m), float)
+        self.scene = scene
         self.geom_aabb = arr(m.geom_aabb.reshape(-1, 2, 3).astype(np.float32), wp.vec3)
-        self.bvh_geom = arr(self.bvh_geoms, int)
-        self.plane_geom = arr(self.plane_geoms, int)
         # One wp.Mesh per mesh asset used by an enabled mesh geom (vertices in the geom frame).
         self._meshes = []
         ids = np.zeros(max(m.nmesh, 1), dtype=np.uint64)
@@ -162,7 +158,7 @@ class LidarCaster:
             )
             self._meshes.append(mesh)
             ids[k] = mesh.id
-        self.mesh_ids = wp.array(ids, dtype=wp.uint64, device=dev)
+        scene.mesh_ids = wp.array(ids, dtype=wp.uint64, device=dev)
 
     def _upload_patterns(self) -> None:
         unique = list(dict.fromkeys(self.patterns))
@@ -177,16 +173,16 @@ class LidarCaster:
             elevation[i, : p.channels] = np.stack([np.cos(el), np.sin(el)], axis=1)
             azimuth[i, : p.azimuth_steps] = np.stack([np.cos(az), np.sin(az)], axis=1)
         dev = self.device
-        self.pattern_elevation = wp.array(elevation, dtype=wp.vec2, device=dev)
-        self.pattern_azimuth = wp.array(azimuth, dtype=wp.vec2, device=dev)
-        self.pattern_channels = wp.array(np.array([p.channels for p in unique], np.int32), dtype=int, device=dev)
-        self.pattern_steps = wp.array(np.array([p.azimuth_steps for p in unique], np.int32), dtype=int, device=dev)
-        self.pattern_range = wp.array(
+        tables = kernels.Patterns()
+        tables.elevation = wp.array(elevation, dtype=wp.vec2, device=dev)
+        tables.azimuth = wp.array(azimuth, dtype=wp.vec2, device=dev)
+        tables.channels = wp.array(np.array([p.channels for p in unique], np.int32), dtype=int, device=dev)
+        tables.steps = wp.array(np.array([p.azimuth_steps for p in unique], np.int32), dtype=int, device=dev)
+        tables.range = wp.array(
             np.array([[p.min_range_m, p.max_range_m] for p in unique], np.float32), dtype=wp.vec2, device=dev
         )
-        self.sensor_pattern = wp.array(
-            np.array([unique.index(p) for p in self.patterns], np.int32), dtype=int, device=dev
-        )
+        tables.of_sensor = wp.array(np.array([unique.index(p) for p in self.patterns], np.int32), dtype=int, device=dev)
+        self.max_range = wp.array(np.array([p.max_range_m for p in self.patterns], np.float32), dtype=float, device=dev)
         # Azimuth sector (of LidarCfg.azimuth_sectors over the full turn, from -pi) of every azimuth step.
         sectors = np.zeros((len(unique), azimuth.shape[1]), dtype=np.int32)
         n = self.cfg.azimuth_sectors
@@ -194,17 +190,18 @@ class LidarCaster:
             az = np.radians(p.azimuth_fov_deg[0]) + p.azimuth_step_rad * np.arange(p.azimuth_steps)
             wrapped = (az + np.pi) % (2 * np.pi)
             sectors[i, : p.azimuth_steps] = np.minimum((wrapped / (2 * np.pi) * n).astype(np.int32), n - 1)
-        self.pattern_sector = wp.array(sectors, dtype=int, device=dev)
+        tables.sector = wp.array(sectors, dtype=int, device=dev)
+        self.pattern_tables = tables
 
     def _alloc_world_state(self) -> None:
         B, G, dev = self.nworld, self.model.ngeom, self.device
-        self.geom_xpos = wp.zeros((B, G), dtype=wp.vec3, device=dev)
-        self.geom_xmat = wp.zeros((B, G), dtype=wp.mat33, device=dev)
+        self.scene.geom_xpos = wp.zeros((B, G), dtype=wp.vec3, device=dev)
+        self.scene.geom_xmat = wp.zeros((B, G), dtype=wp.mat33, device=dev)
         n = B * len(self.bvh_geoms)
         self._lower = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._upper = wp.zeros(n, dtype=wp.vec3, device=dev)
         self._groups = wp.array(np.repeat(np.arange(B, dtype=np.int32), len(self.bvh_geoms)), dtype=int, device=dev)
-        self.world_root = wp.zeros(B, dtype=int, device=dev)
+        self.scene.world_root = wp.zeros(B, dtype=int, device=dev)
 
     # ------------------------------------------------------------------ state
     @property
@@ -219,29 +216,29 @@ class LidarCaster:
             geom_xmat: [B, ngeom, 9] row-major rotation matrices (as ``MjData.geom_xmat``).
         """
         B, G = self.nworld, self.model.ngeom
+        scene = self.scene
         if isinstance(geom_xpos, wp.array):
-            wp.copy(self.geom_xpos, geom_xpos)
-            wp.copy(self.geom_xmat, geom_xmat)
+            wp.copy(scene.geom_xpos, geom_xpos)
+            wp.copy(scene.geom_xmat, geom_xmat)
         else:
             pos, mat = _as_numpy(geom_xpos), _as_numpy(geom_xmat)
             if pos.shape != (B, G, 3) or mat.reshape(B, G, -1).shape != (B, G, 9):
                 raise ValueError(f"geom poses must be [{B}, {G}, 3] and [{B}, {G}, 9], got {pos.shape}, {mat.shape}")
-            self.geom_xpos.assign(np.ascontiguousarray(pos, dtype=np.float32))
-            self.geom_xmat.assign(np.ascontiguousarray(mat.reshape(B, G, 3, 3), dtype=np.float32))
+            scene.geom_xpos.assign(np.ascontiguousarray(pos, dtype=np.float32))
+            scene.geom_xmat.assign(np.ascontiguousarray(mat.reshape(B, G, 3, 3), dtype=np.float32))
         if len(self.bvh_geoms) == 0:  # planes only: nothing for a BVH to hold
-            self.bvh_id = wp.uint64(0)
             return
         wp.launch(
             kernels.geom_bounds,
             dim=(B, len(self.bvh_geoms)),
             device=self.device,
-            inputs=[self.bvh_geom, self.geom_aabb, self.geom_xpos, self.geom_xmat],
+            inputs=[scene, self.geom_aabb],
             outputs=[self._lower, self._upper],
         )
         if build:
             self.bvh = wp.Bvh(self._lower, self._upper, groups=self._groups)
-            self.bvh_id = self.bvh.id
-            wp.launch(_group_roots, dim=B, inputs=[self.bvh.id], outputs=[self.world_root], device=self.device)
+            scene.bvh_id = self.bvh.id
+            wp.launch(_group_roots, dim=B, inputs=[self.bvh.id], outputs=[scene.world_root], device=self.device)
         else:
             self.bvh.refit()
 
@@ -309,12 +306,9 @@ class LidarCaster:
         noise_seed = (self.seed * 1_000_003 + self._scans) % (2**31 - 1)
         wp.launch(
             kernels.scan, dim=(B, S, R), device=self.device,
-            inputs=[self.bvh_id, self.bvh_geom, self.plane_geom, self.geom_type, self.geom_size, self.geom_dataid,
-                    self.geom_root, self.geom_body, self.geom_reflectivity, self.mesh_ids, self.pattern_elevation,
-                    self.pattern_azimuth, self.pattern_channels, self.pattern_steps, self.pattern_range,
-                    self.sensor_pattern, self.pattern_sector, self.world_root, *self._lists, self.geom_xpos,
-                    self.geom_xmat, pose_wp, exclude_wp, int(use_sectors), int(self.cfg.frame == "world"),
-                    float(self.cfg.range_noise_std_m), float(self.cfg.dropout_prob), int(noise_seed)],
+            inputs=[self.scene, self.pattern_tables, self._lists, pose_wp, exclude_wp, int(use_sectors),
+                    int(self.cfg.frame == "world"), float(self.cfg.range_noise_std_m), float(self.cfg.dropout_prob),
+                    int(noise_seed)],
             outputs=[b["points"], b["dist"], b["geom"], b["body"], b["valid"]],
         )  # fmt: skip
         return self._scan_out
@@ -328,42 +322,28 @@ class LidarCaster:
                 wp.zeros((B, S, G), dtype=wp.vec2, device=dev),
                 wp.zeros((B, S, G), dtype=wp.vec2, device=dev),
             )
-            self._lists = (
-                wp.zeros((B, S, na, cap), dtype=int, device=dev),
-                wp.zeros((B, S, na, cap), dtype=float, device=dev),
-                wp.zeros((B, S, na, cap), dtype=wp.vec2, device=dev),
-                wp.zeros((B, S, na), dtype=int, device=dev),
-            )
+            self._lists = _sector_lists((B, S, na, cap), dev)
         wp.launch(
             kernels.sensor_candidates,
             dim=(B, S, G),
             device=dev,
-            inputs=[
-                self.bvh_geom,
-                self.geom_aabb,
-                self.geom_root,
-                self.pattern_range,
-                self.sensor_pattern,
-                self.geom_xpos,
-                self.geom_xmat,
-                pose_wp,
-                exclude_wp,
-            ],
+            inputs=[self.scene, self.geom_aabb, self.max_range, pose_wp, exclude_wp],
             outputs=list(self._candidates),
         )
+        lists = self._lists
         wp.launch(
             kernels.sector_lists,
             dim=(B, S, self.cfg.azimuth_sectors),
             device=dev,
             inputs=list(self._candidates),
-            outputs=list(self._lists),
+            outputs=[lists.item, lists.near, lists.el, lists.count],
         )
 
     def sector_overflow_fraction(self) -> float:
         """Share of (world, sensor, sector) lists of the last scan that overflowed and used the BVH."""
         if self._candidates is None:
             return 0.0
-        return float((self._lists[3].numpy() < 0).mean())
+        return float((self._lists.count.numpy() < 0).mean())
 
     def segment_hits(self, start, end, exclude_root=None, static_only: bool = False) -> SegmentHits:
         """First blocker along each segment from ``start`` [B, L, 3] to ``end`` [B, L, 3] (world frame).
@@ -384,9 +364,7 @@ class LidarCaster:
         }
         wp.launch(
             kernels.segments, dim=(B, L), device=dev,
-            inputs=[self.bvh_id, self.bvh_geom, self.plane_geom, self.geom_type, self.geom_size, self.geom_dataid,
-                    self.geom_root, self.geom_body, self.geom_static, self.mesh_ids, self.world_root, self.geom_xpos,
-                    self.geom_xmat, wp.array(a, dtype=wp.vec3, device=dev), wp.array(b, dtype=wp.vec3, device=dev),
+            inputs=[self.scene, wp.array(a, dtype=wp.vec3, device=dev), wp.array(b, dtype=wp.vec3, device=dev),
                     wp.array(ex, dtype=wp.vec2i, device=dev), int(static_only)],
             outputs=[out["dist"], out["geom"], out["body"], out["blocker"]],
         )  # fmt: skip
@@ -411,6 +389,15 @@ class WorldLidar:
         self.agents = self.world.agents()
         poses = np.array([[np.concatenate([a.pos, a.quat]) for a in self.agents]])
         return self.caster.scan(poses, self.exclude_root)
+
+
+def _sector_lists(shape: tuple[int, int, int, int], device) -> kernels.SectorLists:
+    lists = kernels.SectorLists()
+    lists.item = wp.zeros(shape, dtype=int, device=device)
+    lists.near = wp.zeros(shape, dtype=float, device=device)
+    lists.el = wp.zeros(shape, dtype=wp.vec2, device=device)
+    lists.count = wp.full(shape[:3], -1, dtype=int, device=device)
+    return lists
 
 
 @wp.kernel

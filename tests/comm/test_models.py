@@ -3,7 +3,6 @@ the scene geometry."""
 
 import math
 
-import mujoco
 import numpy as np
 import pytest
 import torch
@@ -42,8 +41,8 @@ from agcp_mj.comm.links import (
     uav_path_loss_db,
 )
 from agcp_mj.comm.visibility import cav_link_states
-from agcp_mj.config import ComputeCfg, LidarCfg, RadioCfg
-from agcp_mj.lidar import LidarCaster
+from agcp_mj.config import ComputeCfg, RadioCfg
+from tests.lidar.scenes import caster_on
 
 T = lambda *x: torch.tensor(x, dtype=torch.float64)  # noqa: E731
 
@@ -185,11 +184,7 @@ def test_cav_link_states_from_scene_geometry():
       <body name="c_truck" pos="30 -60 1"><freejoint/><geom type="box" size="2 1 0.7"/></body>
       <body name="c_open" pos="30 0 1"><freejoint/><geom type="box" size="2 1 0.7"/></body>
     </worldbody></mujoco>"""
-    model = mujoco.MjModel.from_xml_string(xml)
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    caster = LidarCaster(model, LidarCfg(), ["vlp32"])
-    caster.update_from_data([data])
+    model, data, caster = caster_on(xml)
     names = ["c_building", "c_truck", "c_open"]
     partner = np.array([[data.xpos[model.body(n).id] + [0, 0, 0.8] for n in names]])
     ego = data.xpos[model.body("ego").id][None] + [0, 0, 0.8]

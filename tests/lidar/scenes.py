@@ -65,3 +65,18 @@ def random_scene(rng: np.random.Generator, per_type: int = 6, extent_m: float = 
   <asset><mesh name="hexa" vertex="{_fmt(MESH_VERTS)}" face="{_fmt(MESH_FACES)}" scale="1.5 1.5 1.5"/></asset>
   <worldbody>{"".join(geoms)}</worldbody>
 </mujoco>"""
+
+
+def caster_on(xml: str, patterns=("vlp32",)):
+    """(model, data, caster) for an inline scene, its kinematics computed and loaded into the caster."""
+    import mujoco
+
+    from agcp_mj.config import LidarCfg
+    from agcp_mj.lidar import LidarCaster
+
+    model = mujoco.MjModel.from_xml_string(xml)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    caster = LidarCaster(model, LidarCfg(), list(patterns))
+    caster.update_from_data([data])
+    return model, data, caster

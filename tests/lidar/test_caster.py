@@ -19,7 +19,7 @@ from agcp_mj.lidar import (
 )
 from agcp_mj.lidar.reference import multiray_scan
 from agcp_mj.paths import asset_path
-from tests.lidar.scenes import TYPES, random_scene
+from tests.lidar.scenes import TYPES, caster_on, random_scene
 
 wp.config.quiet = True
 
@@ -185,11 +185,7 @@ def test_segment_queries_classify_blockers():
       <body name="car_a" pos="-30 0 1"><freejoint/><geom type="box" size="2 1 0.7"/></body>
       <body name="car_b" pos="30 0 1"><freejoint/><geom type="box" size="2 1 0.7"/></body>
     </worldbody></mujoco>"""
-    model = mujoco.MjModel.from_xml_string(xml)
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    caster = LidarCaster(model, LidarCfg(), ["vlp32"])
-    caster.update_from_data([data])
+    model, _, caster = caster_on(xml)
     a, b = model.body("car_a").id, model.body("car_b").id
     start = np.array([[[-30.0, 20.0, 1.5], [-30.0, -20.0, 1.5], [-30.0, 0.0, 1.5]]])
     end = np.array([[[30.0, 20.0, 1.5], [30.0, -20.0, 1.5], [30.0, 0.0, 1.5]]])
@@ -268,11 +264,7 @@ def test_static_only_segment_query_sees_the_building_behind_a_truck():
       <body name="truck" pos="-10 0 2"><freejoint/><geom type="box" size="1.25 4 2"/></body>
       <geom name="building" type="box" size="5 5 10" pos="10 0 10"/>
     </worldbody></mujoco>"""
-    model = mujoco.MjModel.from_xml_string(xml)
-    data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    caster = LidarCaster(model, LidarCfg(), ["vlp32"])
-    caster.update_from_data([data])
+    _, _, caster = caster_on(xml)
     start, end = np.array([[[-30.0, 0.0, 1.5]]]), np.array([[[30.0, 0.0, 1.5]]])
     assert caster.segment_hits(start, end).blocker[0, 0] == BLOCKER_DYNAMIC  # the truck is first
     behind = caster.segment_hits(start, end, static_only=True)
