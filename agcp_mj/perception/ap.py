@@ -1,0 +1,95 @@
+"""Average precision of vehicle detections with rotated BEV IoU.
+
+Matching, per frame: detections in descending score order each take the unmatched ground-truth box of
+highest IoU if that IoU reaches the threshold (a true positive), else they are false positives; a second
+detection of a matched box is a false positive. Accumulation: the detections of **all frames are sorted
+together by score** (the standard global sort; a per-frame sort concatenated in frame order underestimates
+AP, see ../shared/notes/coperception.md), precision and recall are cumulated, and AP is the VOC all-point
+interpolated area under the precision-recall curve.
+
+Empty cases (documented, used by the env's per-frame AP): no ground truth and no detection -> AP 1
+(nothing to find, nothing wrong); no ground truth but detections -> AP 0; ground truth but no detection
+-> AP 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+
+from agcp_mj.perception.boxes import bev_iou
+
+IOU_THRESHOLDS = (0.3, 0.5, 0.7)
+
+
+def match_frame(
+    det_boxes: torch.Tensor, det_scores: torch.Tensor, gt_boxes: torch.Tensor, iou_threshold: float
+) -> torch.Tensor:
+    """True-positive flags [D] of a frame's detections, greedy by descending score, one GT each."""
+    tp = torch.zeros(len(det_boxes), dtype=torch.bool)
+    if len(det_boxes) == 0 or len(gt_boxes) == 0:
+        return tp
+    iou = bev_iou(det_boxes.double(), gt_boxes.double()).cpu()
+    free = torch.ones(len(gt_boxes), dtype=torch.bool)
+    for d in torch.argsort(det_scores.cpu(), descending=True).tolist():
+        candidates = torch.where(free, iou[d], torch.full_like(iou[d], -1.0))
+        best = int(torch.argmax(candidates))
+        if candidates[best] >= iou_threshold:
+            tp[d] = True
+            free[best] = False
+    return tp
+
+
+def voc_ap(recall: torch.Tensor, precision: torch.Tensor) -> float:
+    """VOC all-point interpolated AP: precision made monotone from the right, summed over recall steps."""
+    r = torch.cat([torch.zeros(1, dtype=recall.dtype), recall, torch.ones(1, dtype=recall.dtype)])
+    p = torch.cat([torch.zeros(1, dtype=precision.dtype), precision, torch.zeros(1, dtype=precision.dtype)])
+    p = torch.flip(torch.cummax(torch.flip(p, [0]), 0).values, [0])
+    steps = torch.nonzero(r[1:] != r[:-1]).squeeze(-1)
+    return float(torch.sum((r[steps + 1] - r[steps]) * p[steps + 1]))
+
+
+@dataclass
+class APAccumulator:
+    """Collects frames and reports AP at several IoU thresholds with the global sort."""
+
+    iou_thresholds: tuple[float, ...] = IOU_THRESHOLDS
+    scores: list[torch.Tensor] = field(default_factory=list)
+    tps: dict[float, list[torch.Tensor]] = field(default_factory=dict)
+    num_gt: int = 0
+
+    def add(self, det_boxes: torch.Tensor, det_scores: torch.Tensor, gt_boxes: torch.Tensor) -> None:
+        """One frame: detections [D, 7] with scores [D], ground truth [G, 7] (same frame)."""
+        self.scores.append(det_scores.detach().cpu().double())
+        for t in self.iou_thresholds:
+            self.tps.setdefault(t, []).append(
+                match_frame(det_boxes.detach(), det_scores.detach(), gt_boxes.detach(), t)
+            )
+        self.num_gt += len(gt_boxes)
+
+    def ap(self) -> dict[float, float]:
+        """AP at each threshold over every frame added (empty cases as in the module docstring)."""
+        scores = torch.cat(self.scores) if self.scores else torch.zeros(0, dtype=torch.float64)
+        out = {}
+        for t in self.iou_thresholds:
+            if self.num_gt == 0:
+                out[t] = 1.0 if len(scores) == 0 else 0.0
+                continue
+            if len(scores) == 0:
+                out[t] = 0.0
+                continue
+            order = torch.argsort(scores, descending=True, stable=True)
+            tp = torch.cat(self.tps[t])[order].double()
+            tp_cum, fp_cum = torch.cumsum(tp, 0), torch.cumsum(1 - tp, 0)
+            out[t] = voc_ap(tp_cum / self.num_gt, tp_cum / (tp_cum + fp_cum))
+        return out
+
+
+def frame_ap(
+    det_boxes: torch.Tensor, det_scores: torch.Tensor, gt_boxes: torch.Tensor, iou_threshold: float = 0.5
+) -> float:
+    """AP of a single frame (the env's per-step reward term)."""
+    acc = APAccumulator(iou_thresholds=(iou_threshold,))
+    acc.add(det_boxes, det_scores, gt_boxes)
+    return acc.ap()[iou_threshold]
