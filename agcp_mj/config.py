@@ -432,3 +432,43 @@ class ComputeCfg:
             _check_range(self, name, strict=True)
         _check(self.switch_latency_s >= 0, self, "switch_latency_s", f"must be >= 0, got {self.switch_latency_s}")
         _check(self.slot_s > 0, self, "slot_s", f"must be > 0, got {self.slot_s}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class BevGridCfg:
+    """The BEV grid of the detector, in the ego frame (x forward, y left, z up).
+
+    Defaults are the paper's: x in [-140.8, 140.8], y in [-40, 40], z in [-3, 1] m, 0.4 m pillars, i.e. a
+    704 x 200 canvas."""
+
+    x_range_m: tuple[float, float] = (-140.8, 140.8)
+    """Longitudinal extent."""
+    y_range_m: tuple[float, float] = (-40.0, 40.0)
+    """Lateral extent."""
+    z_range_m: tuple[float, float] = (-3.0, 1.0)
+    """Height extent relative to the ego's LiDAR-ground frame."""
+    pillar_m: float = 0.4
+    """Pillar (cell) edge length."""
+
+    def __post_init__(self) -> None:
+        for name in ("x_range_m", "y_range_m", "z_range_m"):
+            lo, hi = getattr(self, name)
+            _check(hi > lo, self, name, f"needs low < high, got {(lo, hi)}")
+        _check(self.pillar_m > 0, self, "pillar_m", f"must be > 0, got {self.pillar_m}")
+        for name in ("x_range_m", "y_range_m"):
+            lo, hi = getattr(self, name)
+            cells = (hi - lo) / self.pillar_m
+            _check(
+                abs(cells - round(cells)) < 1e-6,
+                self,
+                name,
+                f"extent {hi - lo} m is not a whole number of {self.pillar_m} m pillars",
+            )
+
+    @property
+    def nx(self) -> int:
+        return round((self.x_range_m[1] - self.x_range_m[0]) / self.pillar_m)
+
+    @property
+    def ny(self) -> int:
+        return round((self.y_range_m[1] - self.y_range_m[0]) / self.pillar_m)
