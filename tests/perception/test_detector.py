@@ -1,0 +1,35 @@
+"""Backbone and head shapes, and decoding a hand-made head output back to the box it encodes."""
+
+import math
+
+import pytest
+import torch
+
+from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.detector import HEAD_CHANNELS, BevBackbone, CenterHead, decode
+
+GRID = BevGridCfg(x_range_m=(-16.0, 16.0), y_range_m=(-8.0, 8.0), pillar_m=0.5)  # 64 x 32 cells
+
+
+def test_backbone_and_head_shapes():
+    backbone = BevBackbone(8, widths=(8, 16, 32), depth=1, up_channels=8)
+    feats = backbone(torch.zeros(2, 8, GRID.ny, GRID.nx))
+    assert feats.shape == (2, 24, GRID.ny // 2, GRID.nx // 2)
+    out = CenterHead(24, hidden=16)(feats)
+    assert out.shape == (2, HEAD_CHANNELS, GRID.ny // 2, GRID.nx // 2)
+    assert float(torch.sigmoid(out[:, 0].detach()).mean()) == pytest.approx(0.01, rel=0.5)  # focal-loss prior
+
+
+def test_decode_recovers_an_encoded_box():
+    H, W = GRID.ny // 2, GRID.nx // 2
+    head = torch.zeros(1, HEAD_CHANNELS, H, W)
+    head[0, 0] = -10.0
+    iy, ix = 5, 20  # cell centre: x = -16 + 20.5 * 1.0, y = -8 + 5.5 * 1.0
+    yaw = 0.4
+    head[0, :, iy, ix] = torch.tensor(
+        [4.0, 0.25, -0.25, 0.8, math.log(4.5), math.log(1.9), math.log(1.6), math.sin(yaw), math.cos(yaw)]
+    )
+    det = decode(head, GRID)[0]
+    assert len(det.boxes) == 1
+    assert det.boxes[0].tolist() == pytest.approx([-16 + 20.75, -8 + 5.25, 0.8, 4.5, 1.9, 1.6, yaw], abs=1e-5)
+    assert float(det.scores[0]) == pytest.approx(float(torch.sigmoid(torch.tensor(4.0))))
