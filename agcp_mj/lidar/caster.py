@@ -46,7 +46,7 @@ class SegmentHits:
     """0: clear, 1: static structure (buildings, poles, barriers, ground), 2: a vehicle or other moving agent."""
 
 
-BLOCKER_NONE, BLOCKER_STATIC, BLOCKER_DYNAMIC = 0, 1, 2
+BLOCKER_NONE, BLOCKER_STATIC, BLOCKER_DYNAMIC = kernels.CLASS_NONE, kernels.CLASS_STATIC, kernels.CLASS_DYNAMIC
 
 
 def _as_numpy(x) -> np.ndarray:

@@ -15,7 +15,7 @@ Every problem raises ``SceneError`` naming the element, before MuJoCo is asked t
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
@@ -75,7 +75,6 @@ class SceneInfo:
     roads: list[RoadPatch]
     rsu_places: list[Place]
     """Hand-built RSUs first (by name), then mounts in the order of their index."""
-    static_geom_names: list[str] = field(default_factory=list)
 
 
 def _fail(path: Path, message: str) -> SceneError:
@@ -238,5 +237,4 @@ def read_scene(path: str | Path, spec: mujoco.MjSpec | None = None) -> SceneInfo
     mujoco.mj_kinematics(model, data)
     roads = _roads(model, data)
     _check_lanes_on_road(path, lanes, roads)
-    static = [model.geom(g).name for g in range(model.ngeom) if model.geom_bodyid[g] == 0]
-    return SceneInfo(path, lanes, routes, roads, _rsu_places(path, model, data), static)
+    return SceneInfo(path, lanes, routes, roads, _rsu_places(path, model, data))
