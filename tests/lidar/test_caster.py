@@ -213,22 +213,28 @@ def test_bad_inputs_are_rejected():
 
 
 @pytest.mark.gpu
-def test_cuda_scan_equals_cpu_scan():
+def test_cuda_scan_matches_mj_multiray():
+    """The same check as on the CPU, on a CUDA device, against MuJoCo's C ray casting (the GPU machine's Warp
+    has no CPU compiler, so the reference is mj_multiRay, not a Warp CPU scan)."""
     if not wp.is_cuda_available():
         pytest.skip("no CUDA device")
     rng = np.random.default_rng(3)
     model = mujoco.MjModel.from_xml_string(random_scene(rng))
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
-    poses = random_poses(rng, 4)[None]
-    out = []
-    for device in ("cpu", "cuda:0"):
-        caster = LidarCaster(model, LidarCfg(device=device), [TEST_PATTERN] * 4)
+    poses = random_poses(rng, 4)
+    for accel in ("sectors", "bvh"):
+        caster = LidarCaster(model, LidarCfg(device="cuda:0", accel=accel, geom_groups=GROUPS), [TEST_PATTERN] * 4)
         caster.update_from_data([data])
-        scan = caster.scan(poses)
-        out.append((scan.geom.cpu().numpy(), scan.dist.cpu().numpy()))
-    assert (out[0][0] == out[1][0]).mean() > 0.9999
-    assert np.abs(out[0][1] - out[1][1])[out[0][0] >= 0].max() < 1e-3
+        scan = caster.scan(poses[None])
+        same = total = 0
+        for s, pose in enumerate(poses):
+            dist, geom = multiray_scan(model, data, TEST_PATTERN, pose[:3], pose[3:], GROUPS)
+            wd, wg = scan.dist[0, s].cpu().numpy(), scan.geom[0, s].cpu().numpy()
+            same += ((wg == geom) & ((geom < 0) | (np.abs(wd - dist) < 1e-3))).sum()
+            total += len(dist)
+            assert np.array_equal(wg < 0, geom < 0)
+        assert same / total >= 0.999
 
 
 def test_world_lidar_scans_every_agent_of_the_default_world():
