@@ -1,0 +1,78 @@
+"""Warping partner BEV maps into the ego frame and fusing them (paper Sec. II-B, Eq. 3).
+
+Warp: a partner's map is resampled on the ego's grid through the partner pose in the ego frame (SE(2):
+dx, dy, dyaw), with ``affine_grid`` / ``grid_sample`` (bilinear; outside the partner's grid: zero).
+Fusion: per BEV cell, multi-head attention with the ego feature as the query and the features of the ego
+and of every partner that sent that cell as keys and values (Eq. 3), then residual, LayerNorm, a small
+feed-forward network and LayerNorm; or an element-wise max over the same set (the NoFusionAT ablation).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from agcp_mj.config import BevGridCfg
+
+
+def bev_affine(pose_in_ego: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
+    """``affine_grid`` matrices [N, 2, 3] mapping normalized ego-grid coordinates to normalized partner-grid
+    coordinates, for partner poses [N, 3] (x, y, yaw of the partner frame in the ego frame)."""
+    cx, sx = sum(grid.x_range_m) / 2, (grid.x_range_m[1] - grid.x_range_m[0]) / 2
+    cy, sy = sum(grid.y_range_m) / 2, (grid.y_range_m[1] - grid.y_range_m[0]) / 2
+    dtype = pose_in_ego.dtype
+    n = torch.tensor([[sx, 0, cx], [0, sy, cy], [0, 0, 1]], dtype=dtype, device=pose_in_ego.device)
+    n_inv = torch.linalg.inv(n)
+    c, s = torch.cos(pose_in_ego[:, 2]), torch.sin(pose_in_ego[:, 2])
+    # ego point p_e -> partner point p_p = R^T (p_e - t)
+    m = torch.zeros(len(pose_in_ego), 3, 3, dtype=dtype, device=pose_in_ego.device)
+    m[:, 0, 0], m[:, 0, 1], m[:, 1, 0], m[:, 1, 1] = c, s, -s, c
+    m[:, 0, 2] = -(c * pose_in_ego[:, 0] + s * pose_in_ego[:, 1])
+    m[:, 1, 2] = -(-s * pose_in_ego[:, 0] + c * pose_in_ego[:, 1])
+    m[:, 2, 2] = 1
+    return (n_inv @ m @ n)[:, :2]
+
+
+def warp_to_ego(features: torch.Tensor, pose_in_ego: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
+    """Partner maps [N, C, H, W] (rows = y, columns = x, each in its own frame) resampled on the ego grid."""
+    theta = bev_affine(pose_in_ego.to(features.dtype), grid)
+    sample = nn.functional.affine_grid(theta, list(features.shape), align_corners=False)
+    return nn.functional.grid_sample(features, sample, mode="bilinear", padding_mode="zeros", align_corners=False)
+
+
+class AttentionFusion(nn.Module):
+    """Eq. 3: per-cell multi-head attention, ego query over the ego and the partners that sent the cell."""
+
+    def __init__(self, channels: int, heads: int = 4, ffn: int = 2):
+        super().__init__()
+        self.attn = nn.MultiheadAttention(channels, heads, batch_first=True)
+        self.norm1 = nn.LayerNorm(channels)
+        self.ffn = nn.Sequential(
+            nn.Linear(channels, ffn * channels), nn.ReLU(True), nn.Linear(ffn * channels, channels)
+        )
+        self.norm2 = nn.LayerNorm(channels)
+
+    def forward(self, features: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
+        """
+        Args:
+            features: [B, A, C, H, W], agent 0 the ego, partners already in the ego frame.
+            present: [B, A, H, W] bool, which agents provide each cell (agent 0 must be True everywhere).
+
+        Returns:
+            Fused features [B, C, H, W].
+        """
+        B, A, C, H, W = features.shape
+        tokens = features.permute(0, 3, 4, 1, 2).reshape(B * H * W, A, C)
+        missing = ~present.permute(0, 2, 3, 1).reshape(B * H * W, A)
+        out, _ = self.attn(tokens[:, :1], tokens, tokens, key_padding_mask=missing, need_weights=False)
+        x = self.norm1(tokens[:, 0] + out[:, 0])
+        x = self.norm2(x + self.ffn(x))
+        return x.view(B, H, W, C).permute(0, 3, 1, 2)
+
+
+class MaxFusion(nn.Module):
+    """Element-wise max over the agents that provide each cell."""
+
+    def forward(self, features: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
+        masked = torch.where(present[:, :, None], features, torch.full_like(features, -torch.inf))
+        return masked.amax(dim=1)
