@@ -1,0 +1,68 @@
+"""Targets encode the boxes they came from, and a tiny detector's loss falls when trained on them."""
+
+import pytest
+import torch
+
+from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.detector import BevBackbone, CenterHead, decode
+from agcp_mj.perception.pillars import PillarEncoder
+from agcp_mj.perception.targets import focal_loss, head_loss, make_targets
+
+GRID = BevGridCfg(x_range_m=(-16.0, 16.0), y_range_m=(-8.0, 8.0), pillar_m=0.5)
+
+
+def box_points(box: list[float], n: int, gen: torch.Generator) -> torch.Tensor:
+    """Points on the sides of a box (a crude LiDAR return), with intensity 0.5."""
+    x, y, z, length, width, height, _ = box
+    u = torch.rand(n, 3, generator=gen) - 0.5
+    side = torch.randint(0, 2, (n,), generator=gen).bool()
+    u[side, 1] = torch.sign(u[side, 1]) * 0.5
+    u[~side, 0] = torch.sign(u[~side, 0]) * 0.5
+    pts = torch.stack([x + u[:, 0] * length, y + u[:, 1] * width, z - 0.8 + (u[:, 2] + 0.5) * height], 1)
+    return torch.cat([pts, torch.full((n, 1), 0.5)], 1)
+
+
+def test_targets_decode_back_to_their_boxes():
+    boxes = torch.tensor([[3.3, -2.1, -0.8, 4.5, 1.9, 1.6, 0.3], [-9.0, 4.0, -0.7, 9.0, 2.5, 3.5, -1.2]])
+    t = make_targets([boxes], GRID)
+    head = torch.cat([torch.where(t["heatmap"] == 1, 8.0, -8.0)[:, None], t["regression"]], 1)
+    det = decode(head, GRID)[0]
+    order = torch.argsort(det.boxes[:, 0], descending=True)
+    assert torch.allclose(det.boxes[order], boxes, atol=1e-4)
+    assert int(t["centre"].sum()) == 2 and float(t["heatmap"].max()) == 1.0
+
+
+def test_focal_loss_is_lower_for_better_predictions():
+    target = torch.zeros(1, 8, 8)
+    target[0, 3, 3] = 1.0
+    good = torch.full((1, 8, 8), -6.0)
+    good[0, 3, 3] = 6.0
+    assert focal_loss(good, target) < focal_loss(torch.zeros(1, 8, 8), target)
+
+
+def test_a_tiny_detector_learns():
+    gen = torch.Generator().manual_seed(0)
+    torch.manual_seed(0)
+    encoder = PillarEncoder(GRID, channels=16)
+    backbone = BevBackbone(16, widths=(16, 24, 32), depth=1, up_channels=16)
+    head = CenterHead(backbone.out_channels, hidden=32)
+    params = [*encoder.parameters(), *backbone.parameters(), *head.parameters()]
+    opt = torch.optim.Adam(params, lr=3e-3)
+    boxes = [
+        torch.tensor([[4.0, 2.0, -0.8, 4.5, 1.9, 1.6, 0.0], [-6.0, -3.0, -0.8, 4.5, 1.9, 1.6, 1.0]]),
+        torch.tensor([[0.0, 0.0, -0.8, 4.5, 1.9, 1.6, 0.5]]),
+    ]
+    targets = make_targets(boxes, GRID)
+    points = [torch.cat([box_points(b.tolist(), 300, gen) for b in bx]) for bx in boxes]
+    batch = torch.cat([torch.full((len(p),), i) for i, p in enumerate(points)])
+    cloud = torch.cat(points)
+    losses = []
+    for _ in range(60):
+        out = head(backbone(encoder(cloud, batch, 2)))
+        loss = head_loss(out, targets)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert losses[-1] < 0.5 * losses[0]
+    assert losses[-1] == pytest.approx(min(losses), rel=0.5)
