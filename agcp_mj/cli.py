@@ -13,6 +13,7 @@ from agcp_mj.bench.lidar import LidarBenchCfg
 from agcp_mj.bench.physics import PhysicsBenchCfg
 from agcp_mj.config import WorldCfg
 from agcp_mj.demo import DemoCfg
+from agcp_mj.perception.dataset import DatasetCfg as DatasetCfgArg
 
 NoPrefix = tyro.conf.arg(name="")
 
@@ -81,10 +82,18 @@ def bench(
         run_lidar_bench(cfg)
 
 
+def gen_dataset(cfg: Annotated[DatasetCfgArg, NoPrefix]) -> None:
+    """Record a perception dataset from the live simulator (seeded, resumable; one .npz per episode)."""
+    from agcp_mj.perception.dataset import generate_dataset
+
+    paths = generate_dataset(cfg)
+    print(f"{len(paths)} episodes in {cfg.out}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``agcp`` console script."""
     tyro.extras.subcommand_cli_from_dict(
-        {"demo": demo, "validate": validate, "bench": bench},
+        {"demo": demo, "validate": validate, "bench": bench, "gen-dataset": gen_dataset},
         args=argv,
         description="agcp-mj: air-ground cooperative perception testbed in MuJoCo.",
     )

@@ -159,7 +159,9 @@ def test_validate_command(tmp_path, capsys):
     main(["validate", str(asset_path("scenes", "expressway.xml"))])
 
 
-@pytest.mark.parametrize("command", [[], ["demo"], ["validate"], ["bench"], ["bench", "physics"], ["bench", "lidar"]])
+@pytest.mark.parametrize(
+    "command", [[], ["demo"], ["validate"], ["bench"], ["bench", "physics"], ["bench", "lidar"], ["gen-dataset"]]
+)
 def test_every_subcommand_has_help(command, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main([*command, "--help"])

@@ -1,0 +1,223 @@
+"""Perception datasets from the live simulator: every agent's LiDAR points and pose, ground-truth boxes,
+per-agent hit counts and the cooperative ground truth, one compressed ``.npz`` per episode.
+
+Seeded (episode e uses seed ``cfg.seed + e`` for its world and its LiDAR noise), resumable (finished
+episodes are skipped; an episode is written to a temporary file and renamed when complete), with a progress
+bar. Format (version ``DATASET_VERSION``), per episode with F frames, S agents, V vehicles:
+
+- ``points_cm`` int16 [P, 3]: every agent's valid returns in its sensor frame, in centimetres;
+  ``intensity`` uint8 [P] (x 255); ``offsets`` int64 [F * S + 1]: points of frame f, agent s are
+  ``offsets[f * S + s] : offsets[f * S + s + 1]``.
+- ``poses`` float64 [F, S, 7]: sensor poses in the world frame (position, quaternion wxyz).
+- ``boxes`` float32 [F, V, 7]: vehicle boxes (x, y, z, l, w, h, yaw), world frame.
+- ``hits`` int32 [F, S, V]: how many returns of agent s fell on vehicle v.
+- ``coop_gt`` bool [F, V]: the cooperative ground truth: vehicles other than the ego whose centre lies in
+  the ego's BEV grid (``DatasetCfg.grid``, in the ego's sensor frame) and that at least one agent's LiDAR
+  hit.
+- ``agent_types`` int8 [S] (0 CAV, 1 RSU, 2 UAV), ``agent_names``, ``vehicle_names``, ``time_s`` [F],
+  ``version``, ``seed``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from agcp_mj.comm.rate import TYPE_NAMES
+from agcp_mj.config import BevGridCfg, LidarCfg, WorldCfg
+from agcp_mj.lidar import WorldLidar
+from agcp_mj.scene import World
+from agcp_mj.scene.world import quat_to_mat
+
+DATASET_VERSION = 1
+
+
+@dataclass(frozen=True, kw_only=True)
+class DatasetCfg:
+    """Dataset generation (``agcp gen-dataset``)."""
+
+    out: Path = Path("outputs/dataset")
+    """Folder of ``episode_XXXXX.npz`` files and ``meta.json``."""
+    episodes: int = 4
+    """Number of episodes (each a new seeded world)."""
+    slots_per_episode: int = 100
+    """Slots simulated per episode (100 = 20 s)."""
+    frame_every: int = 5
+    """A frame is recorded every this many slots."""
+    seed: int = 0
+    """Seed of episode 0; episode e uses seed + e."""
+    world: WorldCfg = field(default_factory=WorldCfg)
+    """World settings (its seed is replaced per episode)."""
+    lidar: LidarCfg = field(default_factory=LidarCfg)
+    grid: BevGridCfg = field(default_factory=BevGridCfg)
+    """The ego's BEV grid, for the cooperative ground truth."""
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "slots_per_episode", "frame_every"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"DatasetCfg.{name}: must be >= 1, got {getattr(self, name)}")
+        if self.seed < 0:
+            raise ValueError(f"DatasetCfg.seed: must be >= 0, got {self.seed}")
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    return str(obj) if isinstance(obj, Path) else obj
+
+
+def _frame(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict:
+    scan = lidar.scan()
+    agents = lidar.agents
+    vehicle_index = np.full(world.model.nbody, -1)
+    vehicle_index[world.vehicle_body] = np.arange(len(world.vehicle_body))
+    points, intensity, counts = [], [], []
+    hits = np.zeros((len(agents), len(world.vehicle_body)), dtype=np.int32)
+    valid_all, body_all, pts_all = scan.valid[0].numpy(), scan.body[0].numpy(), scan.points[0].numpy()
+    for s in range(len(agents)):
+        valid = valid_all[s]
+        p = pts_all[s][valid]
+        points.append(np.round(p[:, :3] * 100.0).astype(np.int16))
+        intensity.append(np.round(np.clip(p[:, 3], 0, 1) * 255).astype(np.uint8))
+        counts.append(len(p))
+        veh = vehicle_index[world.model.body_rootid[body_all[s][valid]]]
+        hits[s] = np.bincount(veh[veh >= 0], minlength=len(world.vehicle_body))
+    poses = np.array([np.concatenate([a.pos, a.quat]) for a in agents])
+    boxes = world.boxes().astype(np.float32)
+    # cooperative ground truth, in the ego sensor frame
+    ego = poses[0]
+    rot = quat_to_mat(ego[None, 3:])[0]
+    local = (boxes[:, :3] - ego[:3]) @ rot
+    in_grid = (
+        (local[:, 0] >= grid.x_range_m[0])
+        & (local[:, 0] < grid.x_range_m[1])
+        & (local[:, 1] >= grid.y_range_m[0])
+        & (local[:, 1] < grid.y_range_m[1])
+    )
+    is_ego = np.array([v.role == "ego" for v in world.plan.vehicles])
+    coop = in_grid & (hits.sum(0) > 0) & ~is_ego
+    return {
+        "points": points,
+        "intensity": intensity,
+        "counts": counts,
+        "poses": poses,
+        "boxes": boxes,
+        "hits": hits,
+        "coop_gt": coop,
+        "time_s": world.time_s,
+    }
+
+
+def _write_episode(path: Path, frames: list[dict], agents, world: World, seed: int) -> None:
+    counts = np.array([c for f in frames for c in f["counts"]], dtype=np.int64)
+    payload = {
+        "version": np.array(DATASET_VERSION),
+        "seed": np.array(seed),
+        "points_cm": np.concatenate([p for f in frames for p in f["points"]]).reshape(-1, 3),
+        "intensity": np.concatenate([i for f in frames for i in f["intensity"]]),
+        "offsets": np.concatenate([[0], np.cumsum(counts)]),
+        "poses": np.stack([f["poses"] for f in frames]),
+        "boxes": np.stack([f["boxes"] for f in frames]),
+        "hits": np.stack([f["hits"] for f in frames]),
+        "coop_gt": np.stack([f["coop_gt"] for f in frames]),
+        "time_s": np.array([f["time_s"] for f in frames]),
+        "agent_types": np.array([TYPE_NAMES.index(a.type) for a in agents], dtype=np.int8),
+        "agent_names": np.array([a.name for a in agents]),
+        "vehicle_names": np.array(world.vehicle_names),
+    }
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **payload)
+    os.replace(tmp, path)
+
+
+def generate_dataset(cfg: DatasetCfg) -> list[Path]:
+    """Generates (or completes) the dataset in ``cfg.out``; returns the episode files."""
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    meta_path = cfg.out / "meta.json"
+    meta = {"version": DATASET_VERSION, "config": _jsonable(asdict(cfg))}
+    meta["config"].pop("progress")
+    meta["config"].pop("episodes")  # more episodes may be added to the same dataset
+    if meta_path.exists():
+        old = json.loads(meta_path.read_text())
+        if old != meta:
+            raise ValueError(
+                f"{meta_path}: the folder holds a dataset made with another configuration or version; "
+                "use another --out or delete it"
+            )
+    else:
+        meta_path.write_text(json.dumps(meta, indent=2))
+    paths = [cfg.out / f"episode_{e:05d}.npz" for e in range(cfg.episodes)]
+    todo = [e for e, p in enumerate(paths) if not p.exists()]
+    frames_per_episode = cfg.slots_per_episode // cfg.frame_every
+    bar = tqdm(total=len(todo) * cfg.slots_per_episode, desc="dataset", unit="slot", disable=not cfg.progress)
+    for e in todo:
+        seed = cfg.seed + e
+        world = World.build(cfg.world.replace(seed=seed))
+        lidar = WorldLidar(world, cfg.lidar, seed=seed)
+        frames = []
+        for slot in range(cfg.slots_per_episode):
+            world.step_slot()
+            bar.update(1)
+            if (slot + 1) % cfg.frame_every == 0 and len(frames) < frames_per_episode:
+                frames.append(_frame(world, lidar, cfg.grid))
+        _write_episode(paths[e], frames, lidar.agents, world, seed)
+    bar.close()
+    return paths
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One recorded episode (see the module docstring for the fields)."""
+
+    data: dict[str, np.ndarray]
+
+    @property
+    def num_frames(self) -> int:
+        return len(self.data["time_s"])
+
+    @property
+    def num_agents(self) -> int:
+        return len(self.data["agent_types"])
+
+    def points(self, frame: int, agent: int) -> np.ndarray:
+        """Returns [N, 4] (x, y, z in metres, sensor frame; intensity in [0, 1]) of one agent in one frame."""
+        k = frame * self.num_agents + agent
+        a, b = self.data["offsets"][k], self.data["offsets"][k + 1]
+        xyz = self.data["points_cm"][a:b].astype(np.float32) / 100.0
+        return np.concatenate([xyz, self.data["intensity"][a:b, None].astype(np.float32) / 255.0], axis=1)
+
+
+REQUIRED = (
+    "version",
+    "points_cm",
+    "intensity",
+    "offsets",
+    "poses",
+    "boxes",
+    "hits",
+    "coop_gt",
+    "time_s",
+    "agent_types",
+    "agent_names",
+    "vehicle_names",
+)
+
+
+def load_episode(path: str | Path) -> Episode:
+    """Loads and checks an episode file; a wrong version or a missing field raises ``ValueError``."""
+    with np.load(path) as f:
+        data = {k: f[k] for k in f.files}
+    missing = [k for k in REQUIRED if k not in data]
+    if missing:
+        raise ValueError(f"{path}: not an agcp-mj dataset episode (missing {', '.join(missing)})")
+    if int(data["version"]) != DATASET_VERSION:
+        raise ValueError(f"{path}: dataset version {int(data['version'])}, this agcp-mj reads {DATASET_VERSION}")
+    return Episode(data)
