@@ -20,6 +20,20 @@ UAV_MODES = ("escort", "patrol")
 """UAV trajectory kinds: ``escort`` hovers above the ego-CAV, ``patrol`` flies back and forth on a route."""
 
 
+def to_jsonable(obj: object) -> object:
+    """A config (as ``dataclasses.asdict``) or summary made JSON-serializable: paths and numpy scalars to
+    plain values, tuples to lists."""
+    if isinstance(obj, dict):
+        return {k: to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    if hasattr(obj, "item") and callable(obj.item):  # numpy scalars
+        return obj.item()
+    return obj
+
+
 def _check(ok: bool, cls: object, name: str, message: str) -> None:
     if not ok:
         raise ValueError(f"{type(cls).__name__}.{name}: {message}")

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from agcp_mj.config import WorldCfg
+from agcp_mj.config import LidarCfg, WorldCfg, to_jsonable
 from agcp_mj.scene import World
 
 
@@ -25,22 +25,62 @@ class DemoCfg:
     """Folder for ``summary.json`` and the resolved ``config.json``; nothing is written when omitted."""
     progress: bool = True
     """Show a progress bar."""
+    lidar_every: int = 5
+    """Scan every agent's LiDAR every this many slots (0: no LiDAR)."""
+    lidar: LidarCfg = field(default_factory=LidarCfg)
+    near_ego_m: float = 100.0
+    """Vehicles within this distance of the ego count for the visibility summary."""
 
     def __post_init__(self) -> None:
         if self.slots < 1:
             raise ValueError(f"DemoCfg.slots: must be >= 1, got {self.slots}")
+        if self.lidar_every < 0:
+            raise ValueError(f"DemoCfg.lidar_every: must be >= 0, got {self.lidar_every}")
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, Path):
-        return str(obj)
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
+class _LidarStats:
+    """Scans every agent's LiDAR and counts what the ego sees alone and what any agent sees."""
+
+    def __init__(self, world: World, cfg: DemoCfg):
+        from agcp_mj.lidar import WorldLidar
+
+        self.world, self.cfg = world, cfg
+        self.lidar = WorldLidar(world, cfg.lidar)
+        self.types = [a.type for a in self.lidar.agents]
+        self.seconds = 0.0
+        self.returns: list[np.ndarray] = []
+        self.near, self.by_ego, self.by_any = [], [], []
+
+    def scan(self) -> None:
+        from agcp_mj.perception.dataset import vehicle_hits
+
+        t0 = time.perf_counter()
+        scan = self.lidar.scan()
+        self.seconds += time.perf_counter() - t0
+        self.returns.append(scan.valid[0].sum(dim=1).numpy())
+        hits = vehicle_hits(self.world, scan)
+        boxes = self.world.boxes()
+        ego = np.array([v.role == "ego" for v in self.world.plan.vehicles])
+        near = (np.linalg.norm(boxes[:, :2] - boxes[ego][0, :2], axis=1) < self.cfg.near_ego_m) & ~ego
+        self.near.append(near.sum())
+        self.by_ego.append((near & (hits[0] > 0)).sum())
+        self.by_any.append((near & (hits.sum(0) > 0)).sum())
+
+    def summary(self) -> dict:
+        returns = np.array(self.returns)
+        per_type = {
+            t: float(returns[:, [i for i, x in enumerate(self.types) if x == t]].mean())
+            for t in dict.fromkeys(self.types)
+        }
+        return {
+            "scans": len(self.returns),
+            "ms_per_scan": 1e3 * self.seconds / max(len(self.returns), 1),
+            "rays_per_scan": int(self.lidar.caster.num_rays * len(self.types)),
+            "returns_per_sensor": per_type,
+            "vehicles_near_ego": float(np.mean(self.near)),
+            "seen_by_ego": float(np.mean(self.by_ego)),
+            "seen_by_any_agent": float(np.mean(self.by_any)),
+        }
 
 
 def run_demo(cfg: DemoCfg) -> dict:
@@ -48,10 +88,13 @@ def run_demo(cfg: DemoCfg) -> dict:
     t0 = time.perf_counter()
     world = World.build(cfg.world)
     build_s = time.perf_counter() - t0
+    lidar = _LidarStats(world, cfg) if cfg.lidar_every > 0 else None
     t0 = time.perf_counter()
-    for _ in tqdm(range(cfg.slots), desc="slots", unit="slot", disable=not cfg.progress, leave=False):
+    for slot in tqdm(range(cfg.slots), desc="slots", unit="slot", disable=not cfg.progress, leave=False):
         world.step_slot()
-    sim_s = time.perf_counter() - t0
+        if lidar is not None and (slot + 1) % cfg.lidar_every == 0:
+            lidar.scan()
+    sim_s = time.perf_counter() - t0 - (lidar.seconds if lidar is not None else 0.0)
     roles = np.array([v.role for v in world.plan.vehicles])
     odo = world.odometer_m
     agents = world.agents()
@@ -76,14 +119,15 @@ def run_demo(cfg: DemoCfg) -> dict:
             u.name: float(e) for u, e in zip(world.plan.uavs, world.uav_tracking_rms_m(), strict=True)
         },
         "mujoco_warnings": world.warnings(),
+        "lidar": lidar.summary() if lidar is not None else None,
         "wall_s": {"build": build_s, "simulate": sim_s, "per_slot": sim_s / cfg.slots},
         "real_time_factor": world.time_s / sim_s,
     }
     _print_summary(summary, agents, cfg)
     if cfg.out is not None:
         cfg.out.mkdir(parents=True, exist_ok=True)
-        (cfg.out / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2))
-        (cfg.out / "config.json").write_text(json.dumps(_jsonable(asdict(cfg)), indent=2))
+        (cfg.out / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=2))
+        (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
     return summary
 
 
@@ -107,9 +151,20 @@ def _print_summary(s: dict, agents, cfg: DemoCfg) -> None:
     for name, e in s["uav_tracking_rms_m"].items():
         print(f"  UAV tracking error {name}: {e:.3f} m RMS")
     print(f"  MuJoCo warnings: {s['mujoco_warnings'] or 'none'}")
+    if s["lidar"] is not None:
+        li = s["lidar"]
+        returns = ", ".join(f"{t} {n:,.0f}" for t, n in li["returns_per_sensor"].items())
+        print(
+            f"  LiDAR: {li['scans']} scans of {li['rays_per_scan']:,} rays, {li['ms_per_scan']:.1f} ms each; "
+            f"returns per sensor: {returns}"
+        )
+        print(
+            f"  vehicles within {cfg.near_ego_m:.0f} m of the ego: {li['vehicles_near_ego']:.1f} (mean); "
+            f"hit by the ego's LiDAR: {li['seen_by_ego']:.1f}; by any agent's: {li['seen_by_any_agent']:.1f}"
+        )
     w = s["wall_s"]
     print(
-        f"  wall time: build {w['build']:.2f} s, simulate {w['simulate']:.2f} s "
+        f"  wall time: build {w['build']:.2f} s, simulate {w['simulate']:.2f} s without the LiDAR scans "
         f"({1e3 * w['per_slot']:.1f} ms/slot, {s['real_time_factor']:.1f}x real time)"
     )
     if cfg.out is not None:

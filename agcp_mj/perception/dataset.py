@@ -29,8 +29,8 @@ import numpy as np
 from tqdm import tqdm
 
 from agcp_mj.comm.rate import TYPE_NAMES
-from agcp_mj.config import BevGridCfg, LidarCfg, WorldCfg
-from agcp_mj.lidar import WorldLidar
+from agcp_mj.config import BevGridCfg, LidarCfg, WorldCfg, to_jsonable
+from agcp_mj.lidar import Scan, WorldLidar
 from agcp_mj.scene import World
 from agcp_mj.scene.world import quat_to_mat
 
@@ -66,30 +66,29 @@ class DatasetCfg:
             raise ValueError(f"DatasetCfg.seed: must be >= 0, got {self.seed}")
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    return str(obj) if isinstance(obj, Path) else obj
+def vehicle_hits(world: World, scan: Scan) -> np.ndarray:
+    """Returns [S, V]: how many valid returns of each sensor of a one-world scan fell on each vehicle."""
+    vehicle_index = np.full(world.model.nbody, -1)
+    vehicle_index[world.vehicle_body] = np.arange(len(world.vehicle_body))
+    valid, body = scan.valid[0].cpu().numpy(), scan.body[0].cpu().numpy()
+    hits = np.zeros((valid.shape[0], len(world.vehicle_body)), dtype=np.int32)
+    for s in range(valid.shape[0]):
+        veh = vehicle_index[world.model.body_rootid[body[s][valid[s]]]]
+        hits[s] = np.bincount(veh[veh >= 0], minlength=len(world.vehicle_body))
+    return hits
 
 
 def _frame(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict:
     scan = lidar.scan()
     agents = lidar.agents
-    vehicle_index = np.full(world.model.nbody, -1)
-    vehicle_index[world.vehicle_body] = np.arange(len(world.vehicle_body))
     points, intensity, counts = [], [], []
-    hits = np.zeros((len(agents), len(world.vehicle_body)), dtype=np.int32)
-    valid_all, body_all, pts_all = scan.valid[0].numpy(), scan.body[0].numpy(), scan.points[0].numpy()
+    valid_all, pts_all = scan.valid[0].numpy(), scan.points[0].numpy()
     for s in range(len(agents)):
-        valid = valid_all[s]
-        p = pts_all[s][valid]
+        p = pts_all[s][valid_all[s]]
         points.append(np.round(p[:, :3] * 100.0).astype(np.int16))
         intensity.append(np.round(np.clip(p[:, 3], 0, 1) * 255).astype(np.uint8))
         counts.append(len(p))
-        veh = vehicle_index[world.model.body_rootid[body_all[s][valid]]]
-        hits[s] = np.bincount(veh[veh >= 0], minlength=len(world.vehicle_body))
+    hits = vehicle_hits(world, scan)
     poses = np.array([np.concatenate([a.pos, a.quat]) for a in agents])
     boxes = world.boxes().astype(np.float32)
     # cooperative ground truth, in the ego sensor frame
@@ -142,7 +141,7 @@ def generate_dataset(cfg: DatasetCfg) -> list[Path]:
     """Generates (or completes) the dataset in ``cfg.out``; returns the episode files."""
     cfg.out.mkdir(parents=True, exist_ok=True)
     meta_path = cfg.out / "meta.json"
-    meta = {"version": DATASET_VERSION, "config": _jsonable(asdict(cfg))}
+    meta = {"version": DATASET_VERSION, "config": to_jsonable(asdict(cfg))}
     meta["config"].pop("progress")
     meta["config"].pop("episodes")  # more episodes may be added to the same dataset
     if meta_path.exists():

@@ -101,3 +101,14 @@ def test_smaller_worlds_from_config():
     types = [a.type for a in world.agents()]
     assert types == ["cav", "cav", "uav", "rsu", "rsu", "rsu"]
     assert len(world.plan.vehicles) == 5
+
+
+def test_demo_summary_with_lidar(tmp_path):
+    from agcp_mj.demo import DemoCfg, run_demo
+
+    summary = run_demo(DemoCfg(slots=10, lidar_every=5, progress=False, out=tmp_path))
+    lidar = summary["lidar"]
+    assert lidar["scans"] == 2 and lidar["rays_per_scan"] == 8 * 32 * 1024
+    assert lidar["returns_per_sensor"]["uav"] > 0.99 * 32 * 1024  # looking down at the ground
+    assert 0 < lidar["seen_by_ego"] <= lidar["seen_by_any_agent"] <= lidar["vehicles_near_ego"]
+    assert (tmp_path / "summary.json").exists() and (tmp_path / "config.json").exists()
