@@ -1,0 +1,114 @@
+"""The cooperative detector: per-agent-type pillar encoders, a shared BEV backbone and head, confidence
+messages, warping into the ego frame and attention (or max) fusion (paper Sec. II-B).
+
+Frames: every agent encodes its own points in its *level frame* (origin at its LiDAR, x along its heading
+projected on the ground, z up), on a grid centred on itself; the ego then warps what partners send into its
+own level frame with the partners' SE(2) poses (x, y, yaw) relative to the ego.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import torch
+from torch import nn
+
+from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.detector import BevBackbone, CenterHead
+from agcp_mj.perception.fusion import AttentionFusion, MaxFusion, warp_to_ego
+from agcp_mj.perception.message import confidence_map
+from agcp_mj.perception.pillars import PillarEncoder, crop
+
+AGENT_Z_RANGES_M = {"cav": (-3.0, 1.0), "rsu": (-9.0, 1.0), "uav": (-90.0, -20.0)}
+"""Height band of each agent type's encoder in its level frame: a roof LiDAR at ~1.6 m, a pole at 5-8 m, a
+UAV at 30-80 m above the road (vehicles are at most ~4 m tall)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class PerceptionCfg:
+    """Detector architecture (defaults: the paper's grid and D = 64 channels)."""
+
+    grid: BevGridCfg = field(default_factory=BevGridCfg)
+    channels: int = 64
+    """Pillar feature width."""
+    widths: tuple[int, ...] = (64, 128, 256)
+    """Backbone stage widths."""
+    depth: int = 2
+    """Convolutions per backbone stage."""
+    up_channels: int = 64
+    """Channels of each upsampled stage; the BEV feature D = up_channels x stages."""
+    fusion: str = "attention"
+    """``attention`` (Eq. 3) or ``max`` (the NoFusionAT ablation)."""
+    heads: int = 4
+    """Attention heads."""
+
+    def __post_init__(self) -> None:
+        if self.fusion not in ("attention", "max"):
+            raise ValueError(f"PerceptionCfg.fusion: must be 'attention' or 'max', got {self.fusion!r}")
+        if self.channels < 1 or self.up_channels < 1 or not self.widths:
+            raise ValueError("PerceptionCfg: channels, up_channels and widths must be positive")
+        stride = 2 ** len(self.widths)
+        if self.grid.nx % stride or self.grid.ny % stride:
+            raise ValueError(f"PerceptionCfg.grid: {self.grid.nx} x {self.grid.ny} cells must divide by {stride}")
+
+
+def level_frame(points: torch.Tensor, sensor_rotation: torch.Tensor) -> torch.Tensor:
+    """Points [N, 3+] from the sensor frame to the agent's level frame (yaw kept, roll and pitch removed)."""
+    world = points[:, :3] @ sensor_rotation.T
+    yaw = torch.atan2(sensor_rotation[1, 0], sensor_rotation[0, 0])
+    # a downward sensor (z axis pointing down) has its yaw from the x axis too: atan2(R10, R00) holds
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    level = torch.stack([c * world[:, 0] + s * world[:, 1], -s * world[:, 0] + c * world[:, 1], world[:, 2]], 1)
+    return torch.cat([level, points[:, 3:]], dim=1)
+
+
+@dataclass
+class AgentFeatures:
+    features: torch.Tensor
+    """F [N, D, H, W] at half the pillar resolution."""
+    head: torch.Tensor
+    """Single-agent head output [N, 9, H, W]."""
+    confidence: torch.Tensor
+    """C [N, H, W]."""
+
+
+class CoopDetector(nn.Module):
+    """Encode per agent, fuse at the ego, detect."""
+
+    def __init__(self, cfg: PerceptionCfg):
+        super().__init__()
+        self.cfg = cfg
+        self.grids = {t: dataclasses.replace(cfg.grid, z_range_m=z) for t, z in AGENT_Z_RANGES_M.items()}
+        self.encoders = nn.ModuleDict({t: PillarEncoder(g, cfg.channels) for t, g in self.grids.items()})
+        self.backbone = BevBackbone(cfg.channels, cfg.widths, cfg.depth, cfg.up_channels)
+        self.head = CenterHead(self.backbone.out_channels)
+        d = self.backbone.out_channels
+        self.fusion = AttentionFusion(d, cfg.heads) if cfg.fusion == "attention" else MaxFusion()
+        # the warp works on the head's grid: half the pillar resolution
+        self.feature_grid = dataclasses.replace(cfg.grid, pillar_m=cfg.grid.pillar_m * 2)
+
+    def encode(self, points: list[torch.Tensor], types: list[str]) -> AgentFeatures:
+        """Per-agent features from level-frame points [N_i, 4] of agents of ``types``."""
+        canvases = []
+        for pts, t in zip(points, types, strict=True):
+            inside = pts[crop(pts, self.grids[t])]
+            canvases.append(self.encoders[t](inside, torch.zeros(len(inside), dtype=torch.long), 1))
+        features = self.backbone(torch.cat(canvases))
+        head = self.head(features)
+        return AgentFeatures(features, head, confidence_map(head[:, :1]))
+
+    def fuse(
+        self, ego: torch.Tensor, partners: torch.Tensor, masks: torch.Tensor, poses_in_ego: torch.Tensor
+    ) -> torch.Tensor:
+        """Head output [1, 9, H, W] for the ego features [1, D, H, W] fused with partners' sparse features
+        [K, D, H, W], their masks [K, H, W] and poses [K, 3] (x, y, yaw in the ego's level frame)."""
+        if len(partners) == 0:
+            stack = ego[:, None]
+            present = torch.ones(1, 1, *ego.shape[-2:], dtype=torch.bool, device=ego.device)
+        else:
+            warped = warp_to_ego(partners, poses_in_ego, self.feature_grid)
+            sent = warp_to_ego(masks[:, None].to(partners.dtype), poses_in_ego, self.feature_grid)[:, 0] > 0.5
+            stack = torch.cat([ego, warped])[None]
+            present = torch.cat([torch.ones_like(sent[:1]), sent])[None]
+        return self.head(self.fusion(stack, present))
