@@ -298,6 +298,10 @@ class LidarCfg:
     dropout_prob: float = 0.0
     """Probability that a return is dropped."""
 
+    def pattern_of(self, agent_type: str) -> str:
+        """The scan pattern of an agent type (``cav``, ``rsu`` or ``uav``)."""
+        return getattr(self, f"{agent_type}_pattern")
+
     def __post_init__(self) -> None:
         _check(
             self.device == "cpu" or self.device.startswith("cuda"),

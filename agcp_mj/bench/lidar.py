@@ -59,8 +59,8 @@ def _median_time(fn, repeats: int, sync) -> float:
 
 def _sensor_setup(world: World, cfg: LidarCfg):
     agents = world.agents()
-    patterns = [getattr(cfg, f"{a.type}_pattern") for a in agents]
-    poses = np.array([np.concatenate([a.pos, a.quat]) for a in agents])
+    patterns = [cfg.pattern_of(a.type) for a in agents]
+    poses = np.array([a.pose for a in agents])
     roots = world.model.body_rootid[[a.body_id for a in agents]].astype(np.int32)
     return agents, patterns, poses, roots
 

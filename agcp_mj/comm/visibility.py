@@ -7,16 +7,15 @@ import numpy as np
 import torch
 
 from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
-from agcp_mj.lidar import BLOCKER_DYNAMIC, BLOCKER_NONE, BLOCKER_STATIC, LidarCaster
+from agcp_mj.lidar import BLOCKER_DYNAMIC, BLOCKER_STATIC, LidarCaster
 
 
 def cav_state_from_blocker(blocker: torch.Tensor) -> torch.Tensor:
     """A building, pole or other static structure on the segment -> NLoS; only vehicles -> NLoSv; nothing
     -> LoS. ``blocker`` holds the segment query's classes (``agcp_mj.lidar.BLOCKER_*``)."""
-    state = torch.full_like(blocker, CAV_LOS)
+    state = torch.full_like(blocker, CAV_LOS)  # BLOCKER_NONE
     state = torch.where(blocker == BLOCKER_DYNAMIC, torch.full_like(blocker, CAV_NLOSV), state)
-    state = torch.where(blocker == BLOCKER_STATIC, torch.full_like(blocker, CAV_NLOS), state)
-    return torch.where(blocker == BLOCKER_NONE, torch.full_like(blocker, CAV_LOS), state)
+    return torch.where(blocker == BLOCKER_STATIC, torch.full_like(blocker, CAV_NLOS), state)
 
 
 def cav_link_states(

@@ -55,12 +55,17 @@ def _as_numpy(x) -> np.ndarray:
     return np.asarray(x)
 
 
-def reflectivity(model: mujoco.MjModel) -> np.ndarray:
-    """Per-geom reflectivity [ngeom] (see ``LidarCfg``): 0.05 + 0.9 * luminance of the geom's colour."""
+def geom_colour(model: mujoco.MjModel) -> np.ndarray:
+    """The rgba [ngeom, 4] a geom shows: its material's where it has one, else its own."""
     rgba = model.geom_rgba.copy()
     has_mat = model.geom_matid >= 0
     rgba[has_mat] = model.mat_rgba[model.geom_matid[has_mat]]
-    return (0.05 + 0.9 * rgba[:, :3] @ _LUMA).astype(np.float32)
+    return rgba
+
+
+def reflectivity(model: mujoco.MjModel) -> np.ndarray:
+    """Per-geom reflectivity [ngeom] (see ``LidarCfg``): 0.05 + 0.9 * luminance of the geom's colour."""
+    return (0.05 + 0.9 * geom_colour(model)[:, :3] @ _LUMA).astype(np.float32)
 
 
 class LidarCaster:
@@ -114,10 +119,7 @@ class LidarCaster:
     # ------------------------------------------------------------------ set-up
     def _select_geoms(self) -> None:
         m = self.model
-        rgba = m.geom_rgba.copy()
-        has_mat = m.geom_matid >= 0
-        rgba[has_mat] = m.mat_rgba[m.geom_matid[has_mat]]
-        enabled = np.isin(m.geom_group, self.cfg.geom_groups) & (rgba[:, 3] > 0)
+        enabled = np.isin(m.geom_group, self.cfg.geom_groups) & (geom_colour(m)[:, 3] > 0)
         hfield = enabled & (m.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD)
         if hfield.any():
             name = m.geom(int(np.flatnonzero(hfield)[0])).name
@@ -379,7 +381,7 @@ class WorldLidar:
         cfg = LidarCfg() if cfg is None else cfg
         self.world = world
         self.agents = world.agents()
-        patterns = [getattr(cfg, f"{a.type}_pattern") for a in self.agents]
+        patterns = [cfg.pattern_of(a.type) for a in self.agents]
         self.caster = LidarCaster(world.model, cfg, patterns, nworld=1, seed=world.cfg.seed if seed is None else seed)
         self.exclude_root = self.caster.root_of([a.body_id for a in self.agents])[None]
 
@@ -387,7 +389,7 @@ class WorldLidar:
         """Scans all agents' sensors at the world's current state: ``Scan`` with B = 1, S = agents."""
         self.caster.update_from_data([self.world.data])
         self.agents = self.world.agents()
-        poses = np.array([[np.concatenate([a.pos, a.quat]) for a in self.agents]])
+        poses = np.array([[a.pose for a in self.agents]])
         return self.caster.scan(poses, self.exclude_root)
 
 

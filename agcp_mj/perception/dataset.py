@@ -89,7 +89,7 @@ def _frame(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict:
         intensity.append(np.round(np.clip(p[:, 3], 0, 1) * 255).astype(np.uint8))
         counts.append(len(p))
     hits = vehicle_hits(world, scan)
-    poses = np.array([np.concatenate([a.pos, a.quat]) for a in agents])
+    poses = np.array([a.pose for a in agents])
     boxes = world.boxes().astype(np.float32)
     # cooperative ground truth, in the ego sensor frame
     ego = poses[0]

@@ -44,10 +44,10 @@ class Agent:
     quat: np.ndarray
     """[4] wxyz."""
 
-
-def _mat_to_yaw(xmat: np.ndarray) -> np.ndarray:
-    """Yaw [N] of rotation matrices [N, 9]."""
-    return np.arctan2(xmat[:, 3], xmat[:, 0])
+    @property
+    def pose(self) -> np.ndarray:
+        """[7] position and quaternion wxyz, the layout of ``LidarCaster.scan``'s poses."""
+        return np.concatenate([self.pos, self.quat])
 
 
 def quat_to_mat(quat: np.ndarray) -> np.ndarray:
@@ -170,7 +170,7 @@ class World:
             stop_at_lane_end=~self.is_background | (not self.cfg.traffic.recycle_background),
         )
         speed = self.vehicle_params.desired_speed_mps
-        yaw = _mat_to_yaw(self._root_xmat0())
+        yaw = self._vehicle_state()[1]  # at the spawn state (qpos0)
         for i in range(len(self.vehicle_body)):
             dof = self.vehicle_dof[i]
             d.qvel[dof : dof + 2] = speed[i] * np.array([np.cos(yaw[i]), np.sin(yaw[i])])
@@ -183,11 +183,6 @@ class World:
         self.recycled = np.zeros(len(self.vehicle_body), dtype=int)
         self._uav_sq_error = np.zeros(len(self.uav_body))
         self._uav_samples = 0
-
-    def _root_xmat0(self) -> np.ndarray:
-        data = mujoco.MjData(self.model)
-        mujoco.mj_kinematics(self.model, data)
-        return data.xmat[self.vehicle_body]
 
     def _check_spawn_overlaps(self) -> None:
         """Rejects a world in which an agent starts inside another body or inside static structure."""
@@ -244,7 +239,8 @@ class World:
             d = self.data
             q = d.qpos[self.vehicle_qpos[ego] : self.vehicle_qpos[ego] + 7]
             pos, vel = q[:3], d.qvel[self.vehicle_dof[ego] : self.vehicle_dof[ego] + 3]
-            yaw = float(_mat_to_yaw(quat_to_mat(q[None, 3:]).reshape(1, 9))[0])
+            rot = quat_to_mat(q[None, 3:])[0]
+            yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
         else:  # before the model exists: the ego's spawn point on its lane
             v = self.plan.vehicles[ego]
             xy, heading = self.network.position(np.array([self.network.index[v.lane]]), np.array([v.s_m]))

@@ -108,7 +108,7 @@ def test_a_car_never_sees_itself():
     pattern = ScanPattern(name="no_min", elevation_deg=tuple(np.linspace(-89.0, 30.0, 32)), min_range_m=0.0)
     caster = LidarCaster(world.model, cfg, [pattern] * len(agents))
     caster.update_from_data([world.data])
-    poses = np.array([[np.concatenate([a.pos, a.quat]) for a in agents]])
+    poses = np.array([[a.pose for a in agents]])
     roots = caster.root_of([a.body_id for a in agents])
     scan = caster.scan(poses, roots[None])
     body = scan.body[0].numpy()
