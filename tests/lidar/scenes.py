@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from tests.scene.factory import fmt
+
 # An irregular convex hexahedron (a wedge-like box): explicit faces, so mj_ray and Warp see the same triangles.
 MESH_VERTS = np.array(
     [
@@ -36,10 +38,6 @@ MESH_FACES = np.array(
 TYPES = ("sphere", "capsule", "ellipsoid", "cylinder", "box", "mesh")
 
 
-def _fmt(a) -> str:
-    return " ".join(f"{x:.5g}" for x in np.ravel(a))
-
-
 def random_scene(rng: np.random.Generator, per_type: int = 6, extent_m: float = 30.0) -> str:
     """A ground plane and ``per_type`` randomly posed, sized and coloured geoms of every supported type,
     plus hidden geoms (group 3 and alpha 0) that sensors must not see."""
@@ -51,18 +49,17 @@ def random_scene(rng: np.random.Generator, per_type: int = 6, extent_m: float = 
             quat = rng.normal(size=4)
             quat /= np.linalg.norm(quat)
             size = rng.uniform(0.3, 2.5, size=3)
-            extra = 'type="mesh" mesh="hexa" ' if t == "mesh" else f'type="{t}" size="{_fmt(size)}" '
+            extra = 'type="mesh" mesh="hexa" ' if t == "mesh" else f'type="{t}" size="{fmt(size)}" '
             if t == "mesh":
                 extra = 'type="mesh" mesh="hexa" '
             geoms.append(
-                f'<geom name="g{k}" {extra}pos="{_fmt(pos)}" quat="{_fmt(quat)}" '
-                f'rgba="{_fmt(rng.uniform(0, 1, 3))} 1"/>'
+                f'<geom name="g{k}" {extra}pos="{fmt(pos)}" quat="{fmt(quat)}" rgba="{fmt(rng.uniform(0, 1, 3))} 1"/>'
             )
             k += 1
     geoms.append('<geom name="hidden_group" type="box" size="3 3 3" pos="0 0 3" group="3"/>')
     geoms.append('<geom name="hidden_alpha" type="sphere" size="2" pos="10 10 3" rgba="1 1 1 0"/>')
     return f"""<mujoco>
-  <asset><mesh name="hexa" vertex="{_fmt(MESH_VERTS)}" face="{_fmt(MESH_FACES)}" scale="1.5 1.5 1.5"/></asset>
+  <asset><mesh name="hexa" vertex="{fmt(MESH_VERTS)}" face="{fmt(MESH_FACES)}" scale="1.5 1.5 1.5"/></asset>
   <worldbody>{"".join(geoms)}</worldbody>
 </mujoco>"""
 
