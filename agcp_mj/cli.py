@@ -14,6 +14,9 @@ from agcp_mj.bench.physics import PhysicsBenchCfg
 from agcp_mj.config import WorldCfg
 from agcp_mj.demo import DemoCfg
 from agcp_mj.perception.dataset import DatasetCfg as DatasetCfgArg
+from agcp_mj.perception.evaluate import PerceptionEvalCfg
+from agcp_mj.perception.pipeline import PipelineCfg
+from agcp_mj.perception.training import PerceptionTrainCfg
 
 NoPrefix = tyro.conf.arg(name="")
 
@@ -90,10 +93,40 @@ def gen_dataset(cfg: Annotated[DatasetCfgArg, NoPrefix]) -> None:
     print(f"{len(paths)} episodes in {cfg.out}")
 
 
+def train_perception(cfg: Annotated[PerceptionTrainCfg, NoPrefix]) -> None:
+    """Train the cooperative detector (single-agent pretraining, then cooperative steps); resumable."""
+    from agcp_mj.perception.training import train
+
+    print(train(cfg))
+
+
+def eval_perception(cfg: Annotated[PerceptionEvalCfg, NoPrefix]) -> None:
+    """Evaluate a detector checkpoint on held-out episodes: AP by partner set, mask ratio and AP vs tau,
+    encode / fuse time."""
+    from agcp_mj.perception.evaluate import evaluate, report_table
+
+    print(report_table(evaluate(cfg)))
+
+
+def perception_pipeline(cfg: Annotated[PipelineCfg, NoPrefix]) -> None:
+    """Datasets, training of both fusions, evaluation and export of the shipped checkpoints; resumable."""
+    from agcp_mj.perception.pipeline import run_pipeline
+
+    run_pipeline(cfg)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``agcp`` console script."""
     tyro.extras.subcommand_cli_from_dict(
-        {"demo": demo, "validate": validate, "bench": bench, "gen-dataset": gen_dataset},
+        {
+            "demo": demo,
+            "validate": validate,
+            "bench": bench,
+            "gen-dataset": gen_dataset,
+            "train-perception": train_perception,
+            "eval-perception": eval_perception,
+            "perception-pipeline": perception_pipeline,
+        },
         args=argv,
         description="agcp-mj: air-ground cooperative perception testbed in MuJoCo.",
     )

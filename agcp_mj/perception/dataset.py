@@ -21,6 +21,7 @@ bar. Format (version ``DATASET_VERSION``), per episode with F frames, S agents, 
 from __future__ import annotations
 
 import json
+import multiprocessing
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -56,10 +57,12 @@ class DatasetCfg:
     lidar: LidarCfg = field(default_factory=LidarCfg)
     grid: BevGridCfg = field(default_factory=BevGridCfg)
     """The ego's BEV grid, for the cooperative ground truth."""
+    workers: int = 1
+    """Episodes recorded in parallel processes (each builds its own world and LiDAR caster)."""
     progress: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("episodes", "slots_per_episode", "frame_every"):
+        for name in ("episodes", "slots_per_episode", "frame_every", "workers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"DatasetCfg.{name}: must be >= 1, got {getattr(self, name)}")
         if self.seed < 0:
@@ -82,7 +85,7 @@ def _frame(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict:
     scan = lidar.scan()
     agents = lidar.agents
     points, intensity, counts = [], [], []
-    valid_all, pts_all = scan.valid[0].numpy(), scan.points[0].numpy()
+    valid_all, pts_all = scan.valid[0].cpu().numpy(), scan.points[0].cpu().numpy()
     for s in range(len(agents)):
         p = pts_all[s][valid_all[s]]
         points.append(np.round(p[:, :3] * 100.0).astype(np.int16))
@@ -144,6 +147,7 @@ def generate_dataset(cfg: DatasetCfg) -> list[Path]:
     meta = {"version": DATASET_VERSION, "config": to_jsonable(asdict(cfg))}
     meta["config"].pop("progress")
     meta["config"].pop("episodes")  # more episodes may be added to the same dataset
+    meta["config"].pop("workers")
     if meta_path.exists():
         old = json.loads(meta_path.read_text())
         if old != meta:
@@ -154,22 +158,33 @@ def generate_dataset(cfg: DatasetCfg) -> list[Path]:
     else:
         meta_path.write_text(json.dumps(meta, indent=2))
     paths = [cfg.out / f"episode_{e:05d}.npz" for e in range(cfg.episodes)]
-    todo = [e for e, p in enumerate(paths) if not p.exists()]
-    frames_per_episode = cfg.slots_per_episode // cfg.frame_every
-    bar = tqdm(total=len(todo) * cfg.slots_per_episode, desc="dataset", unit="slot", disable=not cfg.progress)
-    for e in todo:
-        seed = cfg.seed + e
-        world = World.build(cfg.world.replace(seed=seed))
-        lidar = WorldLidar(world, cfg.lidar, seed=seed)
-        frames = []
-        for slot in range(cfg.slots_per_episode):
-            world.step_slot()
-            bar.update(1)
-            if (slot + 1) % cfg.frame_every == 0 and len(frames) < frames_per_episode:
-                frames.append(_frame(world, lidar, cfg.grid))
-        _write_episode(paths[e], frames, lidar.agents, world, seed)
+    todo = [(cfg, e, paths[e]) for e in range(cfg.episodes) if not paths[e].exists()]
+    bar = tqdm(total=len(todo), desc="dataset", unit="episode", disable=not cfg.progress)
+    if todo and cfg.workers > 1:
+        # the first episode in this process compiles the LiDAR kernels into Warp's cache for the workers
+        bar.update(_record_episode(todo.pop(0)))
+        with multiprocessing.get_context("spawn").Pool(min(cfg.workers, max(len(todo), 1))) as pool:
+            for done in pool.imap_unordered(_record_episode, todo):
+                bar.update(done)
+    else:
+        for job in todo:
+            bar.update(_record_episode(job))
     bar.close()
     return paths
+
+
+def _record_episode(job: tuple[DatasetCfg, int, Path]) -> int:
+    cfg, e, path = job
+    seed = cfg.seed + e
+    world = World.build(cfg.world.replace(seed=seed))
+    lidar = WorldLidar(world, cfg.lidar, seed=seed)
+    frames = []
+    for slot in range(cfg.slots_per_episode):
+        world.step_slot()
+        if (slot + 1) % cfg.frame_every == 0 and len(frames) < cfg.slots_per_episode // cfg.frame_every:
+            frames.append(_frame(world, lidar, cfg.grid))
+    _write_episode(path, frames, lidar.agents, world, seed)
+    return 1
 
 
 @dataclass(frozen=True)

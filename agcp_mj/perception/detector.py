@@ -2,6 +2,8 @@
 
 Backbone: three stages of 3 x 3 convolutions (strides 2, 2, 2 from the pillar canvas), each upsampled back
 to stride 2 by a transposed convolution and concatenated: features at half the canvas resolution.
+Neck: a 1 x 1 convolution to D channels and a transposed convolution back to the pillar resolution: the
+BEV feature map F [B, D, ny, nx] that agents exchange (the paper's 704 x 200 x 64 map).
 Head, per output cell: a vehicle heatmap logit, the sub-cell centre offset (2), z (1), log size (3) and
 (sin, cos) of yaw (2). Decoding: sigmoid heatmap, 3 x 3 max-pool peaks, top-K above a score threshold,
 then rotated BEV NMS.
@@ -57,6 +59,24 @@ class BevBackbone(nn.Module):
             x = stage(x)
             outs.append(up(x))
         return torch.cat(outs, dim=1)
+
+
+class Neck(nn.Module):
+    """Backbone features at stride 2 -> F [B, channels, ny, nx] at the pillar resolution."""
+
+    def __init__(self, in_channels: int, channels: int = 64):
+        super().__init__()
+        self.net = nn.Sequential(
+            nn.Conv2d(in_channels, channels, 1, bias=False),
+            nn.BatchNorm2d(channels, eps=1e-3, momentum=0.01),
+            nn.ReLU(True),
+            nn.ConvTranspose2d(channels, channels, 2, 2, bias=False),
+            nn.BatchNorm2d(channels, eps=1e-3, momentum=0.01),
+            nn.ReLU(True),
+        )
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.net(features)
 
 
 class CenterHead(nn.Module):

@@ -34,10 +34,14 @@ def bev_affine(pose_in_ego: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
 
 
 def warp_to_ego(features: torch.Tensor, pose_in_ego: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
-    """Partner maps [N, C, H, W] (rows = y, columns = x, each in its own frame) resampled on the ego grid."""
-    theta = bev_affine(pose_in_ego.to(features.dtype), grid)
+    """Partner maps [N, C, H, W] (rows = y, columns = x, each in its own frame) resampled on the ego grid, in
+    float32 at least (a bfloat16 pose would be off by up to 0.5 m at 100 m)."""
+    dtype = torch.promote_types(features.dtype, torch.float32)
+    theta = bev_affine(pose_in_ego.to(dtype), grid)
     sample = nn.functional.affine_grid(theta, list(features.shape), align_corners=False)
-    return nn.functional.grid_sample(features, sample, mode="bilinear", padding_mode="zeros", align_corners=False)
+    return nn.functional.grid_sample(
+        features.to(dtype), sample, mode="bilinear", padding_mode="zeros", align_corners=False
+    )
 
 
 class AttentionFusion(nn.Module):

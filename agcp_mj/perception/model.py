@@ -15,9 +15,9 @@ import torch
 from torch import nn
 
 from agcp_mj.config import BevGridCfg
-from agcp_mj.perception.detector import BevBackbone, CenterHead
+from agcp_mj.perception.detector import BevBackbone, CenterHead, Neck
 from agcp_mj.perception.fusion import AttentionFusion, MaxFusion, warp_to_ego
-from agcp_mj.perception.message import confidence_map
+from agcp_mj.perception.message import Message, confidence_map, make_message
 from agcp_mj.perception.pillars import PillarEncoder, crop
 
 AGENT_Z_RANGES_M = {"cav": (-3.0, 1.0), "rsu": (-9.0, 1.0), "uav": (-90.0, -20.0)}
@@ -37,7 +37,9 @@ class PerceptionCfg:
     depth: int = 2
     """Convolutions per backbone stage."""
     up_channels: int = 64
-    """Channels of each upsampled stage; the BEV feature D = up_channels x stages."""
+    """Channels of each stage upsampled to stride 2 (concatenated before the neck)."""
+    features: int = 64
+    """D: channels of the BEV feature map F (pillar resolution) that senders mask and transmit."""
     fusion: str = "attention"
     """``attention`` (Eq. 3) or ``max`` (the NoFusionAT ablation)."""
     heads: int = 4
@@ -46,8 +48,10 @@ class PerceptionCfg:
     def __post_init__(self) -> None:
         if self.fusion not in ("attention", "max"):
             raise ValueError(f"PerceptionCfg.fusion: must be 'attention' or 'max', got {self.fusion!r}")
-        if self.channels < 1 or self.up_channels < 1 or not self.widths:
-            raise ValueError("PerceptionCfg: channels, up_channels and widths must be positive")
+        if min(self.channels, self.up_channels, self.features, self.depth, *self.widths, 1) < 1:
+            raise ValueError("PerceptionCfg: channels, up_channels, features, depth and widths must be >= 1")
+        if self.features % self.heads:
+            raise ValueError(f"PerceptionCfg.heads: {self.heads} heads do not divide {self.features} features")
         stride = 2 ** len(self.widths)
         if self.grid.nx % stride or self.grid.ny % stride:
             raise ValueError(f"PerceptionCfg.grid: {self.grid.nx} x {self.grid.ny} cells must divide by {stride}")
@@ -66,7 +70,7 @@ def level_frame(points: torch.Tensor, sensor_rotation: torch.Tensor) -> torch.Te
 @dataclass
 class AgentFeatures:
     features: torch.Tensor
-    """F [N, D, H, W] at half the pillar resolution."""
+    """F [N, D, ny, nx] at the pillar resolution."""
     head: torch.Tensor
     """Single-agent head output [N, 9, H, W]."""
     confidence: torch.Tensor
@@ -82,19 +86,25 @@ class CoopDetector(nn.Module):
         self.grids = {t: dataclasses.replace(cfg.grid, z_range_m=z) for t, z in AGENT_Z_RANGES_M.items()}
         self.encoders = nn.ModuleDict({t: PillarEncoder(g, cfg.channels) for t, g in self.grids.items()})
         self.backbone = BevBackbone(cfg.channels, cfg.widths, cfg.depth, cfg.up_channels)
-        self.head = CenterHead(self.backbone.out_channels)
-        d = self.backbone.out_channels
-        self.fusion = AttentionFusion(d, cfg.heads) if cfg.fusion == "attention" else MaxFusion()
-        # the warp works on the head's grid: half the pillar resolution
-        self.feature_grid = dataclasses.replace(cfg.grid, pillar_m=cfg.grid.pillar_m * 2)
+        self.neck = Neck(self.backbone.out_channels, cfg.features)
+        self.head = CenterHead(cfg.features)
+        self.fusion = AttentionFusion(cfg.features, cfg.heads) if cfg.fusion == "attention" else MaxFusion()
+
+    stride = 1
+    """The head's cells per pillar: F and the head are at the pillar resolution."""
 
     def encode(self, points: list[torch.Tensor], types: list[str]) -> AgentFeatures:
         """Per-agent features from level-frame points [N_i, 4] of agents of ``types``."""
-        canvases = []
-        for pts, t in zip(points, types, strict=True):
-            inside = pts[crop(pts, self.grids[t])]
-            canvases.append(self.encoders[t](inside, torch.zeros(len(inside), dtype=torch.long), 1))
-        features = self.backbone(torch.cat(canvases))
+        canvases: list[torch.Tensor | None] = [None] * len(points)
+        for t in dict.fromkeys(types):  # one pillar-encoder call per agent type
+            idx = [i for i, ti in enumerate(types) if ti == t]
+            clouds = [points[i][crop(points[i], self.grids[t])] for i in idx]
+            batch = torch.cat(
+                [torch.full((len(c),), j, dtype=torch.long, device=c.device) for j, c in enumerate(clouds)]
+            )
+            for i, canvas in zip(idx, self.encoders[t](torch.cat(clouds), batch, len(idx)), strict=True):
+                canvases[i] = canvas
+        features = self.neck(self.backbone(torch.stack(canvases)))
         head = self.head(features)
         return AgentFeatures(features, head, confidence_map(head[:, :1]))
 
@@ -107,8 +117,22 @@ class CoopDetector(nn.Module):
             stack = ego[:, None]
             present = torch.ones(1, 1, *ego.shape[-2:], dtype=torch.bool, device=ego.device)
         else:
-            warped = warp_to_ego(partners, poses_in_ego, self.feature_grid)
-            sent = warp_to_ego(masks[:, None].to(partners.dtype), poses_in_ego, self.feature_grid)[:, 0] > 0.5
+            warped = warp_to_ego(partners, poses_in_ego, self.cfg.grid)
+            sent = warp_to_ego(masks[:, None].to(partners.dtype), poses_in_ego, self.cfg.grid)[:, 0] > 0.5
             stack = torch.cat([ego, warped])[None]
             present = torch.cat([torch.ones_like(sent[:1]), sent])[None]
         return self.head(self.fusion(stack, present))
+
+    def fuse_agents(
+        self, enc: AgentFeatures, ego: int, partners: list[int], taus: list[float], poses_in_ego: torch.Tensor
+    ) -> tuple[torch.Tensor, list[Message]]:
+        """Head output [1, 9, H, W] of agent ``ego`` of ``enc`` fused with the messages of agents ``partners``,
+        each masked at its threshold of ``taus`` (Eqs. 1-3), given their poses [K, 3] in the ego's level frame;
+        and those messages."""
+        msgs = [
+            make_message(enc.features[s : s + 1], enc.confidence[s : s + 1], t)
+            for s, t in zip(partners, taus, strict=True)
+        ]
+        feats = torch.cat([m.features for m in msgs]) if msgs else enc.features[:0]
+        masks = torch.cat([m.mask for m in msgs]) if msgs else enc.confidence[:0].bool()
+        return self.fuse(enc.features[ego : ego + 1], feats, masks, poses_in_ego.float()), msgs

@@ -94,5 +94,5 @@ class PillarEncoder(nn.Module):
         pillar = pillar.scatter_reduce(0, inverse[:, None].expand(-1, self.channels), h, reduce="amax")
         b = unique // (ny * nx)
         cell = unique % (ny * nx)
-        canvas[b, :, cell] = pillar
+        canvas[b, :, cell] = pillar.to(canvas.dtype)  # autocast may have made it bfloat16
         return canvas.view(batch_size, self.channels, ny, nx)

@@ -9,43 +9,61 @@ by the number of boxes.
 
 from __future__ import annotations
 
-import math
-
 import torch
 
 from agcp_mj.config import BevGridCfg
 
 
-def gaussian_radius(length_cells: float, width_cells: float, min_overlap: float = 0.1) -> float:
+def gaussian_radius(length_cells: torch.Tensor, width_cells: torch.Tensor, min_overlap: float = 0.1) -> torch.Tensor:
     """Radius (cells) within which a shifted box keeps IoU >= ``min_overlap`` (CenterNet's third case)."""
     a, b = 4.0, 2.0 * (length_cells + width_cells)
     c = (1.0 - min_overlap) * length_cells * width_cells
-    return max(0.0, (b + math.sqrt(max(b * b - 4 * a * c, 0.0))) / (2 * a))
+    return ((b + torch.sqrt(torch.clamp(b * b - 4 * a * c, min=0.0))) / (2 * a)).clamp(min=0.0)
 
 
 def make_targets(boxes: list[torch.Tensor], grid: BevGridCfg, stride: int = 2) -> dict[str, torch.Tensor]:
-    """Targets for a batch of ground-truth box sets (each [G_b, 7], ego frame) on the head grid."""
+    """Targets for a batch of ground-truth box sets (each [G_b, 7], ego frame) on the head grid, on the
+    boxes' device. Boxes whose centre cell lies outside the grid are left out."""
     H, W = grid.ny // stride, grid.nx // stride
     cell = grid.pillar_m * stride
     B = len(boxes)
-    heat = torch.zeros(B, H, W)
-    reg = torch.zeros(B, 8, H, W)
-    centre = torch.zeros(B, H, W, dtype=torch.bool)
-    ys, xs = torch.arange(H, dtype=torch.float32)[:, None], torch.arange(W, dtype=torch.float32)[None, :]
-    for b, bx in enumerate(boxes):
-        for x, y, z, length, width, height, yaw in bx.tolist():
-            fx, fy = (x - grid.x_range_m[0]) / cell - 0.5, (y - grid.y_range_m[0]) / cell - 0.5
-            ix, iy = round(fx), round(fy)
-            if not (0 <= ix < W and 0 <= iy < H):
-                continue
-            sigma = max(gaussian_radius(length / cell, width / cell), 1.0) / 3.0
-            g = torch.exp(-((xs - ix) ** 2 + (ys - iy) ** 2) / (2 * sigma * sigma))
-            heat[b] = torch.maximum(heat[b], g)
-            reg[b, :, iy, ix] = torch.tensor(
-                [fx - ix, fy - iy, z, math.log(length), math.log(width), math.log(height), math.sin(yaw), math.cos(yaw)]
-            )
-            centre[b, iy, ix] = True
-    return {"heatmap": heat, "regression": reg, "centre": centre}
+    device = boxes[0].device if B else torch.device("cpu")
+    heat = torch.zeros(B, H * W, device=device)
+    reg = torch.zeros(B, 8, H, W, device=device)
+    centre = torch.zeros(B, H, W, dtype=torch.bool, device=device)
+    if B == 0 or sum(len(b) for b in boxes) == 0:
+        return {"heatmap": heat.view(B, H, W), "regression": reg, "centre": centre}
+    bx = torch.cat(boxes).float()
+    owner = torch.cat([torch.full((len(b),), i, dtype=torch.long, device=device) for i, b in enumerate(boxes)])
+    fx = (bx[:, 0] - grid.x_range_m[0]) / cell - 0.5
+    fy = (bx[:, 1] - grid.y_range_m[0]) / cell - 0.5
+    ix, iy = torch.round(fx).long(), torch.round(fy).long()
+    inside = (ix >= 0) & (ix < W) & (iy >= 0) & (iy < H)
+    bx, owner, fx, fy, ix, iy = bx[inside], owner[inside], fx[inside], fy[inside], ix[inside], iy[inside]
+    if len(bx):
+        sigma = gaussian_radius(bx[:, 3] / cell, bx[:, 4] / cell).clamp(min=1.0) / 3.0
+        ys = torch.arange(H, dtype=torch.float32, device=device)
+        xs = torch.arange(W, dtype=torch.float32, device=device)
+        for chunk in torch.split(torch.arange(len(bx), device=device), 64):  # bounds memory: 64 x H x W
+            d2 = (xs[None, None, :] - ix[chunk, None, None]) ** 2 + (ys[None, :, None] - iy[chunk, None, None]) ** 2
+            g = torch.exp(-d2 / (2 * sigma[chunk, None, None] ** 2)).view(len(chunk), H * W)
+            heat.scatter_reduce_(0, owner[chunk, None].expand(-1, H * W), g, reduce="amax")
+        values = torch.stack(
+            [
+                fx - ix,
+                fy - iy,
+                bx[:, 2],
+                torch.log(bx[:, 3]),
+                torch.log(bx[:, 4]),
+                torch.log(bx[:, 5]),
+                torch.sin(bx[:, 6]),
+                torch.cos(bx[:, 6]),
+            ],
+            1,
+        )
+        reg[owner, :, iy, ix] = values
+        centre[owner, iy, ix] = True
+    return {"heatmap": heat.view(B, H, W), "regression": reg, "centre": centre}
 
 
 def focal_loss(logits: torch.Tensor, target: torch.Tensor, alpha: float = 2.0, beta: float = 4.0) -> torch.Tensor:

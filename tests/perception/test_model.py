@@ -15,6 +15,7 @@ TINY = PerceptionCfg(
     widths=(8, 16, 16),
     depth=1,
     up_channels=8,
+    features=8,
     heads=2,
 )
 
@@ -48,12 +49,12 @@ def test_encode_and_fuse_shapes_and_absent_partners():
     clouds[2][:, 2] -= 50.0  # the UAV's points lie 50 m below it
     with torch.no_grad():
         feats = model.encode(clouds, ["cav", "cav", "uav"])
-    H, W = TINY.grid.ny // 2, TINY.grid.nx // 2
-    assert feats.features.shape == (3, 24, H, W) and feats.confidence.shape == (3, H, W)
+    H, W = TINY.grid.ny, TINY.grid.nx
+    assert feats.features.shape == (3, 8, H, W) and feats.confidence.shape == (3, H, W)
     assert float(feats.features[2].abs().sum()) > 0  # the UAV encoder saw its points
     ego = feats.features[:1]
     with torch.no_grad():
-        alone = model.fuse(ego, torch.zeros(0, 24, H, W), torch.zeros(0, H, W, dtype=torch.bool), torch.zeros(0, 3))
+        alone = model.fuse(ego, torch.zeros(0, 8, H, W), torch.zeros(0, H, W, dtype=torch.bool), torch.zeros(0, 3))
         silent = make_message(feats.features[1:], feats.confidence[1:], tau=1.0)  # sends nothing
         poses = torch.tensor([[3.0, 1.0, 0.2], [-4.0, 0.0, 1.0]])
         with_silent = model.fuse(ego, silent.features, silent.mask, poses)

@@ -1,0 +1,217 @@
+"""Held-out evaluation of a trained detector (``agcp eval-perception``): AP by partner set, mask ratio,
+payload and AP against the threshold tau, and encode / fuse time.
+
+Per test frame the dataset's ego (agent 0) is the ego; the ground truth is its cooperative ground truth
+(vehicles other than itself centred in its grid that any agent of the frame hit, ``Frame.coop_targets`` over
+all agents), the same for every partner set, so that AP shows what each set recovers. AP uses the global
+sort over all frames (``APAccumulator``).
+
+The tau values that give a wanted mask ratio are read off the partners' confidence values (mask ratio(tau)
+= share of cells with C <= tau; a strided sample of about ``CONF_SAMPLES`` cells per partner map) in a first
+pass, then evaluated in a second. Cells of equal confidence (empty areas far from any return all get the
+same head output) make some ratios unreachable; the nearest reachable one is taken.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from agcp_mj.config import to_jsonable
+from agcp_mj.perception.ap import APAccumulator
+from agcp_mj.perception.detector import decode
+from agcp_mj.perception.model import AgentFeatures, CoopDetector
+from agcp_mj.perception.samples import Frame, episode_paths, load_frames, relative_poses
+from agcp_mj.perception.training import load_model, resolve_device
+
+PARTNER_SETS: dict[str, tuple[str, ...]] = {
+    "ego only": (),
+    "+CAVs": ("cav",),
+    "+RSU": ("rsu",),
+    "+UAVs": ("uav",),
+    "all partners": ("cav", "rsu", "uav"),
+}
+"""Report rows: the agent types whose agents join the ego."""
+
+CONF_SAMPLES = 20_000
+
+
+@dataclass(frozen=True, kw_only=True)
+class PerceptionEvalCfg:
+    """Evaluation of a detector checkpoint on held-out episodes (``agcp eval-perception``)."""
+
+    model: Path = Path("assets/models/perception_attention.pt")
+    """Checkpoint (``model.pt`` of a run or a shipped file)."""
+    data: Path = Path("outputs/dataset_test")
+    """Held-out dataset folder (episodes made with other seeds than the training set)."""
+    out: Path | None = None
+    """Write the results here as JSON (default: print only)."""
+    device: str = "auto"
+    tau: float = 0.0
+    """Threshold of the partner-set table (0: partners send every cell)."""
+    taus: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5)
+    """Thresholds of the sweep (all partners)."""
+    mask_ratio_targets: tuple[float, ...] = (0.0, 0.78, 0.98)
+    """Mask ratios whose tau is found and evaluated (the paper's low / medium / high compression)."""
+    min_hits: int = 1
+    max_frames: int = 0
+    """Evaluate only the first this many frames (0: all)."""
+    timing_repeats: int = 10
+    timing_only: bool = False
+    """Only time encode and fuse on the first frame (no AP)."""
+    progress: bool = True
+
+
+def tau_for_mask_ratio(confidence: torch.Tensor, ratio: float) -> float:
+    """The threshold whose mask ratio (share of ``confidence`` values <= tau) is nearest to ``ratio``
+    (ties between equal values decide which ratios are reachable); 0 for ``ratio`` <= 0."""
+    if ratio <= 0:
+        return 0.0
+    v = torch.sort(confidence.flatten().double()).values
+    n = len(v)
+    k = min(max(round(ratio * n), 1), n)
+    at = v[k - 1]
+    above = float((v <= at).sum()) / n  # ratio with tau = at
+    below = float((v < at).sum()) / n  # ratio with tau just under at
+    if abs(below - ratio) < abs(above - ratio) and below > 0:
+        return float(v[(v < at).sum() - 1])  # the largest value under ``at``
+    return float(at)
+
+
+def partners_of(frame: Frame, types: tuple[str, ...], ego: int = 0) -> list[int]:
+    """Agents other than ``ego`` whose type is in ``types``."""
+    return [s for s, t in enumerate(frame.types) if s != ego and t in types]
+
+
+def fused_detections(
+    model: CoopDetector, frame: Frame, enc: AgentFeatures, partners: list[int], tau: float, ego: int = 0
+) -> tuple[torch.Tensor, torch.Tensor, list]:
+    """Head output of the ego fused with ``partners`` masked at ``tau``, and the partners' messages."""
+    poses = relative_poses(frame.poses[ego], frame.poses[partners])
+    head, msgs = model.fuse_agents(enc, ego, partners, [tau] * len(partners), poses)
+    det = decode(head, model.cfg.grid, model.stride)[0]
+    return det.boxes, det.scores, msgs
+
+
+def _device_name(device: torch.device) -> str:
+    return torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
+
+
+def _time_ms(fn, repeats: int, device: torch.device) -> float:
+    fn()  # warm-up
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    t = time.perf_counter()
+    for _ in range(repeats):
+        fn()
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+    return (time.perf_counter() - t) / repeats * 1e3
+
+
+def timing(model: CoopDetector, frame: Frame, repeats: int, device: torch.device) -> dict[str, float]:
+    """Milliseconds to encode one agent of each type, and to fuse and decode at the ego with all partners."""
+    out = {}
+    for t in dict.fromkeys(frame.types):
+        s = frame.types.index(t)
+        out[f"encode_{t}_ms"] = _time_ms(lambda s=s, t=t: model.encode([frame.points[s]], [t]), repeats, device)
+    enc = model.encode(frame.points, frame.types)
+    partners = partners_of(frame, tuple(PARTNER_SETS["all partners"]))
+    out["fuse_decode_ms"] = _time_ms(lambda: fused_detections(model, frame, enc, partners, 0.0), repeats, device)
+    out["fuse_partners"] = len(partners)
+    return out
+
+
+@torch.no_grad()
+def evaluate(cfg: PerceptionEvalCfg) -> dict:
+    """Runs the evaluation; returns (and optionally writes) the results."""
+    device = resolve_device(cfg.device)
+    model = load_model(cfg.model, device)
+    frames = load_frames(episode_paths(cfg.data), device)
+    if cfg.max_frames:
+        frames = frames[: cfg.max_frames]
+    if cfg.timing_only:
+        result = {"model": str(cfg.model), "device": _device_name(device)}
+        result["timing"] = timing(model, frames[0], cfg.timing_repeats, device)
+        if cfg.out is not None:
+            cfg.out.write_text(json.dumps(result, indent=2))
+        return result
+    grid = model.cfg.grid
+    sets = {name: APAccumulator() for name in PARTNER_SETS}
+    samples = []
+    gt_counts = []
+    for f in tqdm(frames, desc="eval pass 1", disable=not cfg.progress):
+        enc = model.encode(f.points, f.types)
+        gt = f.coop_targets(0, list(range(len(f.types))), grid, cfg.min_hits).float()
+        gt_counts.append(len(gt))
+        for name, types in PARTNER_SETS.items():
+            boxes, scores, _ = fused_detections(model, f, enc, partners_of(f, types), cfg.tau)
+            sets[name].add(boxes, scores, gt)
+        conf = enc.confidence[1:].float().flatten(1)
+        samples.append(conf[:, :: max(1, conf.shape[1] // CONF_SAMPLES)].flatten().cpu())
+    values = torch.cat(samples)
+    tau_for = {r: tau_for_mask_ratio(values, r) for r in cfg.mask_ratio_targets}
+    taus = sorted(set(cfg.taus) | set(tau_for.values()))
+    sweep = {t: {"ap": APAccumulator(), "ratio": [], "bits": []} for t in taus}
+    for f in tqdm(frames, desc="eval pass 2", disable=not cfg.progress):
+        enc = model.encode(f.points, f.types)
+        gt = f.coop_targets(0, list(range(len(f.types))), grid, cfg.min_hits).float()
+        partners = partners_of(f, PARTNER_SETS["all partners"])
+        for t in taus:
+            boxes, scores, msgs = fused_detections(model, f, enc, partners, t)
+            sweep[t]["ap"].add(boxes, scores, gt)
+            sweep[t]["ratio"] += [float(m.mask_ratio[0]) for m in msgs]
+            sweep[t]["bits"] += [float(m.bits[0]) for m in msgs]
+    result = {
+        "model": str(cfg.model),
+        "data": str(cfg.data),
+        "device": _device_name(device),
+        "frames": len(frames),
+        "gt_per_frame": sum(gt_counts) / max(len(gt_counts), 1),
+        "config": to_jsonable(asdict(cfg)),
+        "partner_sets": {name: {f"ap@{k}": v for k, v in acc.ap().items()} for name, acc in sets.items()},
+        "tau_for_mask_ratio": {str(r): t for r, t in tau_for.items()},
+        "tau_sweep": [
+            {
+                "tau": t,
+                "mask_ratio": sum(s["ratio"]) / max(len(s["ratio"]), 1),
+                "payload_bits": sum(s["bits"]) / max(len(s["bits"]), 1),
+                **{f"ap@{k}": v for k, v in s["ap"].ap().items()},
+            }
+            for t, s in sweep.items()
+        ],
+        "timing": timing(model, frames[0], cfg.timing_repeats, device),
+    }
+    if cfg.out is not None:
+        cfg.out.parent.mkdir(parents=True, exist_ok=True)
+        cfg.out.write_text(json.dumps(result, indent=2))
+    return result
+
+
+def report_table(result: dict) -> str:
+    """Markdown tables of an ``evaluate`` result."""
+    if "partner_sets" not in result:
+        return "\n".join(
+            ["| timing | ms |", "|---|---|"]
+            + [f"| {k} | {v:.2f} |" for k, v in result["timing"].items() if k.endswith("_ms")]
+        )
+    lines = ["| partners | AP@0.3 | AP@0.5 | AP@0.7 |", "|---|---|---|---|"]
+    for name, ap in result["partner_sets"].items():
+        lines.append(f"| {name} | {ap['ap@0.3']:.3f} | {ap['ap@0.5']:.3f} | {ap['ap@0.7']:.3f} |")
+    lines += ["", "| tau | mask ratio | payload (Mbit / partner) | AP@0.5 | AP@0.7 |", "|---|---|---|---|---|"]
+    for row in result["tau_sweep"]:
+        lines.append(
+            f"| {row['tau']:.4g} | {row['mask_ratio'] * 100:.1f} % | {row['payload_bits'] / 1e6:.2f} | "
+            f"{row['ap@0.5']:.3f} | {row['ap@0.7']:.3f} |"
+        )
+    lines += ["", "| timing | ms |", "|---|---|"]
+    lines += [f"| {k} | {v:.2f} |" for k, v in result["timing"].items() if k.endswith("_ms")]
+    return "\n".join(lines)
+
+
+__all__ = ["PARTNER_SETS", "PerceptionEvalCfg", "evaluate", "report_table"]

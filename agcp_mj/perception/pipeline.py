@@ -1,0 +1,148 @@
+"""The full perception recipe behind the shipped checkpoints (``tools/perception_pipeline.py``): training and
+held-out datasets, single-agent pretraining, cooperative training of the attention and the max-fusion
+model from the same pretrained weights, their evaluation and the float16 export to ``assets/models``.
+
+Every stage is resumable: run it again (on the same ``root``) after an interruption or a ``deadline_s`` stop
+and it carries on where it stopped. With ``parallel`` the two cooperative trainings, and the two
+evaluations, run as two processes sharing the device.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from agcp_mj.config import LidarCfg
+from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
+from agcp_mj.perception.evaluate import PerceptionEvalCfg, evaluate, report_table
+from agcp_mj.perception.model import PerceptionCfg
+from agcp_mj.perception.training import PerceptionTrainCfg, export_model, train
+
+FUSIONS = ("attention", "max")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PipelineCfg:
+    """Datasets, training, evaluation and export of the perception models."""
+
+    root: Path = Path("outputs/perception_pipeline")
+    """Working folder (datasets, runs, evaluations)."""
+    export: Path = Path("assets/models")
+    """Where ``perception_{attention,max}.pt`` (float16) and their evaluations are written."""
+    train_episodes: int = 80
+    test_episodes: int = 8
+    seed: int = 0
+    """Training episodes use seeds seed..; held-out ones test_seed.."""
+    test_seed: int = 100_000
+    workers: int = 8
+    """Dataset processes."""
+    lidar_device: str = "cpu"
+    """Warp device of the dataset's LiDAR (``cuda:0`` on a GPU machine)."""
+    device: str = "auto"
+    """Torch device of training and evaluation."""
+    model: PerceptionCfg = field(default_factory=PerceptionCfg)
+    pretrain_steps: int = 3000
+    coop_steps: int = 2500
+    batch_frames: int = 4
+    parallel: bool = True
+    deadline_s: float = 0.0
+    """Stop the trainings (after checkpointing) when this much wall time has passed; 0: no limit."""
+    progress: bool = True
+
+
+def _train(cfg: PerceptionTrainCfg) -> None:
+    train(cfg)
+
+
+def _eval(cfg: PerceptionEvalCfg) -> None:
+    evaluate(cfg)
+
+
+def _run_all(fn, cfgs: list, parallel: bool) -> None:
+    if parallel and len(cfgs) > 1:
+        ctx = multiprocessing.get_context("spawn")
+        procs = [ctx.Process(target=fn, args=(c,)) for c in cfgs]
+        for p in procs:
+            p.start()
+        for p in procs:
+            p.join()
+        failed = [p.exitcode for p in procs if p.exitcode]
+        if failed:
+            raise RuntimeError(f"a parallel stage failed (exit codes {failed})")
+    else:
+        for c in cfgs:
+            fn(c)
+
+
+def run_pipeline(cfg: PipelineCfg) -> dict:
+    """Runs (or resumes) every stage; returns the evaluations by fusion (empty when stopped early)."""
+    t0 = time.monotonic()
+    left = lambda: max(cfg.deadline_s - (time.monotonic() - t0), 1.0) if cfg.deadline_s else 0.0  # noqa: E731
+    root = cfg.root
+    lidar = LidarCfg(device=cfg.lidar_device)
+    for name, episodes, seed in (("train", cfg.train_episodes, cfg.seed), ("test", cfg.test_episodes, cfg.test_seed)):
+        generate_dataset(
+            DatasetCfg(
+                out=root / f"dataset_{name}",
+                episodes=episodes,
+                seed=seed,
+                lidar=lidar,
+                grid=cfg.model.grid,
+                workers=cfg.workers,
+                progress=cfg.progress,
+            )
+        )
+    common = dict(data=root / "dataset_train", device=cfg.device, seed=cfg.seed, batch_frames=cfg.batch_frames)
+    pre = PerceptionTrainCfg(
+        out=root / "pretrain",
+        model=cfg.model,
+        pretrain_steps=cfg.pretrain_steps,
+        coop_steps=0,
+        time_limit_s=left(),
+        progress=cfg.progress,
+        **common,
+    )
+    if not (pre.out / "model.pt").exists():
+        train(pre)
+        if not (pre.out / "model.pt").exists():
+            return {}
+    coops = [
+        PerceptionTrainCfg(
+            out=root / f"coop_{fusion}",
+            init=pre.out / "model.pt",
+            model=dataclasses.replace(cfg.model, fusion=fusion),
+            pretrain_steps=0,
+            coop_steps=cfg.coop_steps,
+            time_limit_s=left(),
+            progress=cfg.progress and not cfg.parallel,
+            **common,
+        )
+        for fusion in FUSIONS
+    ]
+    todo = [c for c in coops if not (c.out / "model.pt").exists()]
+    _run_all(_train, todo, cfg.parallel)
+    if any(not (c.out / "model.pt").exists() for c in coops):
+        return {}
+    evals = [
+        PerceptionEvalCfg(
+            model=c.out / "model.pt",
+            data=root / "dataset_test",
+            out=root / f"eval_{f}.json",
+            device=cfg.device,
+            progress=cfg.progress and not cfg.parallel,
+        )
+        for c, f in zip(coops, FUSIONS, strict=True)
+    ]
+    _run_all(_eval, [e for e in evals if not e.out.exists()], cfg.parallel)
+    results = {}
+    for c, e, f in zip(coops, evals, FUSIONS, strict=True):
+        result = json.loads(e.out.read_text())
+        results[f] = result
+        dst = export_model(c.out / "model.pt", cfg.export / f"perception_{f}.pt", evaluation=result)
+        (cfg.export / f"perception_{f}.eval.json").write_text(json.dumps(result, indent=2))
+        print(f"\n## {f} fusion ({dst}, {dst.stat().st_size / 1e6:.2f} MB)\n\n{report_table(result)}")
+    return results

@@ -1,0 +1,124 @@
+"""Dataset episodes as detector inputs: every agent's points in its level frame, level poses, boxes and the
+targets of single-agent and cooperative detection.
+
+An agent's *level frame* has its origin at the agent's LiDAR, x along the sensor's heading projected on the
+ground and z up (``agcp_mj.perception.model.level_frame``). Its pose in the world is ``(x, y, z, yaw)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from agcp_mj.comm.rate import TYPE_NAMES
+from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.dataset import Episode, load_episode
+from agcp_mj.perception.model import level_frame
+from agcp_mj.scene.world import quat_to_mat
+
+
+def wrap_angle(a: torch.Tensor) -> torch.Tensor:
+    """Angles wrapped to [-pi, pi)."""
+    return torch.remainder(a + torch.pi, 2 * torch.pi) - torch.pi
+
+
+def level_poses(poses: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+    """Sensor rotations [N, 3, 3] and level poses [N, 4] (x, y, z, yaw) of sensor poses [N, 7] (position,
+    quaternion wxyz), as float64 tensors."""
+    rot = torch.from_numpy(quat_to_mat(poses[:, 3:]))
+    yaw = torch.atan2(rot[:, 1, 0], rot[:, 0, 0])
+    return rot, torch.cat([torch.from_numpy(poses[:, :3]), yaw[:, None]], 1)
+
+
+def relative_poses(ego: torch.Tensor, others: torch.Tensor) -> torch.Tensor:
+    """SE(2) poses [K, 3] (x, y, yaw) in the level frame ``ego`` [4] of poses ``others`` [K, 3+] (x, y first,
+    yaw last: level poses or (x, y, yaw))."""
+    d = others[:, :2] - ego[:2]
+    c, s = torch.cos(ego[3]), torch.sin(ego[3])
+    return torch.stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1], wrap_angle(others[:, -1] - ego[3])], 1)
+
+
+def boxes_in_level_frame(boxes: torch.Tensor, pose: torch.Tensor) -> torch.Tensor:
+    """World boxes [V, 7] (x, y, z, l, w, h, yaw) expressed in the level frame ``pose`` [4]."""
+    rel = relative_poses(pose, torch.cat([boxes[:, :2], boxes[:, 6:7]], 1))
+    z = boxes[:, 2:3] - pose[2]
+    return torch.cat([rel[:, :2], z, boxes[:, 3:6], rel[:, 2:3]], 1)
+
+
+def centres_in_grid(boxes: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
+    """Mask [V] of boxes whose centre lies in the grid's x-y extent (upper bounds excluded)."""
+    x, y = boxes[:, 0], boxes[:, 1]
+    return (x >= grid.x_range_m[0]) & (x < grid.x_range_m[1]) & (y >= grid.y_range_m[0]) & (y < grid.y_range_m[1])
+
+
+@dataclass
+class Frame:
+    """One recorded instant: S agents, V vehicles (tensors on the data's device)."""
+
+    points: list[torch.Tensor]
+    """Per agent [N_s, 4]: x, y, z in its level frame, intensity."""
+    types: list[str]
+    """Per agent: ``cav``, ``rsu`` or ``uav``."""
+    poses: torch.Tensor
+    """[S, 4] level poses (x, y, z, yaw) in the world."""
+    boxes: torch.Tensor
+    """[V, 7] vehicle boxes in the world."""
+    hits: torch.Tensor
+    """[S, V] returns of agent s on vehicle v."""
+    own_vehicle: torch.Tensor
+    """[S] the vehicle index of each CAV agent, -1 for RSUs and UAVs."""
+
+    def single_targets(self, agent: int, grid: BevGridCfg, min_hits: int = 1) -> torch.Tensor:
+        """Boxes [G, 7] in ``agent``'s level frame that it hit ``min_hits`` times, centred in ``grid``."""
+        boxes = boxes_in_level_frame(self.boxes, self.poses[agent])
+        return boxes[(self.hits[agent] >= min_hits) & centres_in_grid(boxes, grid)]
+
+    def coop_targets(self, ego: int, agents: list[int], grid: BevGridCfg, min_hits: int = 1) -> torch.Tensor:
+        """Cooperative ground truth of ``ego`` [G, 7] (its level frame): vehicles centred in its grid, other
+        than its own, that the agents ``agents`` (ego included or not) hit ``min_hits`` times together."""
+        boxes = boxes_in_level_frame(self.boxes, self.poses[ego])
+        keep = (self.hits[agents].sum(0) >= min_hits) & centres_in_grid(boxes, grid)
+        if int(self.own_vehicle[ego]) >= 0:
+            keep[self.own_vehicle[ego]] = False
+        return boxes[keep]
+
+
+def _episode_frames(ep: Episode, device: torch.device) -> list[Frame]:
+    d = ep.data
+    F, S = ep.num_frames, ep.num_agents
+    rot, lev = level_poses(d["poses"].reshape(F * S, 7))
+    points = []
+    for k in range(F * S):
+        p = torch.from_numpy(ep.points(k // S, k % S))
+        points.append(level_frame(p.double(), rot[k]).float().to(device))
+    types = [TYPE_NAMES[int(t)] for t in d["agent_types"]]
+    vehicles = list(d["vehicle_names"])
+    own = torch.tensor(
+        [
+            vehicles.index(n) if t == "cav" and n in vehicles else -1
+            for n, t in zip(d["agent_names"], types, strict=True)
+        ],
+        device=device,
+    )
+    lev = lev.reshape(F, S, 4).to(device)
+    boxes = torch.from_numpy(d["boxes"]).double().to(device)
+    hits = torch.from_numpy(d["hits"]).to(device)
+    return [Frame(points[f * S : (f + 1) * S], types, lev[f], boxes[f], hits[f], own) for f in range(F)]
+
+
+def episode_paths(folder: str | Path) -> list[Path]:
+    """The episode files of a dataset folder (``agcp gen-dataset --out``), in order; none raises."""
+    paths = sorted(Path(folder).glob("episode_*.npz"))
+    paths = [p for p in paths if not p.name.endswith(".tmp.npz")]
+    if not paths:
+        raise FileNotFoundError(f"{folder}: no episode_*.npz files (make them with `agcp gen-dataset --out {folder}`)")
+    return paths
+
+
+def load_frames(paths: list[Path], device: str | torch.device = "cpu") -> list[Frame]:
+    """Every frame of the episodes ``paths``, preprocessed on ``device``."""
+    device = torch.device(device)
+    return [f for p in paths for f in _episode_frames(load_episode(p), device)]

@@ -1,0 +1,1 @@
+"""Training entry points (thin: the logic lives in ``agcp_mj``)."""
