@@ -83,6 +83,10 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
     t0 = time.monotonic()
     left = lambda: max(cfg.deadline_s - (time.monotonic() - t0), 1.0) if cfg.deadline_s else 0.0  # noqa: E731
     root = cfg.root
+
+    def done(stage: str) -> None:
+        print(f"[pipeline] {stage} done at {time.monotonic() - t0:.0f} s", flush=True)
+
     lidar = LidarCfg(device=cfg.lidar_device)
     for name, episodes, seed in (("train", cfg.train_episodes, cfg.seed), ("test", cfg.test_episodes, cfg.test_seed)):
         generate_dataset(
@@ -96,6 +100,7 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
                 progress=cfg.progress,
             )
         )
+        done(f"dataset_{name}")
     common = dict(data=root / "dataset_train", device=cfg.device, seed=cfg.seed, batch_frames=cfg.batch_frames)
     pre = PerceptionTrainCfg(
         out=root / "pretrain",
@@ -110,6 +115,7 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
         train(pre)
         if not (pre.out / "model.pt").exists():
             return {}
+    done("pretrain")
     coops = [
         PerceptionTrainCfg(
             out=root / f"coop_{fusion}",
@@ -127,6 +133,7 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
     _run_all(_train, todo, cfg.parallel)
     if any(not (c.out / "model.pt").exists() for c in coops):
         return {}
+    done("coop")
     evals = [
         PerceptionEvalCfg(
             model=c.out / "model.pt",
@@ -138,6 +145,7 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
         for c, f in zip(coops, FUSIONS, strict=True)
     ]
     _run_all(_eval, [e for e in evals if not e.out.exists()], cfg.parallel)
+    done("eval")
     results = {}
     for c, e, f in zip(coops, evals, FUSIONS, strict=True):
         result = json.loads(e.out.read_text())
