@@ -33,7 +33,7 @@ class PipelineCfg:
     """Working folder (datasets, runs, evaluations)."""
     export: Path = Path("assets/models")
     """Where ``perception_{attention,max}.pt`` (float16) and their evaluations are written."""
-    train_episodes: int = 80
+    train_episodes: int = 64
     test_episodes: int = 8
     seed: int = 0
     """Training episodes use seeds seed..; held-out ones test_seed.."""
@@ -45,8 +45,8 @@ class PipelineCfg:
     device: str = "auto"
     """Torch device of training and evaluation."""
     model: PerceptionCfg = field(default_factory=PerceptionCfg)
-    pretrain_steps: int = 3000
-    coop_steps: int = 2500
+    pretrain_steps: int = 2000
+    coop_steps: int = 1500
     batch_frames: int = 4
     parallel: bool = True
     deadline_s: float = 0.0
