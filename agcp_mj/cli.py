@@ -10,6 +10,7 @@ from typing import Annotated
 import tyro
 
 from agcp_mj.bench.lidar import LidarBenchCfg
+from agcp_mj.bench.perception import PerceptionBenchCfg
 from agcp_mj.bench.physics import PhysicsBenchCfg
 from agcp_mj.config import WorldCfg
 from agcp_mj.demo import DemoCfg
@@ -69,20 +70,25 @@ def validate(cfg: Annotated[ValidateCfg, NoPrefix]) -> None:
 def bench(
     cfg: Annotated[
         Annotated[PhysicsBenchCfg, tyro.conf.subcommand("physics")]
-        | Annotated[LidarBenchCfg, tyro.conf.subcommand("lidar")],
+        | Annotated[LidarBenchCfg, tyro.conf.subcommand("lidar")]
+        | Annotated[PerceptionBenchCfg, tyro.conf.subcommand("perception")],
         NoPrefix,
     ],
 ) -> None:
-    """Benchmarks (table + JSON): ``physics`` (default world, steps/s) or ``lidar`` (rays/s against
-    mj_multiRay and mujoco_warp)."""
+    """Benchmarks (table + JSON): ``physics`` (default world, steps/s), ``lidar`` (rays/s against
+    mj_multiRay and mujoco_warp) or ``perception`` (encode / fuse time of the detector)."""
     if isinstance(cfg, PhysicsBenchCfg):
         from agcp_mj.bench.physics import run_physics_bench
 
         run_physics_bench(cfg)
-    else:
+    elif isinstance(cfg, LidarBenchCfg):
         from agcp_mj.bench.lidar import run_lidar_bench
 
         run_lidar_bench(cfg)
+    else:
+        from agcp_mj.bench.perception import run_perception_bench
+
+        run_perception_bench(cfg)
 
 
 def gen_dataset(cfg: Annotated[DatasetCfgArg, NoPrefix]) -> None:

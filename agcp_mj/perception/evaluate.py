@@ -120,6 +120,8 @@ def timing(model: CoopDetector, frame: Frame, repeats: int, device: torch.device
     for t in dict.fromkeys(frame.types):
         s = frame.types.index(t)
         out[f"encode_{t}_ms"] = _time_ms(lambda s=s, t=t: model.encode([frame.points[s]], [t]), repeats, device)
+    n = len(frame.types)
+    out[f"encode_all_{n}_agents_ms"] = _time_ms(lambda: model.encode(frame.points, frame.types), repeats, device)
     enc = model.encode(frame.points, frame.types)
     partners = partners_of(frame, tuple(PARTNER_SETS["all partners"]))
     out["fuse_decode_ms"] = _time_ms(lambda: fused_detections(model, frame, enc, partners, 0.0), repeats, device)

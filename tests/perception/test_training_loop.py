@@ -6,6 +6,7 @@ import math
 import pytest
 import torch
 
+from agcp_mj.bench.perception import PerceptionBenchCfg, run_perception_bench
 from agcp_mj.config import BevGridCfg
 from agcp_mj.perception.dataset import generate_dataset
 from agcp_mj.perception.evaluate import PerceptionEvalCfg, evaluate, report_table, tau_for_mask_ratio
@@ -129,6 +130,14 @@ def test_evaluation_reports_ap_mask_ratios_and_timing(tiny_data, tmp_path):
     assert result["timing"]["encode_cav_ms"] > 0 and "| ego only |" in report_table(result)
     timing = evaluate(PerceptionEvalCfg(model=path, data=tiny_data, device="cpu", timing_only=True, progress=False))
     assert set(timing) == {"model", "device", "timing"}
+
+
+def test_the_perception_benchmark_times_every_agent_type_of_the_default_scene(tmp_path):
+    out = tmp_path / "bench.json"
+    result = run_perception_bench(PerceptionBenchCfg(arch=TINY, device="cpu", slots=1, repeats=1, out=out))
+    assert set(result["points_per_agent"]) == {"cav", "uav", "rsu"}
+    assert all(result["timing_ms"][f"encode_{t}_ms"] > 0 for t in ("cav", "uav", "rsu"))
+    assert result["timing_ms"]["fuse_partners"] == 7 and json.loads(out.read_text())["timing_ms"]
 
 
 def test_thresholds_for_wanted_mask_ratios():

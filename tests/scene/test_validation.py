@@ -160,7 +160,20 @@ def test_validate_command(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
-    "command", [[], ["demo"], ["validate"], ["bench"], ["bench", "physics"], ["bench", "lidar"], ["gen-dataset"]]
+    "command",
+    [
+        [],
+        ["demo"],
+        ["validate"],
+        ["bench"],
+        ["bench", "physics"],
+        ["bench", "lidar"],
+        ["bench", "perception"],
+        ["gen-dataset"],
+        ["train-perception"],
+        ["eval-perception"],
+        ["perception-pipeline"],
+    ],
 )
 def test_every_subcommand_has_help(command, capsys):
     with pytest.raises(SystemExit) as exit_info:
