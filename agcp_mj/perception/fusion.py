@@ -56,6 +56,21 @@ class AttentionFusion(nn.Module):
         )
         self.norm2 = nn.LayerNorm(channels)
 
+    def attend(self, tokens: torch.Tensor, missing: torch.Tensor) -> torch.Tensor:
+        """Multi-head attention of the ego token (agent 0) over the agents of each cell, [N, A, C] -> [N, C],
+        with the weights of ``self.attn``. Written out (A is at most a few agents) rather than through
+        ``nn.MultiheadAttention``, whose cuDNN attention kernel fails on CUDA for the ~10^5 cells of a map."""
+        N, A, C = tokens.shape
+        h = self.attn.num_heads
+        w, b = self.attn.in_proj_weight, self.attn.in_proj_bias
+        q = nn.functional.linear(tokens[:, 0], w[:C], b[:C]).view(N, h, C // h)
+        k = nn.functional.linear(tokens, w[C : 2 * C], b[C : 2 * C]).view(N, A, h, C // h)
+        v = nn.functional.linear(tokens, w[2 * C :], b[2 * C :]).view(N, A, h, C // h)
+        scores = torch.einsum("nhd,nahd->nha", q, k) / (C // h) ** 0.5
+        scores = scores.masked_fill(missing[:, None, :], float("-inf"))
+        out = torch.einsum("nha,nahd->nhd", torch.softmax(scores.float(), dim=-1).to(v.dtype), v)
+        return self.attn.out_proj(out.reshape(N, C))
+
     def forward(self, features: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
         """
         Args:
@@ -68,8 +83,7 @@ class AttentionFusion(nn.Module):
         B, A, C, H, W = features.shape
         tokens = features.permute(0, 3, 4, 1, 2).reshape(B * H * W, A, C)
         missing = ~present.permute(0, 2, 3, 1).reshape(B * H * W, A)
-        out, _ = self.attn(tokens[:, :1], tokens, tokens, key_padding_mask=missing, need_weights=False)
-        x = self.norm1(tokens[:, 0] + out[:, 0])
+        x = self.norm1(tokens[:, 0] + self.attend(tokens, missing))
         x = self.norm2(x + self.ffn(x))
         return x.view(B, H, W, C).permute(0, 3, 1, 2)
 

@@ -74,3 +74,14 @@ def test_max_fusion():
     feats = torch.tensor([1.0, 5.0, 3.0]).view(1, 3, 1, 1, 1)
     present = torch.tensor([True, False, True]).view(1, 3, 1, 1)
     assert float(MaxFusion()(feats, present)) == 3.0
+
+
+def test_written_out_attention_equals_torch_multihead_attention():
+    torch.manual_seed(0)
+    fusion = AttentionFusion(16, heads=4).eval()
+    tokens = torch.randn(50, 5, 16)
+    missing = torch.rand(50, 5) < 0.4
+    missing[:, 0] = False  # the ego is always there
+    with torch.no_grad():
+        ref, _ = fusion.attn(tokens[:, :1], tokens, tokens, key_padding_mask=missing, need_weights=False)
+        assert torch.allclose(fusion.attend(tokens, missing), ref[:, 0], atol=1e-5)
