@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import torch
 from tqdm import tqdm
 
 from agcp_mj.config import to_jsonable
+from agcp_mj.paths import asset_path
 from agcp_mj.perception.ap import APAccumulator
 from agcp_mj.perception.detector import decode
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
@@ -45,8 +46,8 @@ CONF_SAMPLES = 20_000
 class PerceptionEvalCfg:
     """Evaluation of a detector checkpoint on held-out episodes (``agcp eval-perception``)."""
 
-    model: Path = Path("assets/models/perception_attention.pt")
-    """Checkpoint (``model.pt`` of a run or a shipped file)."""
+    model: Path = field(default_factory=lambda: asset_path("models", "perception_attention.pt"))
+    """Checkpoint (``model.pt`` of a run or a shipped file; default: the shipped attention model)."""
     data: Path = Path("outputs/dataset_test")
     """Held-out dataset folder (episodes made with other seeds than the training set)."""
     out: Path | None = None

@@ -8,7 +8,7 @@ import torch
 
 from agcp_mj.bench.perception import PerceptionBenchCfg, run_perception_bench
 from agcp_mj.config import BevGridCfg
-from agcp_mj.perception.dataset import generate_dataset
+from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
 from agcp_mj.perception.evaluate import PerceptionEvalCfg, evaluate, report_table, tau_for_mask_ratio
 from agcp_mj.perception.model import PerceptionCfg
 from agcp_mj.perception.samples import boxes_in_level_frame, episode_paths, load_frames, relative_poses
@@ -164,3 +164,25 @@ def test_bad_training_settings_name_the_field(tmp_path):
 def test_asking_for_cuda_without_it_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="CUDA is not available"):
         train(train_cfg(tmp_path, tmp_path / "run", device="cuda"))
+
+
+@pytest.mark.parametrize("fusion", ["attention", "max"])
+def test_the_shipped_models_find_the_vehicles_of_an_unseen_live_frame(fusion, tmp_path):
+    from agcp_mj.paths import asset_path
+    from agcp_mj.perception.ap import match_frame
+    from agcp_mj.perception.evaluate import fused_detections, partners_of
+
+    model = load_model(asset_path("models", f"perception_{fusion}.pt"))
+    assert model.cfg.fusion == fusion and model.cfg.features == 64 and model.cfg.grid.nx == 352
+    data = DatasetCfg(out=tmp_path, episodes=1, slots_per_episode=10, frame_every=10, seed=123_456, progress=False)
+    frame = load_frames(generate_dataset(data))[0]  # a seed neither training nor evaluation used
+    gt = frame.coop_targets(0, list(range(len(frame.types))), model.cfg.grid).float()
+    with torch.no_grad():
+        enc = model.encode(frame.points, frame.types)
+        partners = partners_of(frame, ("cav", "rsu", "uav"))
+        boxes, scores, msgs = fused_detections(model, frame, enc, partners, tau=0.1)  # >= 99 % of cells masked
+    found = match_frame(boxes, scores, gt, 0.5)
+    assert len(gt) >= 8 and float(found.sum()) >= 0.8 * len(gt)
+    top = found[torch.argsort(scores, descending=True)[: len(gt)]]
+    assert float(top.float().mean()) >= 0.8  # the |GT| best-scored detections are mostly right
+    assert min(float(m.mask_ratio[0]) for m in msgs) > 0.95
