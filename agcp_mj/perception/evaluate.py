@@ -65,6 +65,8 @@ class PerceptionEvalCfg:
     timing_repeats: int = 10
     timing_only: bool = False
     """Only time encode and fuse on the first frame (no AP)."""
+    single_agent: bool = False
+    """Only the single-agent AP of each agent type (its own head, against the vehicles it hit)."""
     progress: bool = True
 
 
@@ -97,6 +99,19 @@ def fused_detections(
     head, msgs = model.fuse_agents(enc, ego, partners, [tau] * len(partners), poses)
     det = decode(head, model.cfg.grid, model.stride)[0]
     return det.boxes, det.scores, msgs
+
+
+def single_agent_ap(model: CoopDetector, frames: list[Frame], min_hits: int = 1, progress: bool = False) -> dict:
+    """AP of every agent type's own detections (no fusion) against the vehicles that agent hit, by type."""
+    acc: dict[str, APAccumulator] = {}
+    counts: dict[str, int] = {}
+    for f in tqdm(frames, desc="single-agent AP", disable=not progress):
+        enc = model.encode(f.points, f.types)
+        for s, (t, det) in enumerate(zip(f.types, decode(enc.head, model.cfg.grid, model.stride), strict=True)):
+            gt = f.single_targets(s, model.cfg.grid, min_hits).float()
+            acc.setdefault(t, APAccumulator()).add(det.boxes, det.scores, gt)
+            counts[t] = counts.get(t, 0) + len(gt)
+    return {t: {"gt": counts[t], **{f"ap@{k}": v for k, v in a.ap().items()}} for t, a in acc.items()}
 
 
 def _device_name(device: torch.device) -> str:
@@ -145,6 +160,12 @@ def evaluate(cfg: PerceptionEvalCfg) -> dict:
             cfg.out.write_text(json.dumps(result, indent=2))
         return result
     grid = model.cfg.grid
+    if cfg.single_agent:
+        result = {"model": str(cfg.model), "device": _device_name(device), "frames": len(frames)}
+        result["single_agent"] = single_agent_ap(model, frames, cfg.min_hits, cfg.progress)
+        if cfg.out is not None:
+            cfg.out.write_text(json.dumps(result, indent=2))
+        return result
     sets = {name: APAccumulator() for name in PARTNER_SETS}
     samples = []
     gt_counts = []
@@ -198,6 +219,12 @@ def evaluate(cfg: PerceptionEvalCfg) -> dict:
 
 def report_table(result: dict) -> str:
     """Markdown tables of an ``evaluate`` result."""
+    if "single_agent" in result:
+        rows = [
+            f"| {t} | {r['gt']} | {r['ap@0.3']:.3f} | {r['ap@0.5']:.3f} | {r['ap@0.7']:.3f} |"
+            for t, r in result["single_agent"].items()
+        ]
+        return "\n".join(["| agent type | GT | AP@0.3 | AP@0.5 | AP@0.7 |", "|---|---|---|---|---|", *rows])
     if "partner_sets" not in result:
         return "\n".join(
             ["| timing | ms |", "|---|---|"]

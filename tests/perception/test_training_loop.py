@@ -130,6 +130,9 @@ def test_evaluation_reports_ap_mask_ratios_and_timing(tiny_data, tmp_path):
     assert result["timing"]["encode_cav_ms"] > 0 and "| ego only |" in report_table(result)
     timing = evaluate(PerceptionEvalCfg(model=path, data=tiny_data, device="cpu", timing_only=True, progress=False))
     assert set(timing) == {"model", "device", "timing"}
+    single = evaluate(PerceptionEvalCfg(model=path, data=tiny_data, device="cpu", single_agent=True, progress=False))
+    assert set(single["single_agent"]) == {"cav"} and single["single_agent"]["cav"]["gt"] > 0
+    assert "| cav |" in report_table(single)
 
 
 def test_the_perception_benchmark_times_every_agent_type_of_the_default_scene(tmp_path):
