@@ -39,6 +39,14 @@ def _check(ok: bool, cls: object, name: str, message: str) -> None:
         raise ValueError(f"{type(cls).__name__}.{name}: {message}")
 
 
+def check_min(cfg: object, names: tuple[str, ...], low: float, strict: bool = False) -> None:
+    """Raises ``ValueError`` naming the first field of ``names`` below ``low`` (or at it, when ``strict``)."""
+    for name in names:
+        value = getattr(cfg, name)
+        ok = value > low if strict else value >= low
+        _check(ok, cfg, name, f"must be {'>' if strict else '>='} {low}, got {value}")
+
+
 def _check_range(cfg: object, name: str, low_bound: float = 0.0, strict: bool = False) -> None:
     low, high = getattr(cfg, name)
     ok_low = low > low_bound if strict else low >= low_bound
@@ -197,21 +205,24 @@ class VehicleControlCfg:
     path (zipper merge)."""
 
     def __post_init__(self) -> None:
-        for name in (
-            "stanley_gain",
-            "stanley_soft_mps",
-            "idm_accel_mps2",
-            "idm_brake_mps2",
-            "idm_headway_s",
-            "idm_min_gap_m",
-            "max_brake_mps2",
-            "speed_gain_per_s",
-            "lookahead_leader_m",
-            "merge_horizon_m",
-        ):
-            _check(getattr(self, name) > 0, self, name, f"must be > 0, got {getattr(self, name)}")
-        for name in ("lateral_integral_gain", "yaw_rate_damping_s", "speed_integral_gain_per_s2"):
-            _check(getattr(self, name) >= 0, self, name, f"must be >= 0, got {getattr(self, name)}")
+        check_min(
+            self,
+            (
+                "stanley_gain",
+                "stanley_soft_mps",
+                "idm_accel_mps2",
+                "idm_brake_mps2",
+                "idm_headway_s",
+                "idm_min_gap_m",
+                "max_brake_mps2",
+                "speed_gain_per_s",
+                "lookahead_leader_m",
+                "merge_horizon_m",
+            ),
+            0,
+            strict=True,
+        )
+        check_min(self, ("lateral_integral_gain", "yaw_rate_damping_s", "speed_integral_gain_per_s2"), 0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -234,8 +245,7 @@ class QuadControlCfg:
             vals = getattr(self, name)
             _check(len(vals) == 3 and all(v > 0 for v in vals), self, name, f"needs three gains > 0, got {vals}")
         _check(0.0 < self.max_tilt_rad < 1.4, self, "max_tilt_rad", f"must be in (0, 1.4), got {self.max_tilt_rad}")
-        for name in ("att_natural_freq_radps", "att_damping_ratio"):
-            _check(getattr(self, name) > 0, self, name, f"must be > 0, got {getattr(self, name)}")
+        check_min(self, ("att_natural_freq_radps", "att_damping_ratio"), 0, strict=True)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -407,27 +417,34 @@ class RadioCfg:
             _check_range(self, name, low_bound=-100.0)
         for name in ("bandwidth_mhz_cav", "bandwidth_mhz_uav", "bandwidth_mhz_rsu"):
             _check_range(self, name, strict=True)
-        for name in (
-            "uav_los_a",
-            "uav_los_b",
-            "uav_exponent_los",
-            "uav_exponent_nlos",
-            "cav_exponent_los",
-            "cav_exponent_nlos",
-            "comm_range_m",
-        ):
-            _check(getattr(self, name) > 0, self, name, f"must be > 0, got {getattr(self, name)}")
-        for name in (
-            "uav_sigma_los_db",
-            "uav_sigma_nlos_db",
-            "rsu_sigma_los_db",
-            "rsu_sigma_nlos_db",
-            "cav_sigma_los_db",
-            "cav_sigma_nlos_db",
-            "cav_blockage_db",
-            "cav_blockage_sigma_db",
-        ):
-            _check(getattr(self, name) >= 0, self, name, f"must be >= 0, got {getattr(self, name)}")
+        check_min(
+            self,
+            (
+                "uav_los_a",
+                "uav_los_b",
+                "uav_exponent_los",
+                "uav_exponent_nlos",
+                "cav_exponent_los",
+                "cav_exponent_nlos",
+                "comm_range_m",
+            ),
+            0,
+            strict=True,
+        )
+        check_min(
+            self,
+            (
+                "uav_sigma_los_db",
+                "uav_sigma_nlos_db",
+                "rsu_sigma_los_db",
+                "rsu_sigma_nlos_db",
+                "cav_sigma_los_db",
+                "cav_sigma_nlos_db",
+                "cav_blockage_db",
+                "cav_blockage_sigma_db",
+            ),
+            0,
+        )
 
 
 @dataclass(frozen=True, kw_only=True)

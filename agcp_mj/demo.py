@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from agcp_mj.config import LidarCfg, WorldCfg, to_jsonable
+from agcp_mj.config import LidarCfg, WorldCfg, check_min, to_jsonable
 from agcp_mj.scene import World
 
 
@@ -32,10 +32,8 @@ class DemoCfg:
     """Vehicles within this distance of the ego count for the visibility summary."""
 
     def __post_init__(self) -> None:
-        if self.slots < 1:
-            raise ValueError(f"DemoCfg.slots: must be >= 1, got {self.slots}")
-        if self.lidar_every < 0:
-            raise ValueError(f"DemoCfg.lidar_every: must be >= 0, got {self.lidar_every}")
+        check_min(self, ("slots",), 1)
+        check_min(self, ("lidar_every",), 0)
 
 
 class _LidarStats:

@@ -19,7 +19,7 @@ from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
 from agcp_mj.perception.evaluate import timing
 from agcp_mj.perception.model import CoopDetector, PerceptionCfg
 from agcp_mj.perception.samples import load_frames
-from agcp_mj.perception.training import load_model, resolve_device
+from agcp_mj.perception.training import device_name, load_model, resolve_device
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,7 +61,7 @@ def run_perception_bench(cfg: PerceptionBenchCfg) -> dict:
         frame = load_frames(generate_dataset(data), device)[0]
     with torch.no_grad():
         times = timing(model, frame, cfg.repeats, device)
-    name = torch.cuda.get_device_name(device) if device.type == "cuda" else machine()["cpu"]
+    name = device_name(device) if device.type == "cuda" else machine()["cpu"]
     rows = [
         {"what": k.removesuffix("_ms").replace("_", " "), "ms": f"{v:.2f}"}
         for k, v in times.items()

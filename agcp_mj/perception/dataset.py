@@ -30,7 +30,7 @@ import numpy as np
 from tqdm import tqdm
 
 from agcp_mj.comm.rate import TYPE_NAMES
-from agcp_mj.config import BevGridCfg, LidarCfg, WorldCfg, to_jsonable
+from agcp_mj.config import BevGridCfg, LidarCfg, WorldCfg, check_min, to_jsonable
 from agcp_mj.lidar import Scan, WorldLidar
 from agcp_mj.scene import World
 from agcp_mj.scene.world import quat_to_mat
@@ -62,11 +62,8 @@ class DatasetCfg:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("episodes", "slots_per_episode", "frame_every", "workers"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"DatasetCfg.{name}: must be >= 1, got {getattr(self, name)}")
-        if self.seed < 0:
-            raise ValueError(f"DatasetCfg.seed: must be >= 0, got {self.seed}")
+        check_min(self, ("episodes", "slots_per_episode", "frame_every", "workers"), 1)
+        check_min(self, ("seed",), 0)
 
 
 def vehicle_hits(world: World, scan: Scan) -> np.ndarray:
@@ -181,7 +178,7 @@ def _record_episode(job: tuple[DatasetCfg, int, Path]) -> int:
     frames = []
     for slot in range(cfg.slots_per_episode):
         world.step_slot()
-        if (slot + 1) % cfg.frame_every == 0 and len(frames) < cfg.slots_per_episode // cfg.frame_every:
+        if (slot + 1) % cfg.frame_every == 0:
             frames.append(_frame(world, lidar, cfg.grid))
     _write_episode(path, frames, lidar.agents, world, seed)
     return 1

@@ -28,7 +28,7 @@ from agcp_mj.perception.ap import APAccumulator
 from agcp_mj.perception.detector import decode
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
 from agcp_mj.perception.samples import Frame, episode_paths, load_frames, relative_poses
-from agcp_mj.perception.training import load_model, resolve_device
+from agcp_mj.perception.training import device_name, load_model, resolve_device
 
 PARTNER_SETS: dict[str, tuple[str, ...]] = {
     "ego only": (),
@@ -114,10 +114,6 @@ def single_agent_ap(model: CoopDetector, frames: list[Frame], min_hits: int = 1,
     return {t: {"gt": counts[t], **{f"ap@{k}": v for k, v in a.ap().items()}} for t, a in acc.items()}
 
 
-def _device_name(device: torch.device) -> str:
-    return torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
-
-
 def _time_ms(fn, repeats: int, device: torch.device) -> float:
     fn()  # warm-up
     if device.type == "cuda":
@@ -139,7 +135,7 @@ def timing(model: CoopDetector, frame: Frame, repeats: int, device: torch.device
     n = len(frame.types)
     out[f"encode_all_{n}_agents_ms"] = _time_ms(lambda: model.encode(frame.points, frame.types), repeats, device)
     enc = model.encode(frame.points, frame.types)
-    partners = partners_of(frame, tuple(PARTNER_SETS["all partners"]))
+    partners = partners_of(frame, PARTNER_SETS["all partners"])
     out["fuse_decode_ms"] = _time_ms(lambda: fused_detections(model, frame, enc, partners, 0.0), repeats, device)
     out["fuse_partners"] = len(partners)
     return out
@@ -153,26 +149,28 @@ def evaluate(cfg: PerceptionEvalCfg) -> dict:
     frames = load_frames(episode_paths(cfg.data), device)
     if cfg.max_frames:
         frames = frames[: cfg.max_frames]
+    result = {"model": str(cfg.model), "device": device_name(device)}
     if cfg.timing_only:
-        result = {"model": str(cfg.model), "device": _device_name(device)}
         result["timing"] = timing(model, frames[0], cfg.timing_repeats, device)
-        if cfg.out is not None:
-            cfg.out.write_text(json.dumps(result, indent=2))
-        return result
+    elif cfg.single_agent:
+        result |= {"frames": len(frames), "single_agent": single_agent_ap(model, frames, cfg.min_hits, cfg.progress)}
+    else:
+        result |= {"data": str(cfg.data), "frames": len(frames), **_cooperative_results(model, frames, cfg, device)}
+    if cfg.out is not None:
+        cfg.out.parent.mkdir(parents=True, exist_ok=True)
+        cfg.out.write_text(json.dumps(result, indent=2))
+    return result
+
+
+def _cooperative_results(
+    model: CoopDetector, frames: list[Frame], cfg: PerceptionEvalCfg, device: torch.device
+) -> dict:
     grid = model.cfg.grid
-    if cfg.single_agent:
-        result = {"model": str(cfg.model), "device": _device_name(device), "frames": len(frames)}
-        result["single_agent"] = single_agent_ap(model, frames, cfg.min_hits, cfg.progress)
-        if cfg.out is not None:
-            cfg.out.write_text(json.dumps(result, indent=2))
-        return result
     sets = {name: APAccumulator() for name in PARTNER_SETS}
     samples = []
-    gt_counts = []
-    for f in tqdm(frames, desc="eval pass 1", disable=not cfg.progress):
+    gts = [f.coop_targets(0, list(range(len(f.types))), grid, cfg.min_hits).float() for f in frames]
+    for f, gt in tqdm(list(zip(frames, gts, strict=True)), desc="eval pass 1", disable=not cfg.progress):
         enc = model.encode(f.points, f.types)
-        gt = f.coop_targets(0, list(range(len(f.types))), grid, cfg.min_hits).float()
-        gt_counts.append(len(gt))
         for name, types in PARTNER_SETS.items():
             boxes, scores, _ = fused_detections(model, f, enc, partners_of(f, types), cfg.tau)
             sets[name].add(boxes, scores, gt)
@@ -182,21 +180,16 @@ def evaluate(cfg: PerceptionEvalCfg) -> dict:
     tau_for = {r: tau_for_mask_ratio(values, r) for r in cfg.mask_ratio_targets}
     taus = sorted(set(cfg.taus) | set(tau_for.values()))
     sweep = {t: {"ap": APAccumulator(), "ratio": [], "bits": []} for t in taus}
-    for f in tqdm(frames, desc="eval pass 2", disable=not cfg.progress):
+    for f, gt in tqdm(list(zip(frames, gts, strict=True)), desc="eval pass 2", disable=not cfg.progress):
         enc = model.encode(f.points, f.types)
-        gt = f.coop_targets(0, list(range(len(f.types))), grid, cfg.min_hits).float()
         partners = partners_of(f, PARTNER_SETS["all partners"])
         for t in taus:
             boxes, scores, msgs = fused_detections(model, f, enc, partners, t)
             sweep[t]["ap"].add(boxes, scores, gt)
             sweep[t]["ratio"] += [float(m.mask_ratio[0]) for m in msgs]
             sweep[t]["bits"] += [float(m.bits[0]) for m in msgs]
-    result = {
-        "model": str(cfg.model),
-        "data": str(cfg.data),
-        "device": _device_name(device),
-        "frames": len(frames),
-        "gt_per_frame": sum(gt_counts) / max(len(gt_counts), 1),
+    return {
+        "gt_per_frame": sum(len(g) for g in gts) / max(len(gts), 1),
         "config": to_jsonable(asdict(cfg)),
         "partner_sets": {name: {f"ap@{k}": v for k, v in acc.ap().items()} for name, acc in sets.items()},
         "tau_for_mask_ratio": {str(r): t for r, t in tau_for.items()},
@@ -211,10 +204,6 @@ def evaluate(cfg: PerceptionEvalCfg) -> dict:
         ],
         "timing": timing(model, frames[0], cfg.timing_repeats, device),
     }
-    if cfg.out is not None:
-        cfg.out.parent.mkdir(parents=True, exist_ok=True)
-        cfg.out.write_text(json.dumps(result, indent=2))
-    return result
 
 
 def report_table(result: dict) -> str:
@@ -225,11 +214,10 @@ def report_table(result: dict) -> str:
             for t, r in result["single_agent"].items()
         ]
         return "\n".join(["| agent type | GT | AP@0.3 | AP@0.5 | AP@0.7 |", "|---|---|---|---|---|", *rows])
+    timing_lines = ["| timing | ms |", "|---|---|"]
+    timing_lines += [f"| {k} | {v:.2f} |" for k, v in result["timing"].items() if k.endswith("_ms")]
     if "partner_sets" not in result:
-        return "\n".join(
-            ["| timing | ms |", "|---|---|"]
-            + [f"| {k} | {v:.2f} |" for k, v in result["timing"].items() if k.endswith("_ms")]
-        )
+        return "\n".join(timing_lines)
     lines = ["| partners | AP@0.3 | AP@0.5 | AP@0.7 |", "|---|---|---|---|"]
     for name, ap in result["partner_sets"].items():
         lines.append(f"| {name} | {ap['ap@0.3']:.3f} | {ap['ap@0.5']:.3f} | {ap['ap@0.7']:.3f} |")
@@ -239,9 +227,7 @@ def report_table(result: dict) -> str:
             f"| {row['tau']:.4g} | {row['mask_ratio'] * 100:.1f} % | {row['payload_bits'] / 1e6:.2f} | "
             f"{row['ap@0.5']:.3f} | {row['ap@0.7']:.3f} |"
         )
-    lines += ["", "| timing | ms |", "|---|---|"]
-    lines += [f"| {k} | {v:.2f} |" for k, v in result["timing"].items() if k.endswith("_ms")]
-    return "\n".join(lines)
+    return "\n".join([*lines, "", *timing_lines])
 
 
 __all__ = ["PARTNER_SETS", "PerceptionEvalCfg", "evaluate", "report_table"]

@@ -54,14 +54,6 @@ class PipelineCfg:
     progress: bool = True
 
 
-def _train(cfg: PerceptionTrainCfg) -> None:
-    train(cfg)
-
-
-def _eval(cfg: PerceptionEvalCfg) -> None:
-    evaluate(cfg)
-
-
 def _run_all(fn, cfgs: list, parallel: bool) -> None:
     if parallel and len(cfgs) > 1:
         ctx = multiprocessing.get_context("spawn")
@@ -130,7 +122,7 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
         for fusion in FUSIONS
     ]
     todo = [c for c in coops if not (c.out / "model.pt").exists()]
-    _run_all(_train, todo, cfg.parallel)
+    _run_all(train, todo, cfg.parallel)
     if any(not (c.out / "model.pt").exists() for c in coops):
         return {}
     done("coop")
@@ -144,7 +136,7 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
         )
         for c, f in zip(coops, FUSIONS, strict=True)
     ]
-    _run_all(_eval, [e for e in evals if not e.out.exists()], cfg.parallel)
+    _run_all(evaluate, [e for e in evals if not e.out.exists()], cfg.parallel)
     done("eval")
     results = {}
     for c, e, f in zip(coops, evals, FUSIONS, strict=True):

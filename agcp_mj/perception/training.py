@@ -29,7 +29,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from agcp_mj.config import to_jsonable
+from agcp_mj.config import check_min, to_jsonable
 from agcp_mj.perception.model import CoopDetector, PerceptionCfg
 from agcp_mj.perception.samples import Frame, episode_paths, load_frames, relative_poses
 from agcp_mj.perception.targets import head_loss, make_targets
@@ -77,16 +77,13 @@ class PerceptionTrainCfg:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("batch_frames", "checkpoint_every", "log_every", "min_hits"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"PerceptionTrainCfg.{name}: must be >= 1, got {getattr(self, name)}")
-        for name in ("pretrain_steps", "coop_steps", "time_limit_s", "stop_at_step", "aux_weight", "weight_decay"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"PerceptionTrainCfg.{name}: must be >= 0, got {getattr(self, name)}")
+        check_min(self, ("batch_frames", "checkpoint_every", "log_every", "min_hits"), 1)
+        check_min(
+            self, ("pretrain_steps", "coop_steps", "time_limit_s", "stop_at_step", "aux_weight", "weight_decay"), 0
+        )
         if not 0.0 <= self.tau_max <= 1.0:
             raise ValueError(f"PerceptionTrainCfg.tau_max: must lie in [0, 1], got {self.tau_max}")
-        if self.lr <= 0:
-            raise ValueError(f"PerceptionTrainCfg.lr: must be > 0, got {self.lr}")
+        check_min(self, ("lr",), 0, strict=True)
 
     @property
     def total_steps(self) -> int:
@@ -101,6 +98,11 @@ def resolve_device(device: str) -> torch.device:
     if dev.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(f"device {device!r}: CUDA is not available on this machine")
     return dev
+
+
+def device_name(device: torch.device) -> str:
+    """The GPU's name for a CUDA device, ``cpu`` otherwise (recorded with metrics and evaluations)."""
+    return torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
 
 
 def learning_rate(cfg: PerceptionTrainCfg, step: int) -> float:
@@ -269,8 +271,8 @@ def train(cfg: PerceptionTrainCfg) -> Path:
                 "phase": phase,
                 "loss": sum(window) / len(window),
                 "lr": learning_rate(cfg, step - 1),
+                "elapsed_s": round(time.monotonic() - t0, 2),
             }
-            record["elapsed_s"] = round(time.monotonic() - t0, 2)
             log.write(json.dumps(record) + "\n")
             log.flush()
             bar.set_postfix(loss=f"{record['loss']:.3f}", phase=phase)
@@ -282,7 +284,7 @@ def train(cfg: PerceptionTrainCfg) -> Path:
     metrics = {
         "steps": step,
         "frames": len(frames),
-        "device": torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu",
+        "device": device_name(device),
         "train_s": trained_s + time.monotonic() - t_start,
     }
     checkpoint(metrics)
