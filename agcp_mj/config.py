@@ -297,12 +297,22 @@ class LidarCfg:
     accel: str = "sectors"
     """Scan acceleration. ``sectors``: per sensor and azimuth sector, a list of the geoms whose bounding
     sphere the sector sees, sorted by nearest possible distance, built each scan (a ray stops at the first
-    candidate farther than its best hit; sectors whose list overflows fall back to the BVH). ``bvh``: every
-    ray traverses the world's BVH. Segment queries always use the BVH."""
+    candidate farther than its best hit). ``bvh``: every ray traverses the world's BVH. Segment queries
+    always use the BVH."""
     azimuth_sectors: int = 64
     """Number of azimuth sectors per sensor (``accel="sectors"``)."""
     sector_capacity: int = 96
-    """Geoms a sector's list holds before the sector falls back to the BVH."""
+    """Geoms a sector's list holds: the nearest ones; a ray whose best hit lies beyond the nearest dropped
+    candidate is finished by the BVH (results stay exact)."""
+    ray_tile: tuple[int, int] = (2, 16)
+    """(channels, azimuth steps) of the ray tiles that consecutive threads walk: on a GPU a warp of 32
+    threads then shares one sector list (16 steps = one of 64 sectors of 1024 steps). A pattern whose
+    channels or steps the tile does not divide is walked row by row. No effect on the results."""
+    cuda_block_dim: int = 256
+    """Threads per block of the scan launches (CUDA; on the CPU Warp runs one thread per block)."""
+    cuda_max_registers: int = 0
+    """Register cap per thread of the sector scan kernel on CUDA (0: the compiler's choice). A lower cap
+    puts more threads in flight and may spill; ``agcp bench lidar`` measures the effect."""
     range_noise_std_m: float = 0.0
     """Standard deviation of Gaussian range noise (0: exact geometry)."""
     dropout_prob: float = 0.0
@@ -329,6 +339,16 @@ class LidarCfg:
         _check(self.accel in ("sectors", "bvh"), self, "accel", f"must be 'sectors' or 'bvh', got {self.accel!r}")
         _check(self.azimuth_sectors >= 1, self, "azimuth_sectors", f"must be >= 1, got {self.azimuth_sectors}")
         _check(self.sector_capacity >= 1, self, "sector_capacity", f"must be >= 1, got {self.sector_capacity}")
+        _check(
+            len(self.ray_tile) == 2 and min(self.ray_tile) >= 1,
+            self,
+            "ray_tile",
+            f"must be two positive ints (channels, steps), got {self.ray_tile}",
+        )
+        _check(
+            1 <= self.cuda_block_dim <= 1024, self, "cuda_block_dim", f"must be in 1..1024, got {self.cuda_block_dim}"
+        )
+        _check(self.cuda_max_registers >= 0, self, "cuda_max_registers", f"must be >= 0, got {self.cuda_max_registers}")
         _check(self.range_noise_std_m >= 0, self, "range_noise_std_m", f"must be >= 0, got {self.range_noise_std_m}")
         _check(0.0 <= self.dropout_prob < 1.0, self, "dropout_prob", f"must be in [0, 1), got {self.dropout_prob}")
 

@@ -9,6 +9,8 @@ directions are materialized per world beforehand, untimed, as its API needs).
 
 from __future__ import annotations
 
+import gc
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +39,9 @@ class LidarBenchCfg:
     """Measure the ``mj_multiRay`` anchor (single world, CPU)."""
     mujoco_warp: bool = True
     """Measure ``mujoco_warp.rays`` with its BVH when mujoco-warp is installed."""
+    sweep: bool = False
+    """Also time the sector caster at the largest world count over ray tiles, register caps and block
+    sizes (``LidarCfg.ray_tile``, ``cuda_max_registers``, ``cuda_block_dim``): for tuning on a GPU."""
     warmup_slots: int = 5
     """Slots the default world is stepped before the scans (traffic in motion)."""
     seed: int = 0
@@ -65,6 +70,18 @@ def _sensor_setup(world: World, cfg: LidarCfg):
     return agents, patterns, poses, roots
 
 
+def _kernel_times(fn) -> dict[str, float]:
+    """Milliseconds per CUDA kernel (summed over launches of the same kernel) of one call of ``fn``."""
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_KERNEL_BUILTIN)
+    fn()
+    times: dict[str, float] = {}
+    for r in wp.timing_end():
+        name = re.sub(r"^(forward|builtin) kernel ", "", r.name).replace("scan_sectors__locals__", "scan_sectors.")
+        name = re.sub(r"_[0-9a-f]{8}$", "", name)  # the module hash
+        times[name] = times.get(name, 0.0) + float(r.elapsed)
+    return times
+
+
 def _bench_caster(world: World, cfg: LidarCfg, nworld: int, repeats: int, sync) -> dict:
     agents, patterns, poses, roots = _sensor_setup(world, cfg)
     caster = LidarCaster(world.model, cfg, patterns, nworld=nworld)
@@ -89,6 +106,7 @@ def _bench_caster(world: World, cfg: LidarCfg, nworld: int, repeats: int, sync) 
         "rays_per_s": rays / seconds,
         "valid_fraction": float(caster.scan(pose, exclude).valid.float().mean()),
         "sector_overflow": caster.sector_overflow_fraction(),
+        "kernel_ms": _kernel_times(run) if caster.device.is_cuda else None,
     }
 
 
@@ -151,6 +169,22 @@ def _bench_mujoco_warp(world: World, cfg: LidarCfg, nworld: int, repeats: int, d
     }
 
 
+def _sweep(world: World, cfg: LidarBenchCfg, nworld: int, sync) -> list[dict]:
+    runs = []
+    for tile in ((1, 1), (2, 16), (4, 8)):
+        for regs in (0, 64, 80):
+            for block in (128, 256):
+                lidar = LidarCfg(
+                    **{**cfg.lidar.__dict__, "device": cfg.device, "accel": "sectors", "ray_tile": tile,
+                       "cuda_max_registers": regs, "cuda_block_dim": block}
+                )  # fmt: skip
+                r = _bench_caster(world, lidar, nworld, cfg.repeats, sync)
+                method = f"sectors, tile {tile[0]}x{tile[1]}, regs {regs or 'auto'}, block {block}"
+                runs.append({"method": method, "device": cfg.device, "worlds": nworld, **r})
+                gc.collect()
+    return runs
+
+
 def run_lidar_bench(cfg: LidarBenchCfg) -> dict:
     world = World.build(WorldCfg(seed=cfg.seed))
     for _ in range(cfg.warmup_slots):
@@ -170,6 +204,7 @@ def run_lidar_bench(cfg: LidarBenchCfg) -> dict:
                 "ms/scan": f"{1e3 * r['s_per_scan']:.1f}",
                 "Mrays/s": f"{r['rays_per_s'] / 1e6:.2f}",
                 "x anchor": "1.00",
+                "x mujoco_warp": "-",
             }
         )
     anchor = results["multiray"]["rays_per_s"] if results["multiray"] else None
@@ -184,7 +219,10 @@ def run_lidar_bench(cfg: LidarBenchCfg) -> dict:
                 results["runs"].append(
                     {"method": "mujoco_warp.rays + BVH", "device": cfg.device, "worlds": nworld, **r}
                 )
-    for r in results["runs"]:
+    if cfg.sweep:
+        results["sweep"] = _sweep(world, cfg, max(cfg.worlds), sync)
+    mjw_rate = {r["worlds"]: r["rays_per_s"] for r in results["runs"] if r["method"].startswith("mujoco_warp")}
+    for r in results["runs"] + results.get("sweep", []):
         rows.append(
             {
                 "method": f"{r['method']} [{r['device']}]",
@@ -193,13 +231,19 @@ def run_lidar_bench(cfg: LidarBenchCfg) -> dict:
                 "ms/scan": f"{1e3 * r['s_per_scan']:.1f}",
                 "Mrays/s": f"{r['rays_per_s'] / 1e6:.2f}",
                 "x anchor": f"{r['rays_per_s'] / anchor:.2f}" if anchor else "-",
+                "x mujoco_warp": f"{r['rays_per_s'] / mjw_rate[r['worlds']]:.2f}" if r["worlds"] in mjw_rate else "-",
             }
         )
+        if r.get("kernel_ms"):
+            r["kernel_ms_text"] = ", ".join(f"{k} {v:.2f}" for k, v in r["kernel_ms"].items())
     print(
         f"default expressway world (seed {cfg.seed}, after {cfg.warmup_slots} slots), 8 sensors; "
         f"median of {cfg.repeats}"
     )
-    print_table(rows, ["method", "worlds", "rays", "ms/scan", "Mrays/s", "x anchor"])
+    print_table(rows, ["method", "worlds", "rays", "ms/scan", "Mrays/s", "x anchor", "x mujoco_warp"])
+    for r in results["runs"] + results.get("sweep", []):
+        if r.get("kernel_ms_text"):
+            print(f"  kernels (ms), {r['method']}, {r['worlds']} worlds: {r.pop('kernel_ms_text')}")
     payload = {
         "benchmark": "lidar",
         "machine": machine(),

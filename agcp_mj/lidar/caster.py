@@ -102,6 +102,7 @@ class LidarCaster:
         self.device = wp.get_device(cfg.device)
         self.patterns = [p if isinstance(p, ScanPattern) else get_pattern(p) for p in patterns]
         self._select_geoms()
+        self.has_meshes = bool((model.geom_type[self.bvh_geoms] == mujoco.mjtGeom.mjGEOM_MESH).any())
         self._upload_model()
         self._upload_patterns()
         self._alloc_world_state()
@@ -180,6 +181,10 @@ class LidarCaster:
         tables.azimuth = wp.array(azimuth, dtype=wp.vec2, device=dev)
         tables.channels = wp.array(np.array([p.channels for p in unique], np.int32), dtype=int, device=dev)
         tables.steps = wp.array(np.array([p.azimuth_steps for p in unique], np.int32), dtype=int, device=dev)
+        tc, ts = self.cfg.ray_tile
+        divides = [p.channels % tc == 0 and p.azimuth_steps % ts == 0 for p in unique]
+        tiles = [(tc, ts) if ok else (1, p.azimuth_steps) for ok, p in zip(divides, unique, strict=True)]
+        tables.tile = wp.array(np.array(tiles, np.int32), dtype=wp.vec2i, device=dev)
         tables.range = wp.array(
             np.array([[p.min_range_m, p.max_range_m] for p in unique], np.float32), dtype=wp.vec2, device=dev
         )
@@ -302,16 +307,25 @@ class LidarCaster:
         pose_wp = wp.array(pose, dtype=float, device=self.device)
         exclude_wp = wp.array(exclude, dtype=int, device=self.device)
         use_sectors = self.cfg.accel == "sectors" and len(self.bvh_geoms) > 0
-        if use_sectors:
-            self._build_sector_lists(pose_wp, exclude_wp)
         self._scans += 1
         noise_seed = (self.seed * 1_000_003 + self._scans) % (2**31 - 1)
+        ray_args = [int(self.cfg.frame == "world"), float(self.cfg.range_noise_std_m), float(self.cfg.dropout_prob),
+                    int(noise_seed)]  # fmt: skip
+        outputs = [b["points"], b["dist"], b["geom"], b["body"], b["valid"]]
+        noisy = self.cfg.range_noise_std_m > 0 or self.cfg.dropout_prob > 0
+        if use_sectors:
+            self._build_sector_lists(pose_wp, exclude_wp)
+            wp.launch(
+                kernels.scan_sectors(self.has_meshes, noisy, self.cfg.cuda_max_registers), dim=(B, S, R),
+                device=self.device, block_dim=self.cfg.cuda_block_dim,
+                inputs=[self.scene, self.pattern_tables, self._lists, pose_wp, *ray_args], outputs=outputs,
+            )  # fmt: skip
+        if use_sectors and not self.device.is_cuda and not np.isfinite(self._lists.cutoff.numpy()).any():
+            return self._scan_out  # no list dropped a candidate: every ray is finished (a free check on the CPU)
+        # accel="bvh": every ray; after a sector scan: the rays it left unfinished (beyond a full list's cutoff)
         wp.launch(
-            kernels.scan, dim=(B, S, R), device=self.device,
-            inputs=[self.scene, self.pattern_tables, self._lists, pose_wp, exclude_wp, int(use_sectors),
-                    int(self.cfg.frame == "world"), float(self.cfg.range_noise_std_m), float(self.cfg.dropout_prob),
-                    int(noise_seed)],
-            outputs=[b["points"], b["dist"], b["geom"], b["body"], b["valid"]],
+            kernels.scan_bvh, dim=(B, S, R), device=self.device, block_dim=self.cfg.cuda_block_dim,
+            inputs=[self.scene, self.pattern_tables, pose_wp, exclude_wp, int(use_sectors), *ray_args], outputs=outputs,
         )  # fmt: skip
         return self._scan_out
 
@@ -337,15 +351,16 @@ class LidarCaster:
             kernels.sector_lists,
             dim=(B, S, self.cfg.azimuth_sectors),
             device=dev,
-            inputs=list(self._candidates),
-            outputs=[lists.item, lists.near, lists.el, lists.count],
+            inputs=[*self._candidates, self.scene.bvh_geom],
+            outputs=[lists.geom, lists.near, lists.el, lists.count, lists.cutoff],
         )
 
     def sector_overflow_fraction(self) -> float:
-        """Share of (world, sensor, sector) lists of the last scan that overflowed and used the BVH."""
+        """Share of (world, sensor, sector) lists of the last scan that dropped candidates (some of their rays
+        may have been finished by the BVH)."""
         if self._candidates is None:
             return 0.0
-        return float((self._lists.count.numpy() < 0).mean())
+        return float(np.isfinite(self._lists.cutoff.numpy()).mean())
 
     def segment_hits(self, start, end, exclude_root=None, static_only: bool = False) -> SegmentHits:
         """First blocker along each segment from ``start`` [B, L, 3] to ``end`` [B, L, 3] (world frame).
@@ -395,10 +410,11 @@ class WorldLidar:
 
 def _sector_lists(shape: tuple[int, int, int, int], device) -> kernels.SectorLists:
     lists = kernels.SectorLists()
-    lists.item = wp.zeros(shape, dtype=int, device=device)
+    lists.geom = wp.zeros(shape, dtype=int, device=device)
     lists.near = wp.zeros(shape, dtype=float, device=device)
     lists.el = wp.zeros(shape, dtype=wp.vec2, device=device)
-    lists.count = wp.full(shape[:3], -1, dtype=int, device=device)
+    lists.count = wp.zeros(shape[:3], dtype=int, device=device)
+    lists.cutoff = wp.full(shape[:3], wp.inf, dtype=float, device=device)
     return lists
 
 

@@ -8,6 +8,8 @@ L segments.
 
 from __future__ import annotations
 
+import functools
+
 import warp as wp
 
 from agcp_mj.lidar.geometry import GEOM_MESH, primitive_normal, ray_plane, ray_primitive
@@ -82,29 +84,39 @@ def quat_wxyz_to_mat(q: wp.vec4) -> wp.mat33:
 
 
 @wp.func
-def test_geom(scene: Scene, hit: Hit, g: int, world: int, origin: wp.vec3, direction: wp.vec3) -> Hit:
-    """``hit`` updated with geom ``g`` if the ray meets it before ``hit.dist``."""
+def test_primitive(scene: Scene, hit: Hit, g: int, world: int, origin: wp.vec3, direction: wp.vec3) -> Hit:
+    """``hit`` updated with primitive geom ``g`` if the ray meets it before ``hit.dist`` (normal not set)."""
     rot = scene.geom_xmat[world, g]
-    local_p = wp.transpose(rot) * (origin - scene.geom_xpos[world, g])
-    local_v = wp.transpose(rot) * direction
+    t = ray_primitive(
+        scene.geom_type[g], wp.transpose(rot) * (origin - scene.geom_xpos[world, g]), wp.transpose(rot) * direction,
+        scene.geom_size[g],
+    )  # fmt: skip
     out = hit
-    if scene.geom_type[g] == GEOM_MESH:
-        t = float(0.0)
-        u = float(0.0)
-        v = float(0.0)
-        sign = float(0.0)
-        n = wp.vec3()
-        face = int(0)
-        mesh = scene.mesh_ids[scene.geom_dataid[g]]
-        if wp.mesh_query_ray(mesh, local_p, local_v, hit.dist, t, u, v, sign, n, face):
-            out.dist = t
-            out.geom = g
-            out.normal = rot * wp.normalize(n)
-    else:
-        t = ray_primitive(scene.geom_type[g], local_p, local_v, scene.geom_size[g])
-        if t >= 0.0 and t < hit.dist:
-            out.dist = t
-            out.geom = g
+    if t >= 0.0 and t < hit.dist:
+        out.dist = t
+        out.geom = g
+    return out
+
+
+@wp.func
+def test_geom(scene: Scene, hit: Hit, g: int, world: int, origin: wp.vec3, direction: wp.vec3) -> Hit:
+    """``test_primitive`` for any geom: meshes through their ``wp.Mesh`` BVH, which gives their normal."""
+    if scene.geom_type[g] != GEOM_MESH:
+        return test_primitive(scene, hit, g, world, origin, direction)
+    rot = scene.geom_xmat[world, g]
+    t = float(0.0)
+    u = float(0.0)
+    v = float(0.0)
+    sign = float(0.0)
+    n = wp.vec3()
+    face = int(0)
+    mesh = scene.mesh_ids[scene.geom_dataid[g]]
+    local_p = wp.transpose(rot) * (origin - scene.geom_xpos[world, g])
+    out = hit
+    if wp.mesh_query_ray(mesh, local_p, wp.transpose(rot) * direction, hit.dist, t, u, v, sign, n, face):
+        out.dist = t
+        out.geom = g
+        out.normal = rot * wp.normalize(n)
     return out
 
 
@@ -224,19 +236,25 @@ def sector_lists(
     near_in: wp.array(dtype=float, ndim=3),  # [B, S, G]
     az_in: wp.array(dtype=wp.vec2, ndim=3),  # [B, S, G]
     el_in: wp.array(dtype=wp.vec2, ndim=3),  # [B, S, G]
-    list_item_out: wp.array(dtype=int, ndim=4),  # [B, S, NA, CAP] BVH item, nearest first
+    bvh_geom: wp.array(dtype=int),  # [G]
+    list_geom_out: wp.array(dtype=int, ndim=4),  # [B, S, NA, CAP] model geom id, nearest first
     list_near_out: wp.array(dtype=float, ndim=4),  # [B, S, NA, CAP]
     list_el_out: wp.array(dtype=wp.vec2, ndim=4),  # [B, S, NA, CAP]
-    list_count_out: wp.array(dtype=int, ndim=3),  # [B, S, NA]; -1: overflow, the sector's rays use the BVH
+    list_count_out: wp.array(dtype=int, ndim=3),  # [B, S, NA]
+    list_cutoff_out: wp.array(dtype=float, ndim=3),  # [B, S, NA] nearest distance of a dropped candidate
 ):
-    """Per sensor and azimuth sector, the candidate geoms sorted by their nearest possible distance."""
+    """Per sensor and azimuth sector, the CAP candidate geoms of smallest nearest-possible distance, sorted.
+
+    When more candidates meet the sector, the farthest are dropped and ``cutoff`` is the nearest possible
+    distance of those dropped (inf when none was): a ray of the sector whose best hit lies beyond it is
+    finished by the BVH."""
     world, sensor, sector = wp.tid()
-    cap = list_item_out.shape[3]
+    cap = list_geom_out.shape[3]
     width = 2.0 * wp.pi / float(list_count_out.shape[2])
     s0 = -wp.pi + width * float(sector)
     s1 = s0 + width
     count = int(0)
-    overflow = int(0)
+    cutoff = float(wp.inf)
     for item in range(near_in.shape[2]):
         near = near_in[world, sensor, item]
         if near == wp.inf:
@@ -244,20 +262,25 @@ def sector_lists(
         az = az_in[world, sensor, item]
         if not _overlaps(az[0], az[1], s0, s1):
             continue
-        if count == cap:
-            overflow = 1
-            break
+        if count == cap:  # full: the new candidate or the list's farthest is dropped
+            last = list_near_out[world, sensor, sector, cap - 1]
+            if near >= last:
+                cutoff = wp.min(cutoff, near)
+                continue
+            cutoff = wp.min(cutoff, last)
+            count = cap - 1
         j = count  # insertion into the sorted list
         while j > 0 and list_near_out[world, sensor, sector, j - 1] > near:
-            list_item_out[world, sensor, sector, j] = list_item_out[world, sensor, sector, j - 1]
+            list_geom_out[world, sensor, sector, j] = list_geom_out[world, sensor, sector, j - 1]
             list_near_out[world, sensor, sector, j] = list_near_out[world, sensor, sector, j - 1]
             list_el_out[world, sensor, sector, j] = list_el_out[world, sensor, sector, j - 1]
             j -= 1
-        list_item_out[world, sensor, sector, j] = item
+        list_geom_out[world, sensor, sector, j] = bvh_geom[item]
         list_near_out[world, sensor, sector, j] = near
         list_el_out[world, sensor, sector, j] = el_in[world, sensor, item]
         count += 1
-    list_count_out[world, sensor, sector] = wp.where(overflow != 0, -1, count)
+    list_count_out[world, sensor, sector] = count
+    list_cutoff_out[world, sensor, sector] = cutoff
 
 
 @wp.struct
@@ -269,26 +292,130 @@ class Patterns:
     sector: wp.array(dtype=int, ndim=2)  # [npattern, max steps] azimuth sector of each step
     channels: wp.array(dtype=int)  # [npattern]
     steps: wp.array(dtype=int)  # [npattern] azimuth steps
+    tile: wp.array(dtype=wp.vec2i)  # [npattern] (channels, steps) of the ray tile a thread block walks
     range: wp.array(dtype=wp.vec2)  # [npattern] (min, max) m
     of_sensor: wp.array(dtype=int)  # [S] pattern of each sensor
 
 
 @wp.struct
 class SectorLists:
-    item: wp.array(dtype=int, ndim=4)  # [B, S, NA, CAP]
+    geom: wp.array(dtype=int, ndim=4)  # [B, S, NA, CAP]
     near: wp.array(dtype=float, ndim=4)  # [B, S, NA, CAP]
     el: wp.array(dtype=wp.vec2, ndim=4)  # [B, S, NA, CAP]
     count: wp.array(dtype=int, ndim=3)  # [B, S, NA]
+    cutoff: wp.array(dtype=float, ndim=3)  # [B, S, NA]
 
 
-@wp.kernel
-def scan(
+@wp.struct
+class Ray:
+    """One thread's ray: where its result goes and where it points."""
+
+    index: int  # output slot: channel * steps + step (a padding slot past the pattern's rays when invalid)
+    valid: wp.bool  # the slot is one of the pattern's rays
+    step: int
+    origin: wp.vec3  # world frame
+    d_s: wp.vec3  # direction, sensor frame
+    d_w: wp.vec3  # direction, world frame
+    range: wp.vec2  # (min, max) m
+
+
+@wp.func
+def make_ray(patterns: Patterns, pose: wp.array(dtype=float), sensor: int, thread: int, tiled: bool) -> Ray:
+    """The ray of a thread. In row order thread r casts ray r; ``tiled``, threads walk the pattern in tiles of
+    (channels x steps) rays, so that the threads of a warp share an azimuth sector and its candidate list."""
+    pat = patterns.of_sensor[sensor]
+    steps = patterns.steps[pat]
+    ray = Ray()
+    ray.valid = thread < patterns.channels[pat] * steps
+    ray.index = thread
+    if not ray.valid:
+        return ray
+    channel = thread / steps
+    step = thread - channel * steps
+    if tiled:
+        tile = patterns.tile[pat]
+        size = tile[0] * tile[1]
+        t = thread / size
+        w = thread - t * size
+        per_row = steps / tile[1]
+        row = t / per_row
+        channel = row * tile[0] + w / tile[1]
+        step = (t - row * per_row) * tile[1] + w % tile[1]
+        ray.index = channel * steps + step
+    ray.step = step
+    el = patterns.elevation[pat, channel]
+    az = patterns.azimuth[pat, step]
+    ray.d_s = wp.vec3(el[0] * az[0], el[0] * az[1], el[1])
+    ray.origin = wp.vec3(pose[0], pose[1], pose[2])
+    ray.d_w = quat_wxyz_to_mat(wp.vec4(pose[3], pose[4], pose[5], pose[6])) * ray.d_s
+    ray.range = patterns.range[pat]
+    return ray
+
+
+@wp.func
+def add_noise(hit: Hit, key: int, noise_std: float, dropout: float, seed: int) -> Hit:
+    """Gaussian range noise and dropout (``geom = NO_HIT``), drawn from ``seed`` and the ray's ``key``."""
+    out = hit
+    if hit.geom != NO_HIT and (noise_std > 0.0 or dropout > 0.0):
+        state = wp.rand_init(seed, key)
+        if noise_std > 0.0:
+            out.dist = hit.dist + noise_std * wp.randn(state)
+        if dropout > 0.0 and wp.randf(state) < dropout:
+            out.geom = NO_HIT
+    return out
+
+
+@wp.func
+def write_ray(
+    scene: Scene,
+    ray: Ray,
+    hit: Hit,
+    world: int,
+    sensor: int,
+    world_frame: int,
+    points_out: wp.array(dtype=wp.vec4, ndim=3),
+    dist_out: wp.array(dtype=float, ndim=3),
+    geom_out: wp.array(dtype=int, ndim=3),
+    body_out: wp.array(dtype=int, ndim=3),
+    valid_out: wp.array(dtype=wp.bool, ndim=3),
+):
+    """The range window, intensity and the point of a ray's final hit (world-frame normal set); writes the
+    ray's outputs."""
+    dist = float(-1.0)
+    geom = NO_HIT
+    p_out = wp.vec4(0.0, 0.0, 0.0, 0.0)
+    valid = ray.valid and hit.geom != NO_HIT and hit.dist >= ray.range[0]
+    if valid:
+        dist = hit.dist
+        geom = hit.geom
+        intensity = scene.geom_reflectivity[geom] * wp.abs(wp.dot(hit.normal, ray.d_w))
+        if world_frame != 0:
+            q = ray.origin + dist * ray.d_w
+            p_out = wp.vec4(q[0], q[1], q[2], intensity)
+        else:
+            p_out = wp.vec4(dist * ray.d_s[0], dist * ray.d_s[1], dist * ray.d_s[2], intensity)
+    points_out[world, sensor, ray.index] = p_out
+    dist_out[world, sensor, ray.index] = dist
+    geom_out[world, sensor, ray.index] = geom
+    body_out[world, sensor, ray.index] = wp.where(geom == NO_HIT, NO_HIT, scene.geom_body[wp.max(geom, 0)])
+    valid_out[world, sensor, ray.index] = valid
+
+
+@wp.func
+def noise_key(world: int, sensor: int, index: int, out: wp.array(dtype=float, ndim=3)) -> int:
+    return (world * out.shape[1] + sensor) * out.shape[2] + index
+
+
+UNFINISHED = wp.constant(-2.0)  # dist_out of a sector-scan ray that the BVH scan must finish
+
+
+@wp.kernel(enable_backward=False)
+def scan_bvh(
     scene: Scene,
     patterns: Patterns,
-    lists: SectorLists,
     sensor_pose_in: wp.array(dtype=float, ndim=3),  # [B, S, 7] pos, quat wxyz (world frame)
     sensor_exclude_in: wp.array(dtype=int, ndim=2),  # [B, S] root body that the sensor does not see
-    use_sectors: int,
+    unfinished_only: int,  # 1: only the rays a sector scan left UNFINISHED
     world_frame: int,
     noise_std: float,
     dropout: float,
@@ -299,65 +426,68 @@ def scan(
     body_out: wp.array(dtype=int, ndim=3),  # [B, S, R] -1 where invalid
     valid_out: wp.array(dtype=wp.bool, ndim=3),  # [B, S, R]
 ):
-    world, sensor, ray = wp.tid()
-    pat = patterns.of_sensor[sensor]
-    steps = patterns.steps[pat]
-    channel = ray / steps
-    step = ray - channel * steps
-    valid = channel < patterns.channels[pat]
-    dist = float(-1.0)
-    geom = NO_HIT
-    p_out = wp.vec4(0.0, 0.0, 0.0, 0.0)
-    if valid:
-        el = patterns.elevation[pat, channel]
-        az = patterns.azimuth[pat, step]
-        d_s = wp.vec3(el[0] * az[0], el[0] * az[1], el[1])
-        pose = sensor_pose_in[world, sensor]
-        origin = wp.vec3(pose[0], pose[1], pose[2])
-        d_w = quat_wxyz_to_mat(wp.vec4(pose[3], pose[4], pose[5], pose[6])) * d_s
-        rng = patterns.range[pat]
+    """Every ray through the world's BVH (``accel="bvh"``), or the few a sector scan could not finish."""
+    world, sensor, thread = wp.tid()
+    if unfinished_only != 0 and dist_out[world, sensor, thread] != UNFINISHED:
+        return
+    ray = make_ray(patterns, sensor_pose_in[world, sensor], sensor, thread, unfinished_only == 0)
+    hit = Hit()
+    hit.geom = NO_HIT
+    if ray.valid:
         exclude = sensor_exclude_in[world, sensor]
-        hit = hit_planes(scene, world, origin, d_w, rng[1])
-        count = int(-1)
-        sector = int(0)
-        if use_sectors != 0:
-            sector = patterns.sector[pat, step]
-            count = lists.count[world, sensor, sector]
-        if count < 0:
-            hit = hit_bvh(scene, hit, world, origin, d_w, exclude, exclude, 0)
-        else:
-            for j in range(count):
+        hit = hit_planes(scene, world, ray.origin, ray.d_w, ray.range[1])
+        hit = hit_bvh(scene, hit, world, ray.origin, ray.d_w, exclude, exclude, 0)
+        hit = with_normal(scene, hit, world, ray.origin, ray.d_w)
+        hit = add_noise(hit, noise_key(world, sensor, ray.index, dist_out), noise_std, dropout, seed)
+    write_ray(scene, ray, hit, world, sensor, world_frame, points_out, dist_out, geom_out, body_out, valid_out)
+
+
+@functools.cache
+def scan_sectors(meshes: bool, noise: bool, max_registers: int = 0) -> wp.Kernel:
+    """The sector-list scan (``accel="sectors"``), compiled without the mesh code when the scene has no
+    meshes and without the noise code when there is no noise: fewer registers per thread, more threads in
+    flight on a GPU (``max_registers`` > 0 caps them on CUDA). A ray whose best hit lies beyond its sector's
+    cutoff is left UNFINISHED for ``scan_bvh``."""
+    test = test_geom if meshes else test_primitive
+
+    @wp.kernel(enable_backward=False, module="unique", cuda_max_registers=max_registers or None)
+    def scan(
+        scene: Scene,
+        patterns: Patterns,
+        lists: SectorLists,
+        sensor_pose_in: wp.array(dtype=float, ndim=3),  # [B, S, 7]
+        world_frame: int,
+        noise_std: float,
+        dropout: float,
+        seed: int,
+        points_out: wp.array(dtype=wp.vec4, ndim=3),  # [B, S, R]
+        dist_out: wp.array(dtype=float, ndim=3),
+        geom_out: wp.array(dtype=int, ndim=3),
+        body_out: wp.array(dtype=int, ndim=3),
+        valid_out: wp.array(dtype=wp.bool, ndim=3),
+    ):
+        world, sensor, thread = wp.tid()
+        ray = make_ray(patterns, sensor_pose_in[world, sensor], sensor, thread, True)
+        hit = Hit()
+        hit.geom = NO_HIT
+        if ray.valid:
+            hit = hit_planes(scene, world, ray.origin, ray.d_w, ray.range[1])
+            sector = patterns.sector[patterns.of_sensor[sensor], ray.step]
+            for j in range(lists.count[world, sensor, sector]):
                 if lists.near[world, sensor, sector, j] >= hit.dist:
                     break
                 el_range = lists.el[world, sensor, sector, j]
-                if d_s[2] >= el_range[0] and d_s[2] <= el_range[1]:
-                    g = scene.bvh_geom[lists.item[world, sensor, sector, j]]
-                    hit = test_geom(scene, hit, g, world, origin, d_w)
-        hit = with_normal(scene, hit, world, origin, d_w)
-        dist = hit.dist
-        geom = hit.geom
-        if noise_std > 0.0 or dropout > 0.0:
-            state = wp.rand_init(seed, (world * sensor_exclude_in.shape[1] + sensor) * points_out.shape[2] + ray)
-            if noise_std > 0.0:
-                dist = dist + noise_std * wp.randn(state)
-            if dropout > 0.0 and wp.randf(state) < dropout:
-                geom = NO_HIT
-        valid = geom != NO_HIT and dist >= rng[0]
-        if valid:
-            intensity = scene.geom_reflectivity[geom] * wp.abs(wp.dot(hit.normal, d_w))
-            if world_frame != 0:
-                q = origin + dist * d_w
-                p_out = wp.vec4(q[0], q[1], q[2], intensity)
-            else:
-                p_out = wp.vec4(dist * d_s[0], dist * d_s[1], dist * d_s[2], intensity)
-        else:
-            dist = float(-1.0)
-            geom = NO_HIT
-    points_out[world, sensor, ray] = p_out
-    dist_out[world, sensor, ray] = dist
-    geom_out[world, sensor, ray] = geom
-    body_out[world, sensor, ray] = wp.where(geom == NO_HIT, NO_HIT, scene.geom_body[wp.max(geom, 0)])
-    valid_out[world, sensor, ray] = valid
+                if ray.d_s[2] >= el_range[0] and ray.d_s[2] <= el_range[1]:
+                    hit = wp.static(test)(scene, hit, lists.geom[world, sensor, sector, j], world, ray.origin, ray.d_w)
+            if hit.dist > lists.cutoff[world, sensor, sector]:
+                dist_out[world, sensor, ray.index] = UNFINISHED
+                return
+            hit = with_normal(scene, hit, world, ray.origin, ray.d_w)
+            if wp.static(noise):
+                hit = add_noise(hit, noise_key(world, sensor, ray.index, dist_out), noise_std, dropout, seed)
+        write_ray(scene, ray, hit, world, sensor, world_frame, points_out, dist_out, geom_out, body_out, valid_out)
+
+    return scan
 
 
 @wp.kernel

@@ -69,6 +69,43 @@ def test_matches_mj_multiray_on_random_scenes_with_every_geom_type(accel, seed):
     assert not names & {"hidden_group", "hidden_alpha"}  # group 3 and transparent geoms are not seen
 
 
+def test_full_sector_lists_stay_exact():
+    """Lists that hold only the 2 nearest candidates of 8 wide sectors drop most geoms; the rays whose best
+    hit lies beyond a dropped candidate are finished through the BVH, so the scan still equals mj_multiRay."""
+    rng = np.random.default_rng(5)
+    model = mujoco.MjModel.from_xml_string(random_scene(rng))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    poses = random_poses(rng, 3)
+    cfg = LidarCfg(geom_groups=GROUPS, azimuth_sectors=8, sector_capacity=2)
+    caster = LidarCaster(model, cfg, [TEST_PATTERN] * 3)
+    caster.update_from_data([data])
+    scan = caster.scan(poses[None])
+    assert caster.sector_overflow_fraction() > 0.5
+    for s, pose in enumerate(poses):
+        dist, geom = multiray_scan(model, data, TEST_PATTERN, pose[:3], pose[3:], GROUPS)
+        wd, wg = scan.dist[0, s].numpy(), scan.geom[0, s].numpy()
+        assert np.array_equal(wg < 0, geom < 0)
+        assert ((wg == geom) & ((geom < 0) | (np.abs(wd - dist) < 1e-3))).mean() >= 0.999
+
+
+@pytest.mark.parametrize("accel", ["sectors", "bvh"])
+def test_ray_tiles_change_the_thread_order_not_the_results(accel):
+    rng = np.random.default_rng(6)
+    model = mujoco.MjModel.from_xml_string(random_scene(rng))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    poses = random_poses(rng, 2)[None]
+    scans = []
+    for tile in ((1, 1), (4, 8), (3, 40), (2, 16)):  # 48 x 360 rays: (2, 16) does not divide, row order
+        caster = LidarCaster(model, LidarCfg(geom_groups=GROUPS, accel=accel, ray_tile=tile), [TEST_PATTERN] * 2)
+        caster.update_from_data([data])
+        scans.append({k: v.clone() for k, v in vars(caster.scan(poses)).items()})
+    for other in scans[1:]:
+        for key, value in scans[0].items():
+            assert torch.equal(value, other[key]), key
+
+
 def test_sensor_above_a_plane_reads_its_height():
     model = mujoco.MjModel.from_xml_string('<mujoco><worldbody><geom type="plane" size="0 0 1"/></worldbody></mujoco>')
     elevations = (-90.0, -60.0, -30.0, -10.0)
