@@ -78,7 +78,8 @@ def vehicle_hits(world: World, scan: Scan) -> np.ndarray:
     return hits
 
 
-def _frame(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict:
+def record_frame(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict:
+    """Scans every agent of the world's current state: the arrays of one dataset frame."""
     scan = lidar.scan()
     agents = lidar.agents
     points, intensity, counts = [], [], []
@@ -115,9 +116,10 @@ def _frame(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict:
     }
 
 
-def _write_episode(path: Path, frames: list[dict], agents, world: World, seed: int) -> None:
+def episode_arrays(frames: list[dict], agents, world: World, seed: int) -> dict[str, np.ndarray]:
+    """The episode file's arrays (module docstring) of recorded ``frames`` (``record_frame``)."""
     counts = np.array([c for f in frames for c in f["counts"]], dtype=np.int64)
-    payload = {
+    return {
         "version": np.array(DATASET_VERSION),
         "seed": np.array(seed),
         "points_cm": np.concatenate([p for f in frames for p in f["points"]]).reshape(-1, 3),
@@ -132,6 +134,10 @@ def _write_episode(path: Path, frames: list[dict], agents, world: World, seed: i
         "agent_names": np.array([a.name for a in agents]),
         "vehicle_names": np.array(world.vehicle_names),
     }
+
+
+def _write_episode(path: Path, frames: list[dict], agents, world: World, seed: int) -> None:
+    payload = episode_arrays(frames, agents, world, seed)
     tmp = path.with_suffix(".tmp.npz")
     np.savez_compressed(tmp, **payload)
     os.replace(tmp, path)
@@ -179,7 +185,7 @@ def _record_episode(job: tuple[DatasetCfg, int, Path]) -> int:
     for slot in range(cfg.slots_per_episode):
         world.step_slot()
         if (slot + 1) % cfg.frame_every == 0:
-            frames.append(_frame(world, lidar, cfg.grid))
+            frames.append(record_frame(world, lidar, cfg.grid))
     _write_episode(path, frames, lidar.agents, world, seed)
     return 1
 

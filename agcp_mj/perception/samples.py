@@ -86,7 +86,8 @@ class Frame:
         return boxes[keep]
 
 
-def _episode_frames(ep: Episode, device: torch.device) -> list[Frame]:
+def episode_frames(ep: Episode, device: torch.device) -> list[Frame]:
+    """The frames of an episode, preprocessed (level-frame points, level poses) on ``device``."""
     d = ep.data
     F, S = ep.num_frames, ep.num_agents
     rot, lev = level_poses(d["poses"].reshape(F * S, 7))
@@ -121,4 +122,4 @@ def episode_paths(folder: str | Path) -> list[Path]:
 def load_frames(paths: list[Path], device: str | torch.device = "cpu") -> list[Frame]:
     """Every frame of the episodes ``paths``, preprocessed on ``device``."""
     device = torch.device(device)
-    return [f for p in paths for f in _episode_frames(load_episode(p), device)]
+    return [f for p in paths for f in episode_frames(load_episode(p), device)]

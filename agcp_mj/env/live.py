@@ -1,0 +1,268 @@
+"""Live mode: a slot source that runs the whole pipeline every slot — physics, every agent's LiDAR, the
+perception model (encode, confidence, messages), CAV-CAV visibility from the scene geometry — and fuses the
+chosen subset for its AP. Also what traces are recorded from (``agcp_mj.env.record``).
+
+One ``World`` per env; the ego is the world's ego CAV (agent 0), the candidates its other agents.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import torch
+
+from agcp_mj.comm import sample_episode_params
+from agcp_mj.comm.rate import TYPE_NAMES
+from agcp_mj.comm.visibility import cav_link_states
+from agcp_mj.compute import count_flops, fusion_flops_table
+from agcp_mj.config import LidarCfg, WorldCfg
+from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.slot import SlotInputs, subset_codes
+from agcp_mj.env.trace import confidence_features
+from agcp_mj.lidar import WorldLidar
+from agcp_mj.perception.dataset import Episode, episode_arrays, record_frame
+from agcp_mj.perception.message import confidence_map
+from agcp_mj.perception.model import CoopDetector
+from agcp_mj.perception.pillars import crop
+from agcp_mj.perception.samples import Frame, episode_frames, relative_poses
+from agcp_mj.perception.subsets import PartnerMessages, all_subsets, partner_messages, subset_aps
+from agcp_mj.scene import World
+
+
+def model_taus(model_evaluation: dict | None, mask_ratios: tuple[float, ...]) -> dict[float, float]:
+    """{mask ratio: tau} for the wanted mask ratios, from a shipped model's held-out evaluation
+    (``tau_for_mask_ratio``)."""
+    table = (model_evaluation or {}).get("tau_for_mask_ratio", {})
+    taus = {}
+    for r in mask_ratios:
+        match = [v for k, v in table.items() if abs(float(k) - r) < 1e-9]
+        if not match:
+            raise ValueError(f"the model's evaluation has no tau for mask ratio {r}; it has {sorted(table)}")
+        taus[float(r)] = float(match[0])
+    return taus
+
+
+@dataclass
+class LiveSlot:
+    """The perception state of one env at its current slot."""
+
+    frame: Frame
+    gt: torch.Tensor  # [G, 7] cooperative ground truth, ego level frame
+    messages: list[PartnerMessages]  # per tau
+    conf_feat: torch.Tensor  # [C, D_g]
+    conf_peak: torch.Tensor  # [C]
+    cav_state: torch.Tensor  # [C]
+    pos: torch.Tensor  # [A, 3]
+    yaw_roll: torch.Tensor  # [A, 2]
+    speed: torch.Tensor  # [A]
+    ap_cache: dict[tuple[int, int], float]
+
+
+def perception_flops(model: CoopDetector, frame: Frame) -> dict[str, torch.Tensor]:
+    """FLOPs of the model's stages on one frame (counted on the real modules, ``agcp_mj.compute``):
+    ``light`` (the ego's encoder, without the head: it makes no mask), ``send`` [A] (each agent's encoder,
+    head, confidence map and, counted analytically, the mask: H W compares plus H W D multiplies) and
+    ``fusion`` [A] (Phi_fusion(k) for k = 1..A: warping k - 1 partners, fusion, head)."""
+    types = frame.types
+    grid = model.cfg.grid
+
+    def encoder(i: int):
+        cloud = frame.points[i][crop(frame.points[i], model.grids[types[i]])]
+        batch = torch.zeros(len(cloud), dtype=torch.long, device=cloud.device)
+        return lambda: model.neck(model.backbone(model.encoders[types[i]](cloud, batch, 1)))
+
+    enc = model.encode(frame.points, types)
+    head = count_flops(lambda: confidence_map(model.head(enc.features[:1])[:, :1]))
+    mask = grid.nx * grid.ny * (1 + model.cfg.features)
+    send = torch.tensor([count_flops(encoder(i)) + head + mask for i in range(len(types))], dtype=torch.float64)
+    light = float(count_flops(encoder(0)))
+    A = len(types)
+    poses = relative_poses(frame.poses[0], frame.poses[1:])
+
+    def fuse(k: int):
+        feats, masks = enc.features[1:k], torch.ones_like(enc.confidence[1:k], dtype=torch.bool)
+        return lambda: model.fuse(enc.features[:1], feats, masks, poses[: k - 1].float())
+
+    fusion = fusion_flops_table(fuse, A)
+    return {"light": torch.tensor(light, dtype=torch.float64), "send": send, "fusion": fusion}
+
+
+class LiveSource:
+    """``num_envs`` live worlds (seeds ``seed``, ``seed + 1``, ...; each reset moves an env to a new seed).
+
+    ``taus`` maps mask ratios (operating points) to thresholds; the env's ``EnvCfg.mask_ratio`` must be
+    one of them. Messages are made at every operating point (a recording needs them all)."""
+
+    def __init__(
+        self,
+        cfg: EnvCfg,
+        model: CoopDetector,
+        taus: dict[float, float],
+        num_envs: int = 1,
+        seed: int = 0,
+        world: WorldCfg | None = None,
+        lidar: LidarCfg | None = None,
+        chunk: int = 16,
+    ):
+        self.cfg, self.model = cfg, model.eval()
+        self.mask_ratios, self.taus = list(taus), list(taus.values())
+        match = [i for i, r in enumerate(self.mask_ratios) if abs(r - cfg.mask_ratio) < 1e-9]
+        if not match:
+            raise ValueError(f"EnvCfg.mask_ratio={cfg.mask_ratio} is not among the operating points {self.mask_ratios}")
+        self.tau = match[0]
+        self.num_envs, self.seed, self.chunk = num_envs, seed, chunk
+        self.world_cfg = world or WorldCfg()
+        self.lidar_cfg = lidar or LidarCfg()
+        self.device = torch.device("cpu")  # the decision tensors; the model runs on its own device
+        self.model_device = next(model.parameters()).device
+        self.generator = torch.Generator().manual_seed(seed)
+        self._episodes = 0
+        self.worlds: list[World | None] = [None] * num_envs
+        self.lidars: list[WorldLidar | None] = [None] * num_envs
+        self.slots: list[LiveSlot | None] = [None] * num_envs
+        self.episode_seed = [0] * num_envs
+        self.flops: dict[str, torch.Tensor] | None = None
+        self.params_of: list[dict[str, torch.Tensor] | None] = [None] * num_envs
+        self.reset(torch.arange(num_envs))
+        agents = self.worlds[0].agents()
+        self.agent_names = [a.name for a in agents]
+        self.agent_types = torch.tensor([TYPE_NAMES.index(a.type) for a in agents])
+        self.link_type = self.agent_types[1:]
+        self.num_candidates = len(agents) - 1
+
+    # ------------------------------------------------------------------ episodes
+    def reseed(self, seed: int) -> None:
+        """The next reset starts again from world seed ``seed`` and a generator seeded with it."""
+        self.seed, self._episodes = seed, 0
+        self.generator.manual_seed(seed)
+
+    def reset(self, env_ids: torch.Tensor) -> None:
+        for e in env_ids.tolist():
+            seed = self.seed + self._episodes
+            self._episodes += 1
+            self.episode_seed[e] = seed
+            world = World.build(dataclasses.replace(self.world_cfg, seed=seed))
+            self.worlds[e] = world
+            self.lidars[e] = WorldLidar(world, self.lidar_cfg)
+            types = torch.tensor([TYPE_NAMES.index(a.type) for a in world.agents()])
+            p = sample_episode_params(self.cfg.radio, self.cfg.compute, types[1:], 1, self.generator)
+            self.params_of[e] = {k: getattr(p, k)[0] for k in ("p_tx_dbm", "pool_hz", "tflops", "ego_tflops")}
+            self.slots[e] = self._observe(e)
+
+    def set_params(self, env: int, params: dict[str, torch.Tensor]) -> None:
+        """Replaces an env's radio and compute parameters (e.g. those of a trace, to compare)."""
+        self.params_of[env] = {k: torch.as_tensor(v, dtype=torch.float64) for k, v in params.items()}
+
+    @torch.no_grad()
+    def _observe(self, e: int) -> LiveSlot:
+        world, lidar, model = self.worlds[e], self.lidars[e], self.model
+        raw = record_frame(world, lidar, model.cfg.grid)
+        frame = episode_frames(
+            Episode(episode_arrays([raw], lidar.agents, world, self.episode_seed[e])), self.model_device
+        )[0]
+        if self.flops is None:
+            self.flops = perception_flops(model, frame)
+        enc = model.encode(frame.points, frame.types)
+        A = len(frame.types)
+        poses = relative_poses(frame.poses[0], frame.poses[1:])
+        msgs = [partner_messages(model, enc, 0, list(range(1, A)), tau, poses) for tau in self.taus]
+        gt = frame.coop_targets(0, list(range(A)), model.cfg.grid)
+        agents = lidar.agents
+        pos = np.array([a.pos for a in agents])
+        roots = lidar.caster.root_of([a.body_id for a in agents])
+        cav = cav_link_states(lidar.caster, pos[None, 0], pos[None, 1:], roots[None, 0], roots[None, 1:])[0]
+        conf = enc.confidence[1:]
+        return LiveSlot(
+            frame=frame,
+            gt=gt,
+            messages=msgs,
+            conf_feat=confidence_features(conf).cpu(),
+            conf_peak=conf.flatten(1).amax(1).float().cpu(),
+            cav_state=cav.cpu().long(),
+            pos=torch.as_tensor(pos, dtype=torch.float32).double(),  # as a trace stores it
+            yaw_roll=self._yaw_roll(agents),
+            speed=torch.as_tensor(self._speeds(world, agents), dtype=torch.float32),
+            ap_cache={},
+        )
+
+    @staticmethod
+    def _yaw_roll(agents) -> torch.Tensor:
+        q = torch.tensor(np.array([a.quat for a in agents]))
+        w, x, y, z = q.unbind(-1)
+        yaw = torch.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        roll = torch.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+        return torch.stack([yaw, roll], -1).float()
+
+    @staticmethod
+    def _speeds(world: World, agents) -> np.ndarray:
+        out = np.zeros(len(agents))
+        for i, a in enumerate(agents):
+            vel = np.zeros(6)
+            mujoco.mj_objectVelocity(world.model, world.data, mujoco.mjtObj.mjOBJ_BODY, a.body_id, vel, 0)
+            out[i] = float(np.linalg.norm(vel[3:]))
+        return out
+
+    # ------------------------------------------------------------------ the SlotSource protocol
+    def inputs(self) -> SlotInputs:
+        p = {k: torch.stack([self.params_of[e][k] for e in range(self.num_envs)]) for k in self.params_of[0]}
+        E = self.num_envs
+        f = self.flops
+        return SlotInputs(
+            link_type=self.link_type,
+            pos=torch.stack([s.pos for s in self.slots]),
+            cav_state=torch.stack([s.cav_state for s in self.slots]),
+            conf_peak=torch.stack([s.conf_peak for s in self.slots]),
+            payload_bits=torch.stack([s.messages[self.tau].bits.cpu() for s in self.slots]),
+            p_tx_dbm=p["p_tx_dbm"],
+            pool_hz=p["pool_hz"],
+            tflops=p["tflops"],
+            ego_tflops=p["ego_tflops"],
+            flops_light=f["light"].expand(E),
+            flops_send=f["send"][1:].expand(E, -1),
+            fusion_flops=f["fusion"].expand(E, -1),
+        )
+
+    def kinematics(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        return (
+            torch.stack([s.pos for s in self.slots]),
+            torch.stack([s.yaw_roll for s in self.slots]),
+            torch.stack([s.speed for s in self.slots]),
+        )
+
+    def conf_features(self) -> torch.Tensor:
+        return torch.stack([s.conf_feat for s in self.slots])
+
+    def subset_ap(self, env: int, codes: list[int], tau: int | None = None) -> list[float]:
+        """AP of the subsets ``codes`` at env ``env``'s current slot (cached per slot). Subsets are fused in
+        the aligned batches of ``chunk`` consecutive codes that a recording with the same chunk uses, so
+        that live mode and a trace agree exactly on one device (batch shapes change float rounding)."""
+        slot, tau = self.slots[env], self.tau if tau is None else tau
+        subsets = all_subsets(self.num_candidates).to(self.model_device)
+        for start in sorted({c // self.chunk * self.chunk for c in codes if (tau, c) not in slot.ap_cache}):
+            block = list(range(start, min(start + self.chunk, len(subsets))))
+            aps = subset_aps(self.model, slot.messages[tau], subsets[block], slot.gt, self.chunk).tolist()
+            slot.ap_cache.update({(tau, c): ap for c, ap in zip(block, aps, strict=True)})
+        return [slot.ap_cache[(tau, c)] for c in codes]
+
+    def ap(self, codes: torch.Tensor) -> torch.Tensor:
+        aps = [self.subset_ap(e, [int(c)])[0] for e, c in enumerate(codes.tolist())]
+        return torch.tensor(aps, dtype=torch.float32).double()  # as a trace stores it
+
+    def ap_bounds(self, available: torch.Tensor, mode: str) -> tuple[torch.Tensor, torch.Tensor]:
+        hi, lo = [], []
+        all_codes = torch.arange(2**self.num_candidates)
+        for e in range(self.num_envs):
+            code = int(subset_codes(available[e : e + 1])[0])
+            codes = all_codes[(all_codes & ~code) == 0].tolist() if mode == "subsets" else [0, code]
+            aps = self.subset_ap(e, codes)
+            hi.append(max(aps))
+            lo.append(min(aps))
+        return torch.tensor(hi, dtype=torch.float32).double(), torch.tensor(lo, dtype=torch.float32).double()
+
+    def advance(self, active: torch.Tensor) -> None:
+        for e in torch.nonzero(active).flatten().tolist():
+            self.worlds[e].step_slot()
+            self.slots[e] = self._observe(e)

@@ -1,0 +1,136 @@
+"""Recording traces from live mode (``agcp gen-traces``): per slot, the AP of every one of the 2^C partner
+subsets at every operating point of tau, the payloads, confidence features, geometry and FLOP counts.
+
+Seeded (episode e is the world of seed ``seed + e``), resumable (finished episodes are skipped; each is
+written to a temporary file and renamed when complete), with a progress bar. Needs 2^C fusions per slot
+and operating point: on the GPU machine (``--device cuda --lidar.device cuda:0``) for the shipped models.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from agcp_mj.config import LidarCfg, WorldCfg, check_min, to_jsonable
+from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.live import LiveSource, model_taus
+from agcp_mj.env.trace import TRACE_VERSION, file_sha256, save_trace
+from agcp_mj.paths import asset_path
+from agcp_mj.perception.subsets import all_subsets, subset_aps
+from agcp_mj.perception.training import load_model, resolve_device
+
+
+@dataclass(frozen=True, kw_only=True)
+class TraceGenCfg:
+    """Trace recording (``agcp gen-traces``)."""
+
+    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
+    """Perception checkpoint (its held-out evaluation gives tau for each mask ratio)."""
+    out: Path = Path("outputs/traces/attention")
+    """Folder of ``episode_XXXXX.npz`` and ``meta.json``."""
+    episodes: int = 2
+    seed: int = 0
+    """World seed of episode 0; episode e uses seed + e."""
+    slots: int = 120
+    """Slots recorded per episode (>= the env's episode length; replays draw windows from them)."""
+    mask_ratios: tuple[float, ...] = (0.0, 0.78, 0.98)
+    """Operating points of tau (named by held-out mask ratio)."""
+    device: str = "auto"
+    """Torch device of the perception model."""
+    chunk: int = 16
+    """Subsets fused per batch."""
+    world: WorldCfg = field(default_factory=WorldCfg)
+    lidar: LidarCfg = field(default_factory=LidarCfg)
+    env: EnvCfg = field(default_factory=EnvCfg)
+    """Radio and compute ranges of the recorded run's parameters (stored for exact replays)."""
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_min(self, ("episodes", "slots", "chunk"), 1)
+        check_min(self, ("seed",), 0)
+
+
+def record_episode(source: LiveSource, slots: int, chunk: int, progress: tqdm | None = None) -> dict[str, np.ndarray]:
+    """Steps env 0 of a live source for ``slots`` slots and returns its trace arrays (``agcp_mj.env.trace``)."""
+    C, T = source.num_candidates, len(source.taus)
+    include = all_subsets(C).to(source.model_device)
+    rec: dict[str, list] = {
+        k: []
+        for k in ("pos", "yaw_roll", "speed", "cav_state", "conf_feat", "conf_peak", "payload_bits", "ap", "num_gt")
+    }
+    for n in range(slots):
+        s = source.slots[0]
+        rec["pos"].append(s.pos.numpy().astype(np.float32))
+        rec["yaw_roll"].append(s.yaw_roll.numpy())
+        rec["speed"].append(s.speed.numpy())
+        rec["cav_state"].append(s.cav_state.numpy().astype(np.int8))
+        rec["conf_feat"].append(s.conf_feat.numpy())
+        rec["conf_peak"].append(s.conf_peak.numpy())
+        rec["payload_bits"].append(np.stack([m.bits.cpu().numpy() for m in s.messages]))
+        rec["ap"].append(
+            np.stack([subset_aps(source.model, s.messages[t], include, s.gt, chunk).numpy() for t in range(T)]).astype(
+                np.float32
+            )
+        )
+        rec["num_gt"].append(len(s.gt))
+        if n + 1 < slots:
+            source.advance(torch.ones(1, dtype=torch.bool))
+        if progress is not None:
+            progress.update(1)
+    params = source.params_of[0]
+    flops = source.flops
+    return {
+        "version": np.array(TRACE_VERSION),
+        "seed": np.array(source.episode_seed[0]),
+        "slot_s": np.array(source.cfg.compute.slot_s),
+        "agent_names": np.array(source.agent_names),
+        "agent_types": source.agent_types.numpy().astype(np.int8),
+        "taus": np.array(source.taus, dtype=np.float64),
+        "mask_ratios": np.array(source.mask_ratios, dtype=np.float64),
+        **{k: np.stack(v) for k, v in rec.items()},
+        "flops_light": flops["light"].numpy(),
+        "flops_send": flops["send"].numpy(),
+        "fusion_flops": flops["fusion"].numpy(),
+        "p_tx_dbm": params["p_tx_dbm"].numpy(),
+        "pool_hz": params["pool_hz"].numpy(),
+        "tflops": params["tflops"].numpy(),
+        "ego_tflops": params["ego_tflops"].numpy(),
+    }
+
+
+def generate_traces(cfg: TraceGenCfg) -> list[Path]:
+    """Records (or completes) ``cfg.episodes`` trace episodes under ``cfg.out``; returns their paths."""
+    device = resolve_device(cfg.device)
+    ckpt = torch.load(cfg.model, map_location="cpu", weights_only=False)
+    model = load_model(cfg.model, device)
+    fusion = model.cfg.fusion
+    taus = model_taus(ckpt.get("evaluation"), cfg.mask_ratios)
+    sha = file_sha256(cfg.model)
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    (cfg.out / "meta.json").write_text(
+        json.dumps(
+            {
+                "trace_version": TRACE_VERSION,
+                "config": to_jsonable(asdict(cfg)),
+                "taus": {str(k): v for k, v in taus.items()},
+                "model_sha256": sha,
+            },
+            indent=2,
+        )
+    )
+    paths = [cfg.out / f"episode_{cfg.seed + e:06d}.npz" for e in range(cfg.episodes)]
+    todo = [p for p in paths if not p.exists()]
+    bar = tqdm(total=len(todo) * cfg.slots, desc="trace slots", unit="slot", disable=not cfg.progress)
+    for path in todo:
+        seed = int(path.stem.split("_")[1])
+        source = LiveSource(cfg.env, model, taus, seed=seed, world=cfg.world, lidar=cfg.lidar, chunk=cfg.chunk)
+        data = record_episode(source, cfg.slots, cfg.chunk, bar)
+        data.update(fusion=np.array(fusion), model_sha256=np.array(sha))
+        save_trace(path, data)
+    bar.close()
+    return paths

@@ -1,0 +1,131 @@
+"""Trace mode: a batched slot source that replays recorded episodes (``agcp_mj.env.trace``).
+
+Each env replays a window of ``EnvCfg.episode_slots`` slots of a trace episode, both drawn at random at
+every reset from the source's generator, with radio and compute parameters drawn afresh from Table I's
+ranges (``params="sampled"``) or those of the recording live run (``params="recorded"``, for an exact
+replay). Radio and compute are evaluated online from the recorded geometry (``agcp_mj.env.slot``).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from agcp_mj.comm import sample_episode_params
+from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.slot import SlotInputs, subset_bounds, subset_codes
+from agcp_mj.env.trace import TraceSet
+
+PARAMS = ("sampled", "recorded")
+
+
+class TraceSource:
+    """Replays a ``TraceSet`` in ``num_envs`` envs on the trace set's device."""
+
+    def __init__(
+        self,
+        traces: TraceSet,
+        cfg: EnvCfg,
+        num_envs: int,
+        seed: int = 0,
+        params: str = "sampled",
+        random_windows: bool = True,
+        episodes: torch.Tensor | None = None,
+    ):
+        if params not in PARAMS:
+            raise ValueError(f"params must be one of {PARAMS}, got {params!r}")
+        if traces.num_slots < cfg.episode_slots:
+            raise ValueError(
+                f"trace episodes have {traces.num_slots} slots, fewer than EnvCfg.episode_slots={cfg.episode_slots}"
+            )
+        self.traces, self.cfg, self.num_envs = traces, cfg, num_envs
+        self.device = traces.pos.device
+        self.num_candidates = traces.num_candidates
+        self.link_type = traces.agent_types[1:]
+        self.tau = traces.tau_index(cfg.mask_ratio)
+        self.params, self.random_windows = params, random_windows
+        self.generator = torch.Generator(device="cpu").manual_seed(seed)
+        self.episodes = episodes  # optional fixed episode order (evaluation): env e plays episodes[e]
+        E, C = num_envs, self.num_candidates
+        self.episode = torch.zeros(E, dtype=torch.long, device=self.device)
+        self.start = torch.zeros(E, dtype=torch.long, device=self.device)
+        self.t = torch.zeros(E, dtype=torch.long, device=self.device)
+        f64 = dict(dtype=torch.float64, device=self.device)
+        self.p_tx_dbm = torch.zeros(E, C, **f64)
+        self.pool_hz = torch.zeros(E, 3, **f64)
+        self.tflops = torch.zeros(E, C, **f64)
+        self.ego_tflops = torch.zeros(E, **f64)
+        self.reset(torch.arange(E, device=self.device))
+
+    def reseed(self, seed: int) -> None:
+        """Restarts the episode and parameter draws from ``seed`` (takes effect at the next reset)."""
+        self.generator.manual_seed(seed)
+
+    def reset(self, env_ids: torch.Tensor) -> None:
+        n, tr = len(env_ids), self.traces
+        if self.episodes is not None:
+            ep = self.episodes.to(self.device)[env_ids.to(self.device) % len(self.episodes)]
+        else:
+            ep = torch.randint(tr.num_episodes, (n,), generator=self.generator).to(self.device)
+        span = tr.num_slots - self.cfg.episode_slots
+        start = (
+            torch.randint(span + 1, (n,), generator=self.generator) if self.random_windows and span else torch.zeros(n)
+        )
+        self.episode[env_ids] = ep
+        self.start[env_ids] = start.long().to(self.device)
+        self.t[env_ids] = 0
+        if self.params == "recorded":
+            self.p_tx_dbm[env_ids] = tr.p_tx_dbm[ep]
+            self.pool_hz[env_ids] = tr.pool_hz[ep]
+            self.tflops[env_ids] = tr.tflops[ep]
+            self.ego_tflops[env_ids] = tr.ego_tflops[ep]
+        else:
+            p = sample_episode_params(self.cfg.radio, self.cfg.compute, self.link_type.cpu(), n, self.generator)
+            self.p_tx_dbm[env_ids] = p.p_tx_dbm.to(self.device)
+            self.pool_hz[env_ids] = p.pool_hz.to(self.device)
+            self.tflops[env_ids] = p.tflops.to(self.device)
+            self.ego_tflops[env_ids] = p.ego_tflops.to(self.device)
+
+    def _slot(self) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.episode, torch.clamp(self.start + self.t, max=self.traces.num_slots - 1)
+
+    def inputs(self) -> SlotInputs:
+        tr, (ep, n) = self.traces, self._slot()
+        return SlotInputs(
+            link_type=self.link_type,
+            pos=tr.pos[ep, n],
+            cav_state=tr.cav_state[ep, n],
+            conf_peak=tr.conf_peak[ep, n],
+            payload_bits=tr.payload_bits[ep, n, self.tau],
+            p_tx_dbm=self.p_tx_dbm,
+            pool_hz=self.pool_hz,
+            tflops=self.tflops,
+            ego_tflops=self.ego_tflops,
+            flops_light=tr.flops_light[ep],
+            flops_send=tr.flops_send[ep, 1:],
+            fusion_flops=tr.fusion_flops[ep],
+        )
+
+    def kinematics(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        tr, (ep, n) = self.traces, self._slot()
+        return tr.pos[ep, n], tr.yaw_roll[ep, n], tr.speed[ep, n]
+
+    def conf_features(self) -> torch.Tensor:
+        ep, n = self._slot()
+        return self.traces.conf_feat[ep, n]
+
+    def _ap_row(self) -> torch.Tensor:
+        ep, n = self._slot()
+        return self.traces.ap[ep, n, self.tau]  # [E, S]
+
+    def ap(self, codes: torch.Tensor) -> torch.Tensor:
+        return torch.gather(self._ap_row(), 1, codes[:, None])[:, 0]
+
+    def ap_bounds(self, available: torch.Tensor, mode: str) -> tuple[torch.Tensor, torch.Tensor]:
+        row = self._ap_row()
+        if mode == "subsets":
+            return subset_bounds(row, available)
+        pair = torch.stack([row[:, 0], torch.gather(row, 1, subset_codes(available)[:, None])[:, 0]], dim=1)
+        return pair.amax(1), pair.amin(1)
+
+    def advance(self, active: torch.Tensor) -> None:
+        self.t += active.long()

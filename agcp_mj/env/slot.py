@@ -1,0 +1,181 @@
+"""One slot of the decision problem, batched over envs [E, C]: availability (C3, C5-C7), the cooperation set,
+latency (Sec. II-C) with the deadline C8, and the partner set whose messages are fused.
+
+Shared by live and trace mode: both hand ``SlotInputs`` to ``availability`` and ``apply_selection``.
+
+Order of the checks (docs/env.md):
+1. A_n(k) = in communication range AND C6 (peak confidence >= Conf_min) AND C7 (the type's pool can give
+   B_min to one partner) AND C5 (SINR >= SINR_min at the fair-share bandwidth the candidate would get with
+   the previous slot's cooperation set). Selected but unavailable candidates are dropped (``drop_unavailable``).
+2. C7 for the set: at most floor(B_total,type / B_min) partners of a type; the excess, lowest expected
+   rate first, is dropped (``drop_bandwidth``).
+3. C5 again at the bandwidth the final set really shares (``drop_sinr``). What remains is the cooperation
+   set C_AP(n); a change of it from the previous slot costs L_switch.
+4. Latency: L_task,k = Phi_send,k / F_k + S_k / R_k; L_data_ready = max(L_ego,preproc, max_k L_task,k)
+   (Eq. 16); L_total = L_switch + L_data_ready + L_ego,postproc with L_ego,postproc = Phi_fusion(n + 1) / F_ego
+   for the n fused partners.
+5. C8: a partner whose message would make L_total exceed L_max is late: the ego waits until L_max, fuses
+   the others (``drop_late``) and the slot's latency is L_max.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from agcp_mj.comm import fair_share_bandwidth_hz, link_rate_bps, link_states
+from agcp_mj.comm.channel import comm_latency_s
+from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
+from agcp_mj.comm.rate import TYPE_CAV
+from agcp_mj.compute import comp_latency_s, data_ready_latency_s, switching_latency_s, total_latency_s
+from agcp_mj.env.config import EnvCfg
+
+
+@dataclass
+class SlotInputs:
+    """What a slot source provides for E envs with C candidates (A = C + 1 agents, agent 0 the ego)."""
+
+    link_type: torch.Tensor  # [C] TYPE_* of the candidates
+    pos: torch.Tensor  # [E, A, 3] antenna positions, world frame, m
+    cav_state: torch.Tensor  # [E, C] CAV-CAV state from the geometry
+    conf_peak: torch.Tensor  # [E, C]
+    payload_bits: torch.Tensor  # [E, C] at the env's tau
+    p_tx_dbm: torch.Tensor  # [E, C]
+    pool_hz: torch.Tensor  # [E, 3]
+    tflops: torch.Tensor  # [E, C]
+    ego_tflops: torch.Tensor  # [E]
+    flops_light: torch.Tensor  # [E]
+    flops_send: torch.Tensor  # [E, C] the candidates'
+    fusion_flops: torch.Tensor  # [E, A] Phi_fusion(k), k = 1..A
+
+
+@dataclass
+class Availability:
+    available: torch.Tensor  # [E, C] bool, A_n(k)
+    in_range: torch.Tensor  # [E, C] bool
+    state_prob: torch.Tensor  # [E, C, 3] P(LoS), P(NLoS), P(NLoSv)
+    sinr_db: torch.Tensor  # [E, C] at the fair share with the previous set
+    states: object  # comm.LinkStates, reused by apply_selection
+
+
+@dataclass
+class SlotOutcome:
+    configured: torch.Tensor  # [E, C] bool: the cooperation set C_AP(n)
+    fused: torch.Tensor  # [E, C] bool: the partners whose messages are fused (C_AP minus the late)
+    drop_unavailable: torch.Tensor  # [E, C] bool
+    drop_bandwidth: torch.Tensor
+    drop_sinr: torch.Tensor
+    drop_late: torch.Tensor
+    rate_bps: torch.Tensor  # [E, C] of the configured partners (0 elsewhere)
+    latency_s: torch.Tensor  # [E] L_total
+    latency_min_s: torch.Tensor  # [E] the ego alone, no switch
+    switch_s: torch.Tensor  # [E]
+    data_ready_s: torch.Tensor  # [E]
+    postproc_s: torch.Tensor  # [E]
+    comm_s: torch.Tensor  # [E] the slowest fused partner's communication latency (0 without partners)
+    c8_violated: torch.Tensor  # [E] bool: even the ego alone misses L_max
+
+
+def state_probabilities(states, link_type: torch.Tensor) -> torch.Tensor:
+    """(P(LoS), P(NLoS), P(NLoSv)) [E, C, 3] of the links, the order of the resource metrics M."""
+    prob = states.prob  # UAV/RSU: (LoS, NLoS, 0); CAV: one-hot over (LoS, NLoSv, NLoS)
+    cav = torch.stack([prob[..., CAV_LOS], prob[..., CAV_NLOS], prob[..., CAV_NLOSV]], dim=-1)
+    return torch.where((link_type == TYPE_CAV)[None, :, None], cav, prob)
+
+
+def _sinr_db(cfg: EnvCfg, states, inp: SlotInputs, transmitting: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    bandwidth = fair_share_bandwidth_hz(inp.pool_hz, transmitting, inp.link_type)
+    sinr, rate = link_rate_bps(cfg.radio, states, inp.p_tx_dbm, bandwidth)
+    return 10.0 * torch.log10(torch.clamp(sinr, min=1e-30)), rate
+
+
+def availability(cfg: EnvCfg, inp: SlotInputs, previous: torch.Tensor) -> Availability:
+    """A_n(k) of every candidate, given the previous slot's cooperation set ``previous`` [E, C]."""
+    ego, cand = inp.pos[:, 0], inp.pos[:, 1:]
+    in_range = torch.linalg.norm(cand - ego[:, None], dim=-1) <= cfg.radio.comm_range_m
+    states = link_states(cfg.radio, inp.link_type, cand, ego, inp.cav_state)
+    sinr_db, _ = _sinr_db(cfg, states, inp, previous)
+    pool = inp.pool_hz[:, inp.link_type]  # [E, C]
+    ok = in_range & (inp.conf_peak >= cfg.conf_min) & (pool >= cfg.b_min_mhz * 1e6) & (sinr_db >= cfg.sinr_min_db)
+    return Availability(ok, in_range, state_probabilities(states, inp.link_type), sinr_db, states)
+
+
+def _bandwidth_limit(cfg: EnvCfg, inp: SlotInputs, chosen: torch.Tensor, rate: torch.Tensor) -> torch.Tensor:
+    """C7 for the set: per type keep the floor(pool / B_min) chosen candidates of highest rate."""
+    if cfg.b_min_mhz <= 0:
+        return chosen
+    limit = torch.floor(inp.pool_hz / (cfg.b_min_mhz * 1e6))[:, inp.link_type]  # [E, C]
+    same = inp.link_type[:, None] == inp.link_type[None, :]  # [C, C]
+    score = torch.where(chosen, rate, torch.full_like(rate, -1.0))
+    idx = torch.arange(len(inp.link_type), device=rate.device)
+    # rank of each candidate among the chosen of its type: how many beat it (higher rate, ties by index)
+    better = (score[:, None, :] > score[:, :, None]) | (
+        (score[:, None, :] == score[:, :, None]) & (idx[None, :] < idx[:, None])
+    )
+    rank = (better & same[None] & chosen[:, None, :]).sum(-1)
+    return chosen & (rank < limit)
+
+
+def apply_selection(
+    cfg: EnvCfg, inp: SlotInputs, avail: Availability, selection: torch.Tensor, previous: torch.Tensor
+) -> SlotOutcome:
+    """The slot's cooperation set, latency and fused partners for the chosen ``selection`` [E, C] (bool),
+    ``previous`` the previous slot's cooperation set."""
+    chosen = selection & avail.available
+    _, rate = _sinr_db(cfg, avail.states, inp, chosen)
+    kept = _bandwidth_limit(cfg, inp, chosen, rate)
+    sinr_db, rate = _sinr_db(cfg, avail.states, inp, kept)
+    configured = kept & (sinr_db >= cfg.sinr_min_db)
+    _, rate = _sinr_db(cfg, avail.states, inp, configured)
+    rate = torch.where(configured, rate, torch.zeros_like(rate))
+
+    comm = torch.where(configured, comm_latency_s(inp.payload_bits, rate), torch.zeros_like(rate))
+    task = comp_latency_s(inp.flops_send, inp.tflops) + comm
+    pre = comp_latency_s(inp.flops_light, inp.ego_tflops)
+    switch = switching_latency_s(configured, previous, cfg.compute.switch_latency_s)
+    n = configured.sum(-1)
+    post_all = comp_latency_s(torch.gather(inp.fusion_flops, 1, n[:, None])[:, 0], inp.ego_tflops)
+    late = configured & (switch[:, None] + torch.maximum(task, pre[:, None]) + post_all[:, None] > cfg.l_max_s)
+    fused = configured & ~late
+    n_fused = fused.sum(-1)
+    post = comp_latency_s(torch.gather(inp.fusion_flops, 1, n_fused[:, None])[:, 0], inp.ego_tflops)
+    ready = data_ready_latency_s(pre, task, fused)
+    latency = total_latency_s(switch, ready, post)
+    latency = torch.where(late.any(-1), torch.full_like(latency, cfg.l_max_s), latency)
+    latency_min = pre + comp_latency_s(inp.fusion_flops[:, 0], inp.ego_tflops)
+    slowest = torch.where(fused, comm, torch.zeros_like(comm)).amax(-1) if comm.shape[-1] else torch.zeros_like(pre)
+    return SlotOutcome(
+        configured=configured,
+        fused=fused,
+        drop_unavailable=selection & ~avail.available,
+        drop_bandwidth=chosen & ~kept,
+        drop_sinr=kept & ~configured,
+        drop_late=late,
+        rate_bps=rate,
+        latency_s=latency,
+        latency_min_s=latency_min,
+        switch_s=switch,
+        data_ready_s=ready,
+        postproc_s=post,
+        comm_s=slowest,
+        c8_violated=latency_min + switch > cfg.l_max_s,
+    )
+
+
+def subset_codes(mask: torch.Tensor) -> torch.Tensor:
+    """Subset index s = sum_i mask_i 2^i [E] of candidate masks [E, C] (the trace's ``ap`` layout)."""
+    weights = 2 ** torch.arange(mask.shape[-1], device=mask.device)
+    return (mask.long() * weights).sum(-1)
+
+
+def subset_bounds(ap: torch.Tensor, available: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(AP_max, AP_min) [E] over the subsets of the available candidates, from the AP of every subset
+    ``ap`` [E, 2^C] and ``available`` [E, C]."""
+    S = ap.shape[-1]
+    codes = torch.arange(S, device=ap.device)
+    outside = ~subset_codes(available)  # bits of the unavailable candidates
+    allowed = (codes[None, :] & outside[:, None]) == 0  # [E, S]
+    hi = torch.where(allowed, ap, torch.full_like(ap, -1.0)).amax(-1)
+    lo = torch.where(allowed, ap, torch.full_like(ap, 2.0)).amin(-1)
+    return hi, lo

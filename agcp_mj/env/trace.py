@@ -1,0 +1,236 @@
+"""Traces: live episodes with the perception outcome of every partner subset precomputed (DESIGN.md, trace
+mode). A trace is a cache of live results: radio and compute are evaluated online from its geometry.
+
+Format (version ``TRACE_VERSION``), one compressed ``.npz`` per episode, N slots, A agents (agent 0 the ego,
+agents 1..C the candidates, C = A - 1), T operating points of tau, D_g confidence features:
+
+- ``version`` int; ``fusion`` str (``attention`` / ``max``); ``seed`` int (the world's); ``slot_s`` float;
+  ``model_sha256`` str (the perception checkpoint it was made with).
+- ``agent_names`` str [A], ``agent_types`` int8 [A] (``agcp_mj.comm.TYPE_*``).
+- ``taus`` float64 [T] and ``mask_ratios`` float64 [T]: tau of each operating point and the held-out mask
+  ratio it was chosen for.
+- ``pos`` float32 [N, A, 3] (LiDAR site = antenna position, world frame), ``yaw_roll`` float32 [N, A, 2]
+  (rad), ``speed`` float32 [N, A] (m/s).
+- ``cav_state`` int8 [N, C]: CAV-CAV link state to the ego from the scene geometry (LoS 0, NLoSv 1,
+  NLoS 2; 0 for non-CAV candidates).
+- ``conf_feat`` float32 [N, C, D_g]: summary of each candidate's confidence map (``CONF_FEATURES``);
+  ``conf_peak`` float32 [N, C]: max C_k (C6).
+- ``payload_bits`` float64 [N, T, C]: what each candidate would send at each tau.
+- ``ap`` float32 [N, T, 2^C]: AP@0.5 of the ego's detections fused with subset s (bit i-1 of s set =
+  candidate i included) at each tau, against the slot's cooperative ground truth; ``num_gt`` int32 [N].
+- ``flops_light`` float64 (ego, no head), ``flops_send`` float64 [A] (encode + head + mask, by agent),
+  ``fusion_flops`` float64 [A] (Phi_fusion(k) for k = 1..A inputs).
+- ``p_tx_dbm`` float64 [C], ``pool_hz`` float64 [3], ``tflops`` float64 [C], ``ego_tflops`` float64: the
+  radio and compute parameters of the live run that recorded it (for an exact replay).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+TRACE_VERSION = 1
+CONF_FEATURES = ("max", "mean", "std", "frac>0.05", "frac>0.1", "frac>0.2", "frac>0.3", "frac>0.5")
+"""The D_g = 8 entries of a candidate's confidence summary g_i."""
+CONF_LEVELS = (0.05, 0.1, 0.2, 0.3, 0.5)
+
+# field: (dtype kind, shape in symbols); N slots, A agents, C candidates, T taus, S = 2^C subsets, G = D_g
+FIELDS = {
+    "version": ("i", ()),
+    "fusion": ("U", ()),
+    "seed": ("i", ()),
+    "slot_s": ("f", ()),
+    "model_sha256": ("U", ()),
+    "agent_names": ("U", ("A",)),
+    "agent_types": ("i", ("A",)),
+    "taus": ("f", ("T",)),
+    "mask_ratios": ("f", ("T",)),
+    "pos": ("f", ("N", "A", 3)),
+    "yaw_roll": ("f", ("N", "A", 2)),
+    "speed": ("f", ("N", "A")),
+    "cav_state": ("i", ("N", "C")),
+    "conf_feat": ("f", ("N", "C", "G")),
+    "conf_peak": ("f", ("N", "C")),
+    "payload_bits": ("f", ("N", "T", "C")),
+    "ap": ("f", ("N", "T", "S")),
+    "num_gt": ("i", ("N",)),
+    "flops_light": ("f", ()),
+    "flops_send": ("f", ("A",)),
+    "fusion_flops": ("f", ("A",)),
+    "p_tx_dbm": ("f", ("C",)),
+    "pool_hz": ("f", (3,)),
+    "tflops": ("f", ("C",)),
+    "ego_tflops": ("f", ()),
+}
+
+
+class TraceError(ValueError):
+    """A trace file that this version cannot replay."""
+
+
+def confidence_features(conf: torch.Tensor) -> torch.Tensor:
+    """g_i [..., D_g] of confidence maps [..., H, W] (``CONF_FEATURES``)."""
+    flat = conf.flatten(-2).float()
+    levels = [(flat > t).float().mean(-1) for t in CONF_LEVELS]
+    return torch.stack([flat.amax(-1), flat.mean(-1), flat.std(-1), *levels], dim=-1)
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def validate(data: dict[str, np.ndarray], source: str = "trace") -> None:
+    """Raises ``TraceError`` naming the problem: wrong version, missing fields, inconsistent shapes, values
+    out of range."""
+    if "version" not in data:
+        raise TraceError(f"{source}: no 'version' field; not an agcp-mj trace")
+    if int(data["version"]) != TRACE_VERSION:
+        raise TraceError(f"{source}: trace version {int(data['version'])}, this agcp-mj reads {TRACE_VERSION}")
+    missing = [k for k in FIELDS if k not in data]
+    if missing:
+        raise TraceError(f"{source}: missing fields {missing}")
+    A = len(data["agent_names"])
+    sizes = {"N": data["pos"].shape[0], "A": A, "C": A - 1, "T": len(data["taus"]), "S": 2 ** (A - 1)}
+    sizes["G"] = len(CONF_FEATURES)
+    for name, (kind, shape) in FIELDS.items():
+        arr = np.asarray(data[name])
+        want = tuple(sizes[s] if isinstance(s, str) else s for s in shape)
+        if arr.shape != want:
+            raise TraceError(f"{source}: field '{name}' has shape {arr.shape}, expected {want} ({shape})")
+        if (kind in "if" and arr.dtype.kind not in "iuf") or (kind == "U" and arr.dtype.kind != "U"):
+            raise TraceError(f"{source}: field '{name}' has dtype {arr.dtype}")
+    if sizes["N"] < 1:
+        raise TraceError(f"{source}: no slots")
+    ap = np.asarray(data["ap"])
+    if not np.all(np.isfinite(ap)) or ap.min() < 0 or ap.max() > 1:
+        raise TraceError(f"{source}: 'ap' values outside [0, 1]")
+    if np.asarray(data["payload_bits"]).min() < 0:
+        raise TraceError(f"{source}: negative 'payload_bits'")
+    if int(data["agent_types"][0]) != 0:
+        raise TraceError(f"{source}: agent 0 (the ego) must be a CAV")
+
+
+def save_trace(path: str | Path, data: dict[str, np.ndarray]) -> Path:
+    """Validates and writes one episode (atomically: a temporary file renamed when complete)."""
+    path = Path(path)
+    validate(data, str(path))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(tmp, **{k: np.asarray(data[k]) for k in FIELDS})
+    os.replace(tmp, path)
+    return path
+
+
+def load_trace(path: str | Path) -> dict[str, np.ndarray]:
+    """One validated episode."""
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            data = {k: f[k] for k in f.files}
+    except (OSError, ValueError) as exc:
+        raise TraceError(f"{path}: cannot be read as a trace ({exc})") from exc
+    validate(data, str(path))
+    return data
+
+
+def trace_paths(folder: str | Path) -> list[Path]:
+    paths = sorted(Path(folder).glob("episode_*.npz"))
+    paths = [p for p in paths if not p.name.endswith(".tmp.npz")]
+    if not paths:
+        raise FileNotFoundError(f"no trace episodes (episode_*.npz) in {folder}")
+    return paths
+
+
+@dataclass
+class TraceSet:
+    """Episodes stacked as tensors [E, ...] on one device, for the batched replay."""
+
+    fusion: str
+    agent_types: torch.Tensor  # [A] long
+    taus: torch.Tensor  # [T]
+    mask_ratios: torch.Tensor  # [T]
+    pos: torch.Tensor  # [E, N, A, 3]
+    yaw_roll: torch.Tensor  # [E, N, A, 2]
+    speed: torch.Tensor  # [E, N, A]
+    cav_state: torch.Tensor  # [E, N, C] long
+    conf_feat: torch.Tensor  # [E, N, C, G]
+    conf_peak: torch.Tensor  # [E, N, C]
+    payload_bits: torch.Tensor  # [E, N, T, C]
+    ap: torch.Tensor  # [E, N, T, S]
+    flops_light: torch.Tensor  # [E]
+    flops_send: torch.Tensor  # [E, A]
+    fusion_flops: torch.Tensor  # [E, A]
+    p_tx_dbm: torch.Tensor  # [E, C]
+    pool_hz: torch.Tensor  # [E, 3]
+    tflops: torch.Tensor  # [E, C]
+    ego_tflops: torch.Tensor  # [E]
+    seeds: list[int]
+
+    @property
+    def num_episodes(self) -> int:
+        return self.pos.shape[0]
+
+    @property
+    def num_slots(self) -> int:
+        return self.pos.shape[1]
+
+    @property
+    def num_candidates(self) -> int:
+        return self.pos.shape[2] - 1
+
+    def tau_index(self, mask_ratio: float) -> int:
+        """The operating point recorded for ``mask_ratio``; ``ValueError`` listing those recorded."""
+        hits = torch.nonzero(torch.isclose(self.mask_ratios, torch.tensor(mask_ratio, dtype=torch.float64)))
+        if len(hits) == 0:
+            raise ValueError(f"no operating point for mask ratio {mask_ratio}; recorded: {self.mask_ratios.tolist()}")
+        return int(hits[0])
+
+
+def load_trace_set(paths: list[Path] | str | Path, device: str | torch.device = "cpu") -> TraceSet:
+    """Loads and stacks episodes (all of one fusion, agent layout, operating points and length)."""
+    if isinstance(paths, str | Path):
+        paths = trace_paths(paths)
+    eps = [load_trace(p) for p in paths]
+    first = eps[0]
+    for p, e in zip(paths, eps, strict=True):
+        for key in ("fusion", "agent_types", "taus", "mask_ratios"):
+            if not np.array_equal(e[key], first[key]):
+                raise TraceError(f"{p}: '{key}' differs from {paths[0]}'s; a trace set must share it")
+        if e["pos"].shape != first["pos"].shape:
+            raise TraceError(f"{p}: {e['pos'].shape[0]} slots of {e['pos'].shape[1]} agents, {paths[0]} has "
+                             f"{first['pos'].shape[:2]}")  # fmt: skip
+
+    def stack(key: str, dtype: torch.dtype) -> torch.Tensor:
+        return torch.as_tensor(np.stack([e[key] for e in eps]), dtype=dtype, device=device)
+
+    f64, f32 = torch.float64, torch.float32
+    return TraceSet(
+        fusion=str(first["fusion"]),
+        agent_types=torch.as_tensor(first["agent_types"], dtype=torch.long, device=device),
+        taus=torch.as_tensor(first["taus"], dtype=f64, device=device),
+        mask_ratios=torch.as_tensor(first["mask_ratios"], dtype=f64),
+        pos=stack("pos", f64),
+        yaw_roll=stack("yaw_roll", f32),
+        speed=stack("speed", f32),
+        cav_state=stack("cav_state", torch.long),
+        conf_feat=stack("conf_feat", f32),
+        conf_peak=stack("conf_peak", f32),
+        payload_bits=stack("payload_bits", f64),
+        ap=stack("ap", f32),
+        flops_light=stack("flops_light", f64),
+        flops_send=stack("flops_send", f64),
+        fusion_flops=stack("fusion_flops", f64),
+        p_tx_dbm=stack("p_tx_dbm", f64),
+        pool_hz=stack("pool_hz", f64),
+        tflops=stack("tflops", f64),
+        ego_tflops=stack("ego_tflops", f64),
+        seeds=[int(e["seed"]) for e in eps],
+    )

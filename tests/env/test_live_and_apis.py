@@ -1,0 +1,113 @@
+"""Live mode with the shipped perception model, its exact replay from a trace, observations, the gymnasium
+and rsl-rl APIs, and the non-learning policies."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+from tensordict import TensorDict
+
+from agcp_mj.env import AgcpEnv, AgcpVecEnv, DecisionCore, FixedRulePolicy, TraceSource, load_trace_set
+from tests.env.conftest import ENV, SLOTS, live_source, synthetic_trace
+
+
+def test_a_trace_replayed_with_the_same_actions_reproduces_the_live_episode(shipped, recorded):
+    folder, data = recorded
+    assert data["ap"].shape == (SLOTS, 2, 8) and data["num_gt"].min() > 0
+    assert np.all(data["ap"][:, :, 7] >= data["ap"][:, :, 0] - 0.35)  # cooperation rarely hurts much
+    live = DecisionCore(ENV, live_source(shipped))
+    replay = DecisionCore(ENV, TraceSource(load_trace_set(folder), ENV, 1, params="recorded", random_windows=False))
+    live.slot_log, replay.slot_log = [], []
+    rng = np.random.default_rng(0)
+    done = torch.zeros(1, dtype=torch.bool)
+    while not done.all():
+        k, x = torch.tensor([int(rng.integers(5))]), torch.tensor(rng.random((1, 3)) < 0.6)
+        r_live, done, _ = live.step(k, x)
+        r_replay, _, _ = replay.step(k, x)
+        assert torch.equal(r_live, r_replay)
+    assert len(live.slot_log) == SLOTS
+    for a, b in zip(live.slot_log, replay.slot_log, strict=True):
+        for key in ("ap", "latency_s", "fused", "ap_max", "ap_min", "reward"):
+            assert torch.equal(a[key], b[key]), key
+
+
+def test_live_observations_have_the_documented_shapes_and_ranges(shipped):
+    core = DecisionCore(ENV, live_source(shipped, seed=5))
+    o = core.observe()
+    C = 3
+    assert o["F"].shape == (1, C, 9) and o["G"].shape == (1, C, 8) and o["M"].shape == (1, C, 7)
+    assert o["high"].shape == (1, 27)
+    assert torch.equal(o["F"][0, :, :3].sum(-1), torch.ones(C))  # one-hot type
+    assert o["F"][0, :, :3].argmax(-1).tolist() == core.source.link_type.tolist()
+    assert float(o["G"].min()) >= 0 and float(o["G"].max()) <= 1
+    assert torch.allclose(o["M"][0, :, 1:4].sum(-1), torch.ones(C))  # LoS + NLoS + NLoSv = 1
+    assert torch.equal(o["M"][0, :, 6].bool(), o["available"][0])
+    speeds = o["F"][0, :, 6] * 30.0
+    cav = core.source.link_type == 0
+    assert bool((speeds[cav] > 5).all())  # the other CAV drives at expressway speed; the RSU stands still
+    assert float(speeds[core.source.link_type == 1]) < 0.1
+
+
+def test_the_gymnasium_env_passes_the_checker_and_is_seeded(tmp_path):
+    from agcp_mj.env import save_trace
+
+    save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=20))
+    env = AgcpEnv.from_traces(tmp_path, dataclasses.replace(ENV, episode_slots=10), seed=0)
+    check_env(env, skip_render_check=True)
+    env.reset(seed=4)
+    first = []
+    for _ in range(3):
+        _, r, term, _, info = env.step({"interval": 1, "partners": np.array([1, 0, 1], dtype=np.int8)})
+        first.append(r)
+        assert not term and set(info) >= {"ap", "latency_s", "tchebycheff", "high_done", "drop_unavailable"}
+    env.reset(seed=4)
+    again = [env.step({"interval": 1, "partners": np.array([1, 0, 1], dtype=np.int8)})[1] for _ in range(3)]
+    assert first == again
+
+
+@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda", marks=pytest.mark.gpu)])
+def test_the_rsl_rl_vec_env_steps_resets_and_logs(tmp_path, device):
+    if device == "cuda" and not torch.cuda.is_available():
+        pytest.skip("no CUDA device")
+    from agcp_mj.env import save_trace
+
+    for s in range(2):
+        save_trace(tmp_path / f"episode_{s:06d}.npz", synthetic_trace(s, slots=20))
+    cfg = dataclasses.replace(ENV, episode_slots=6)
+    env = AgcpVecEnv.from_traces(load_trace_set(tmp_path, device), cfg, num_envs=5, seed=1)
+    obs = env.get_observations()
+    assert isinstance(obs, TensorDict) and obs["low"].shape == (5, 3, 24) and obs["high"].shape == (5, 27)
+    assert obs["high_turn"].shape == (5, 1) and bool((obs["high_turn"] == 1).all())
+    actions = torch.zeros(5, env.num_actions, device=device)
+    actions[:, 0] = 2.0  # k = 3
+    actions[:, 1:] = 1.0
+    obs, rew, done, extras = env.step(actions)
+    assert rew.shape == (5,) and not done.any() and set(extras) >= {"time_outs", "log", "high_done", "high_turn"}
+    assert "Env/ap" in extras["log"] and 0 <= extras["log"]["Env/ap"] <= 1
+    obs, rew, done, extras = env.step(actions)  # 6 slots: the episodes end and restart
+    assert bool(done.all()) and bool(extras["time_outs"].all())
+    assert bool((obs["high_turn"] == 1).all()) and int(env.core.t.max()) == 0
+
+
+def test_non_learning_policies(recorded):
+    folder, data = recorded
+    traces = load_trace_set(folder)
+    results = {}
+    for name in ("no-coop", "full-coop", "frequent-random", "infrequent-random", "all-random", "fix-all"):
+        core = DecisionCore(ENV, TraceSource(traces, ENV, 1, params="recorded", random_windows=False))
+        core.slot_log = []
+        policy = FixedRulePolicy(name, ENV, 3, seed=0)
+        done = torch.zeros(1, dtype=torch.bool)
+        while not done.all():
+            _, done, _ = core.step(*policy(core.observe()))
+        results[name] = core.slot_log
+    ego_alone = data["ap"][:, 1, 0]
+    assert [float(s["ap"][0]) for s in results["no-coop"]] == pytest.approx(ego_alone.tolist())
+    assert all(not s["fused"].any() for s in results["no-coop"])
+    assert all(torch.equal(s["selection"], s["available"]) for s in results["full-coop"])
+    assert all(torch.equal(s["selection"][0], torch.ones(3, dtype=torch.bool)) for s in results["fix-all"])
+    assert len({int(s["t"][0]) for s in results["infrequent-random"]}) == SLOTS
+    with pytest.raises(ValueError, match="unknown policy"):
+        FixedRulePolicy("greedy", ENV, 3)
