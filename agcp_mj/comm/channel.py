@@ -54,9 +54,25 @@ def expected_received_power_w(
         path_loss_db: path loss of each state [..., n_states].
         sigma_db: shadowing of each state [n_states] or [..., n_states].
     """
+    attenuation = mean_attenuation(state_prob, path_loss_db, sigma_db)
+    return received_from_attenuation(p_tx_dbm, attenuation, gain_tx_dbi, gain_rx_dbi, misc_loss_db)
+
+
+def mean_attenuation(state_prob: torch.Tensor, path_loss_db: torch.Tensor, sigma_db: torch.Tensor) -> torch.Tensor:
+    """sum_s p_s zeta_s of Eq. 5 [...]: the state-averaged linear attenuation (the geometry's part)."""
+    return torch.sum(state_prob * shadowed_attenuation(path_loss_db, sigma_db), dim=-1)
+
+
+def received_from_attenuation(
+    p_tx_dbm: torch.Tensor,
+    attenuation: torch.Tensor,
+    gain_tx_dbi: float = 0.0,
+    gain_rx_dbi: float = 0.0,
+    misc_loss_db: float = 0.0,
+) -> torch.Tensor:
+    """Eq. 5 from its geometric part: P_t G_t G_r 10^(-L_misc / 10) * ``mean_attenuation``."""
     gains = 10.0 ** ((gain_tx_dbi + gain_rx_dbi - misc_loss_db) / 10.0)
-    mean_attenuation = torch.sum(state_prob * shadowed_attenuation(path_loss_db, sigma_db), dim=-1)
-    return dbm_to_w(p_tx_dbm) * gains * mean_attenuation
+    return dbm_to_w(p_tx_dbm) * gains * attenuation
 
 
 def sinr(
@@ -91,8 +107,14 @@ def fair_share_bandwidth_hz(
         Bandwidth of each candidate [envs, C]; a non-transmitting candidate gets what it would get if it
         joined (pool / (N_tx + 1)), so that rates can be compared before a decision.
     """
-    link_type = torch.broadcast_to(link_type, transmitting.shape).long()
+    link_type = torch.as_tensor(link_type, device=transmitting.device).long()
+    tx = transmitting.to(pool_hz.dtype)
+    if link_type.ndim == 1:  # one layout for every env: count per type with a [C, T] one-hot
+        n_tx = tx @ torch.nn.functional.one_hot(link_type, num_types).to(pool_hz.dtype)  # [envs, T]
+        n_own = n_tx[:, link_type] + (1.0 - tx)
+        return pool_hz[:, link_type] / torch.clamp(n_own, min=1.0)
+    link_type = torch.broadcast_to(link_type, transmitting.shape)
     onehot = torch.nn.functional.one_hot(link_type, num_types).to(pool_hz.dtype)  # [envs, C, T]
-    n_tx = torch.einsum("ect,ec->et", onehot, transmitting.to(pool_hz.dtype))  # [envs, T]
-    n_own = torch.gather(n_tx, 1, link_type) + (~transmitting).to(pool_hz.dtype)
+    n_tx = torch.einsum("ect,ec->et", onehot, tx)  # [envs, T]
+    n_own = torch.gather(n_tx, 1, link_type) + (1.0 - tx)
     return torch.gather(pool_hz, 1, link_type) / torch.clamp(n_own, min=1.0)

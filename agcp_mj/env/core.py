@@ -76,6 +76,7 @@ class DecisionCore:
         self.r_high_prev = torch.zeros(E, dtype=torch.float64, device=dev)
         self.r_high_acc = torch.zeros(E, dtype=torch.float64, device=dev)
         self.high_slots = torch.zeros(E, dtype=torch.long, device=dev)
+        self._cache = None
         self.slot_log: list[dict[str, torch.Tensor]] | None = None
         """Set to a list to collect every slot's details (evaluation, tests, visualisation)."""
         self._reset_state(torch.arange(E, device=dev))
@@ -90,6 +91,7 @@ class DecisionCore:
         self._reset_state(env_ids)
 
     def _reset_state(self, env_ids: torch.Tensor) -> None:
+        self._cache = None
         for buf in (self.t, self.decisions, self.high_slots):
             buf[env_ids] = 0
         self.k[env_ids] = self.intervals[0]
@@ -104,11 +106,18 @@ class DecisionCore:
         return self.decisions == 0
 
     # ------------------------------------------------------------------ observation
+    def _slot_state(self):
+        """(inputs, availability) of the current slot, computed once per slot and cooperation set
+        (``observe`` and the first slot of the next ``step`` share them)."""
+        if self._cache is None:
+            inp = self.source.inputs()
+            self._cache = (inp, availability(self.cfg, inp, self.previous))
+        return self._cache
+
     def observe(self) -> dict[str, torch.Tensor]:
         """The low-level state (F, G, M, availability), the high-level state and the decision flags."""
         src = self.source
-        inp = src.inputs()
-        avail = availability(self.cfg, inp, self.previous)
+        inp, avail = self._slot_state()
         pos, yaw_roll, speed = src.kinematics()
         f = obs_lib.spatial_features(src.link_type, pos, yaw_roll, speed)
         g = src.conf_features()
@@ -155,8 +164,7 @@ class DecisionCore:
         sums = {key: torch.zeros(E, dtype=torch.float64, device=self.device) for key in INFO_SUMS + INFO_COUNTS}
         for j in range(int(slots.max())):
             active = j < slots
-            inp = src.inputs()
-            avail = availability(cfg, inp, self.previous)
+            inp, avail = self._slot_state()
             out = apply_selection(cfg, inp, avail, selection, self.previous)
             ap = src.ap(subset_codes(out.fused)).double()
             ap_max, ap_min = src.ap_bounds(avail.available, cfg.ap_bounds)
@@ -191,6 +199,7 @@ class DecisionCore:
             self.previous = torch.where(active[:, None], out.configured, self.previous)
             src.advance(active)
             self.t += active.long()
+            self._cache = None
         done = self.t >= cfg.episode_slots
         self.r_low_prev = reward / torch.clamp(slots, min=1)
         self.decisions += 1

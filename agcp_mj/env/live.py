@@ -20,7 +20,7 @@ from agcp_mj.comm.visibility import cav_link_states
 from agcp_mj.compute import count_flops, fusion_flops_table
 from agcp_mj.config import LidarCfg, WorldCfg
 from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.slot import SlotInputs, subset_codes
+from agcp_mj.env.slot import SlotInputs, link_geometry, subset_codes
 from agcp_mj.env.trace import confidence_features
 from agcp_mj.lidar import WorldLidar
 from agcp_mj.perception.dataset import Episode, episode_arrays, record_frame
@@ -210,10 +210,13 @@ class LiveSource:
         p = {k: torch.stack([self.params_of[e][k] for e in range(self.num_envs)]) for k in self.params_of[0]}
         E = self.num_envs
         f = self.flops
+        pos = torch.stack([s.pos for s in self.slots])
+        prob, att = link_geometry(self.cfg, self.link_type, pos, torch.stack([s.cav_state for s in self.slots]))
         return SlotInputs(
             link_type=self.link_type,
-            pos=torch.stack([s.pos for s in self.slots]),
-            cav_state=torch.stack([s.cav_state for s in self.slots]),
+            pos=pos,
+            state_prob=prob,
+            attenuation=att,
             conf_peak=torch.stack([s.conf_peak for s in self.slots]),
             payload_bits=torch.stack([s.messages[self.tau].bits.cpu() for s in self.slots]),
             p_tx_dbm=p["p_tx_dbm"],

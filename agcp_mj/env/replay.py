@@ -12,7 +12,7 @@ import torch
 
 from agcp_mj.comm import sample_episode_params
 from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.slot import SlotInputs, subset_bounds, subset_codes
+from agcp_mj.env.slot import SlotInputs, link_geometry, subset_bounds, subset_codes
 from agcp_mj.env.trace import TraceSet
 
 PARAMS = ("sampled", "recorded")
@@ -54,6 +54,17 @@ class TraceSource:
         self.pool_hz = torch.zeros(E, 3, **f64)
         self.tflops = torch.zeros(E, C, **f64)
         self.ego_tflops = torch.zeros(E, **f64)
+        # the geometry's part of the radio model, once per recorded slot (in one-slot batches, as live mode
+        # computes it, so that a replay of a live run agrees with it bit for bit)
+        prob, att = [], []
+        for ep in range(traces.num_episodes):
+            for n in range(traces.num_slots):
+                p, a = link_geometry(cfg, self.link_type, traces.pos[ep, n][None], traces.cav_state[ep, n][None])
+                prob.append(p[0])
+                att.append(a[0])
+        shape = (traces.num_episodes, traces.num_slots)
+        self.state_prob = torch.stack(prob).view(*shape, -1, 3)
+        self.attenuation = torch.stack(att).view(*shape, -1)
         self.reset(torch.arange(E, device=self.device))
 
     def reseed(self, seed: int) -> None:
@@ -93,7 +104,8 @@ class TraceSource:
         return SlotInputs(
             link_type=self.link_type,
             pos=tr.pos[ep, n],
-            cav_state=tr.cav_state[ep, n],
+            state_prob=self.state_prob[ep, n],
+            attenuation=self.attenuation[ep, n],
             conf_peak=tr.conf_peak[ep, n],
             payload_bits=tr.payload_bits[ep, n, self.tau],
             p_tx_dbm=self.p_tx_dbm,

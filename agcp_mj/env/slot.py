@@ -20,14 +20,15 @@ Order of the checks (docs/env.md):
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import torch
 
-from agcp_mj.comm import fair_share_bandwidth_hz, link_rate_bps, link_states
+from agcp_mj.comm import fair_share_bandwidth_hz, link_states
 from agcp_mj.comm.channel import comm_latency_s
 from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
-from agcp_mj.comm.rate import TYPE_CAV
+from agcp_mj.comm.rate import TYPE_CAV, link_attenuation, rate_at_bandwidth, received_power_w
 from agcp_mj.compute import comp_latency_s, data_ready_latency_s, switching_latency_s, total_latency_s
 from agcp_mj.env.config import EnvCfg
 
@@ -38,7 +39,8 @@ class SlotInputs:
 
     link_type: torch.Tensor  # [C] TYPE_* of the candidates
     pos: torch.Tensor  # [E, A, 3] antenna positions, world frame, m
-    cav_state: torch.Tensor  # [E, C] CAV-CAV state from the geometry
+    state_prob: torch.Tensor  # [E, C, 3] P(LoS), P(NLoS), P(NLoSv) of each link (``link_geometry``)
+    attenuation: torch.Tensor  # [E, C] sum_s p_s zeta_s of Eq. 5 (``link_geometry``)
     conf_peak: torch.Tensor  # [E, C]
     payload_bits: torch.Tensor  # [E, C] at the env's tau
     p_tx_dbm: torch.Tensor  # [E, C]
@@ -56,7 +58,7 @@ class Availability:
     in_range: torch.Tensor  # [E, C] bool
     state_prob: torch.Tensor  # [E, C, 3] P(LoS), P(NLoS), P(NLoSv)
     sinr_db: torch.Tensor  # [E, C] at the fair share with the previous set
-    states: object  # comm.LinkStates, reused by apply_selection
+    received_w: torch.Tensor  # [E, C] Eq. 5 expected received power (independent of the bandwidth)
 
 
 @dataclass
@@ -84,21 +86,31 @@ def state_probabilities(states, link_type: torch.Tensor) -> torch.Tensor:
     return torch.where((link_type == TYPE_CAV)[None, :, None], cav, prob)
 
 
-def _sinr_db(cfg: EnvCfg, states, inp: SlotInputs, transmitting: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+def _sinr_db(cfg: EnvCfg, received_w: torch.Tensor, inp: SlotInputs, transmitting: torch.Tensor):
+    """(SINR in dB, expected rate) [E, C] at the fair-share bandwidth of ``transmitting`` (Eq. 6)."""
     bandwidth = fair_share_bandwidth_hz(inp.pool_hz, transmitting, inp.link_type)
-    sinr, rate = link_rate_bps(cfg.radio, states, inp.p_tx_dbm, bandwidth)
-    return 10.0 * torch.log10(torch.clamp(sinr, min=1e-30)), rate
+    s, rate = rate_at_bandwidth(cfg.radio, received_w, bandwidth)
+    return 10.0 * torch.log10(torch.clamp(s, min=1e-30)), rate
+
+
+def link_geometry(
+    cfg: EnvCfg, link_type: torch.Tensor, pos: torch.Tensor, cav_state: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """(state probabilities [E, C, 3] in the order of M, mean attenuation [E, C]) of the links from the
+    candidates to the ego (agent 0 of ``pos`` [E, A, 3]): everything of Eqs. 5 and 7-15 that depends on the
+    geometry only. Trace replays compute it once per recorded slot, live mode every slot."""
+    states = link_states(cfg.radio, link_type, pos[:, 1:], pos[:, 0], cav_state)
+    return state_probabilities(states, link_type), link_attenuation(states)
 
 
 def availability(cfg: EnvCfg, inp: SlotInputs, previous: torch.Tensor) -> Availability:
     """A_n(k) of every candidate, given the previous slot's cooperation set ``previous`` [E, C]."""
-    ego, cand = inp.pos[:, 0], inp.pos[:, 1:]
-    in_range = torch.linalg.norm(cand - ego[:, None], dim=-1) <= cfg.radio.comm_range_m
-    states = link_states(cfg.radio, inp.link_type, cand, ego, inp.cav_state)
-    sinr_db, _ = _sinr_db(cfg, states, inp, previous)
+    in_range = torch.linalg.norm(inp.pos[:, 1:] - inp.pos[:, :1], dim=-1) <= cfg.radio.comm_range_m
+    received = received_power_w(cfg.radio, inp.attenuation, inp.p_tx_dbm)
+    sinr_db, _ = _sinr_db(cfg, received, inp, previous)
     pool = inp.pool_hz[:, inp.link_type]  # [E, C]
     ok = in_range & (inp.conf_peak >= cfg.conf_min) & (pool >= cfg.b_min_mhz * 1e6) & (sinr_db >= cfg.sinr_min_db)
-    return Availability(ok, in_range, state_probabilities(states, inp.link_type), sinr_db, states)
+    return Availability(ok, in_range, inp.state_prob, sinr_db, received)
 
 
 def _bandwidth_limit(cfg: EnvCfg, inp: SlotInputs, chosen: torch.Tensor, rate: torch.Tensor) -> torch.Tensor:
@@ -123,11 +135,11 @@ def apply_selection(
     """The slot's cooperation set, latency and fused partners for the chosen ``selection`` [E, C] (bool),
     ``previous`` the previous slot's cooperation set."""
     chosen = selection & avail.available
-    _, rate = _sinr_db(cfg, avail.states, inp, chosen)
+    _, rate = _sinr_db(cfg, avail.received_w, inp, chosen)
     kept = _bandwidth_limit(cfg, inp, chosen, rate)
-    sinr_db, rate = _sinr_db(cfg, avail.states, inp, kept)
+    sinr_db, rate = _sinr_db(cfg, avail.received_w, inp, kept)
     configured = kept & (sinr_db >= cfg.sinr_min_db)
-    _, rate = _sinr_db(cfg, avail.states, inp, configured)
+    _, rate = _sinr_db(cfg, avail.received_w, inp, configured)
     rate = torch.where(configured, rate, torch.zeros_like(rate))
 
     comm = torch.where(configured, comm_latency_s(inp.payload_bits, rate), torch.zeros_like(rate))
@@ -169,13 +181,17 @@ def subset_codes(mask: torch.Tensor) -> torch.Tensor:
     return (mask.long() * weights).sum(-1)
 
 
+@functools.cache
+def _allowed_subsets(num_candidates: int, device: str) -> torch.Tensor:
+    """[2^C, 2^C] bool: row a marks the subsets of the candidate set with code a."""
+    codes = torch.arange(2**num_candidates, device=device)
+    return (codes[None, :] & ~codes[:, None]) == 0
+
+
 def subset_bounds(ap: torch.Tensor, available: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """(AP_max, AP_min) [E] over the subsets of the available candidates, from the AP of every subset
     ``ap`` [E, 2^C] and ``available`` [E, C]."""
-    S = ap.shape[-1]
-    codes = torch.arange(S, device=ap.device)
-    outside = ~subset_codes(available)  # bits of the unavailable candidates
-    allowed = (codes[None, :] & outside[:, None]) == 0  # [E, S]
+    allowed = _allowed_subsets(available.shape[-1], str(ap.device))[subset_codes(available)]  # [E, S]
     hi = torch.where(allowed, ap, torch.full_like(ap, -1.0)).amax(-1)
     lo = torch.where(allowed, ap, torch.full_like(ap, 2.0)).amin(-1)
     return hi, lo
