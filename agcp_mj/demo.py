@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import asdict, dataclass, field
@@ -11,6 +12,9 @@ import numpy as np
 from tqdm import tqdm
 
 from agcp_mj.config import LidarCfg, WorldCfg, check_min, to_jsonable
+from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.policies import POLICIES
+from agcp_mj.paths import asset_path
 from agcp_mj.scene import World
 
 
@@ -30,10 +34,24 @@ class DemoCfg:
     lidar: LidarCfg = field(default_factory=LidarCfg)
     near_ego_m: float = 100.0
     """Vehicles within this distance of the ego count for the visibility summary."""
+    decisions: bool = True
+    """Run the decision environment live: every slot every agent's LiDAR, the perception model (encode,
+    messages at tau, fusion of the chosen partners, AP against the ground truth), radio and compute latency,
+    the Tchebycheff reward, with ``policy`` choosing the interval and partners."""
+    policy: str = "full-coop"
+    """A non-learning policy of ``agcp_mj.env.policies.POLICIES``."""
+    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
+    """Perception checkpoint (its held-out evaluation gives tau for the mask ratio)."""
+    env: EnvCfg = field(default_factory=lambda: EnvCfg(ap_bounds="anchors"))
+    """Decision problem settings; ``anchors`` bounds need two fusions per slot instead of 2^C."""
+    report_every: int = 10
+    """Print AP, latency and Tchebycheff distance averaged over this many slots."""
 
     def __post_init__(self) -> None:
-        check_min(self, ("slots",), 1)
+        check_min(self, ("slots", "report_every"), 1)
         check_min(self, ("lidar_every",), 0)
+        if self.policy not in POLICIES:
+            raise ValueError(f"DemoCfg.policy: unknown policy {self.policy!r}; known: {', '.join(POLICIES)}")
 
 
 class _LidarStats:
@@ -81,17 +99,68 @@ class _LidarStats:
         }
 
 
+def _decision_loop(cfg: DemoCfg, world_seed: int):
+    """The live decision env on the demo's world; returns (source, core, per-report rows)."""
+    import torch
+
+    from agcp_mj.env.core import DecisionCore
+    from agcp_mj.env.live import LiveSource, model_taus
+    from agcp_mj.env.policies import FixedRulePolicy
+    from agcp_mj.perception.training import load_model
+
+    ckpt = torch.load(cfg.model, map_location="cpu", weights_only=False)
+    taus = model_taus(ckpt.get("evaluation"), (cfg.env.mask_ratio,))
+    env = dataclasses.replace(cfg.env, episode_slots=cfg.slots)
+    source = LiveSource(env, load_model(cfg.model), taus, seed=world_seed, world=cfg.world, lidar=cfg.lidar, chunk=1)
+    core = DecisionCore(env, source)
+    core.slot_log = []
+    return source, core, FixedRulePolicy(cfg.policy, env, source.num_candidates, seed=world_seed)
+
+
+def _report_rows(slot_log: list[dict], every: int) -> list[dict]:
+    rows = []
+    for i in range(0, len(slot_log), every):
+        chunk = slot_log[i : i + every]
+        mean = lambda key: float(np.mean([float(s[key][0]) for s in chunk]))  # noqa: E731
+        rows.append(
+            {
+                "slots": f"{i + 1}-{i + len(chunk)}",
+                "ap": mean("ap"),
+                "latency_ms": 1e3 * mean("latency_s"),
+                "tchebycheff": mean("tchebycheff"),
+                "partners": mean("partners"),
+            }
+        )
+    return rows
+
+
 def run_demo(cfg: DemoCfg) -> dict:
     """Simulates ``cfg.slots`` slots and returns the summary (also printed)."""
     t0 = time.perf_counter()
-    world = World.build(cfg.world)
+    core = None
+    if cfg.decisions:
+        source, core, policy = _decision_loop(cfg, cfg.world.seed)
+        world = source.worlds[0]
+    else:
+        world = World.build(cfg.world)
     build_s = time.perf_counter() - t0
     lidar = _LidarStats(world, cfg) if cfg.lidar_every > 0 else None
     t0 = time.perf_counter()
-    for slot in tqdm(range(cfg.slots), desc="slots", unit="slot", disable=not cfg.progress, leave=False):
-        world.step_slot()
-        if lidar is not None and (slot + 1) % cfg.lidar_every == 0:
-            lidar.scan()
+    bar = tqdm(total=cfg.slots, desc="slots", unit="slot", disable=not cfg.progress, leave=False)
+    slot = 0
+    while slot < cfg.slots:
+        if core is not None:
+            _, _, info = core.step(*policy(core.observe()))
+            done_slots = int(info["slots"][0])
+        else:
+            world.step_slot()
+            done_slots = 1
+        for _ in range(done_slots):
+            slot += 1
+            if lidar is not None and slot % cfg.lidar_every == 0:
+                lidar.scan()
+        bar.update(done_slots)
+    bar.close()
     sim_s = time.perf_counter() - t0 - (lidar.seconds if lidar is not None else 0.0)
     roles = np.array([v.role for v in world.plan.vehicles])
     odo = world.odometer_m
@@ -118,6 +187,15 @@ def run_demo(cfg: DemoCfg) -> dict:
         },
         "mujoco_warnings": world.warnings(),
         "lidar": lidar.summary() if lidar is not None else None,
+        "decisions": None
+        if core is None
+        else {
+            "policy": cfg.policy,
+            "model": str(cfg.model),
+            "mask_ratio": cfg.env.mask_ratio,
+            "per_report": _report_rows(core.slot_log, cfg.report_every),
+            "mean": _report_rows(core.slot_log, len(core.slot_log))[0],
+        },
         "wall_s": {"build": build_s, "simulate": sim_s, "per_slot": sim_s / cfg.slots},
         "real_time_factor": world.time_s / sim_s,
     }
@@ -160,10 +238,22 @@ def _print_summary(s: dict, agents, cfg: DemoCfg) -> None:
             f"  vehicles within {cfg.near_ego_m:.0f} m of the ego: {li['vehicles_near_ego']:.1f} (mean); "
             f"hit by the ego's LiDAR: {li['seen_by_ego']:.1f}; by any agent's: {li['seen_by_any_agent']:.1f}"
         )
+    if s["decisions"] is not None:
+        d = s["decisions"]
+        print(
+            f"  decisions ({d['policy']} policy, {Path(d['model']).name}, tau at mask ratio {d['mask_ratio']}): "
+            "AP@0.5 of the ego's fused detections, end-to-end latency, Tchebycheff distance, partners fused"
+        )
+        for r in [*d["per_report"], {**d["mean"], "slots": "all"}]:
+            print(
+                f"    slots {r['slots']:>7}: AP {r['ap']:.3f}  latency {r['latency_ms']:6.2f} ms  "
+                f"Tchebycheff {r['tchebycheff']:.3f}  partners {r['partners']:.1f}"
+            )
     w = s["wall_s"]
+    what = "the whole live pipeline" if s["decisions"] is not None else "physics"
     print(
-        f"  wall time: build {w['build']:.2f} s, simulate {w['simulate']:.2f} s without the LiDAR scans "
-        f"({1e3 * w['per_slot']:.1f} ms/slot, {s['real_time_factor']:.1f}x real time)"
+        f"  wall time: build {w['build']:.2f} s, simulate {w['simulate']:.2f} s ({what}, without the demo's "
+        f"LiDAR statistics scans; {1e3 * w['per_slot']:.1f} ms/slot, {s['real_time_factor']:.1f}x real time)"
     )
     if cfg.out is not None:
         print(f"  wrote {cfg.out / 'summary.json'} and {cfg.out / 'config.json'}")

@@ -71,6 +71,13 @@ class AttentionFusion(nn.Module):
         out = torch.einsum("nha,nahd->nhd", torch.softmax(scores.float(), dim=-1).to(v.dtype), v)
         return self.attn.out_proj(out.reshape(N, C))
 
+    def ego_only(self, ego: torch.Tensor) -> torch.Tensor:
+        """``attend`` where only the ego provides the cell: softmax over one key is 1, the output is the
+        ego's projected value, [N, C] -> [N, C]."""
+        C = ego.shape[-1]
+        w, b = self.attn.in_proj_weight, self.attn.in_proj_bias
+        return self.attn.out_proj(nn.functional.linear(ego, w[2 * C :], b[2 * C :]))
+
     def forward(self, features: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
         """
         Args:
@@ -78,12 +85,21 @@ class AttentionFusion(nn.Module):
             present: [B, A, H, W] bool, which agents provide each cell (agent 0 must be True everywhere).
 
         Returns:
-            Fused features [B, C, H, W].
+            Fused features [B, C, H, W]. Attention runs only on the cells some partner sent (with sparse
+            messages a few per cent of them); the others take ``ego_only``, its exact value there.
         """
         B, A, C, H, W = features.shape
-        tokens = features.permute(0, 3, 4, 1, 2).reshape(B * H * W, A, C)
-        missing = ~present.permute(0, 2, 3, 1).reshape(B * H * W, A)
-        x = self.norm1(tokens[:, 0] + self.attend(tokens, missing))
+        ego = features[:, 0].permute(0, 2, 3, 1).reshape(B * H * W, C)
+        shared = present[:, 1:].any(1).reshape(-1) if A > 1 else torch.zeros_like(ego[:, 0], dtype=torch.bool)
+        cells, alone = torch.nonzero(shared).flatten(), torch.nonzero(~shared).flatten()
+        attended = torch.zeros_like(ego)
+        if len(alone):
+            attended = attended.index_copy(0, alone, self.ego_only(ego[alone]).to(ego.dtype))
+        if len(cells):
+            tokens = features.permute(0, 3, 4, 1, 2).reshape(B * H * W, A, C)[cells]
+            missing = ~present.permute(0, 2, 3, 1).reshape(B * H * W, A)[cells]
+            attended = attended.index_copy(0, cells, self.attend(tokens, missing).to(ego.dtype))
+        x = self.norm1(ego + attended)
         x = self.norm2(x + self.ffn(x))
         return x.view(B, H, W, C).permute(0, 3, 1, 2)
 

@@ -39,14 +39,17 @@ def partner_messages(
 
 
 def subset_heads(model: CoopDetector, msgs: PartnerMessages, include: torch.Tensor) -> torch.Tensor:
-    """Head outputs [B, 9, H, W] of the ego fused with the partner subsets ``include`` [B, K] (bool)."""
+    """Head outputs [B, 9, H, W] of the ego fused with the partner subsets ``include`` [B, K] (bool). Partners
+    in none of the subsets are left out of the batch (the ego alone fuses one map, not K + 1)."""
+    used = torch.nonzero(include.any(0)).flatten().to(msgs.warped.device)
+    include = include[:, used.to(include.device)]
     B, K = include.shape
     D, H, W = msgs.ego.shape
-    stack = torch.cat([msgs.ego[None], msgs.warped])[None].expand(B, K + 1, D, H, W)
+    stack = torch.cat([msgs.ego[None], msgs.warped[used]])[None].expand(B, K + 1, D, H, W)
     present = torch.cat(
         [
             torch.ones(B, 1, H, W, dtype=torch.bool, device=include.device),
-            msgs.sent[None] & include[:, :, None, None].to(msgs.sent.device),
+            msgs.sent[used][None] & include[:, :, None, None].to(msgs.sent.device),
         ],
         dim=1,
     )

@@ -85,3 +85,19 @@ def test_written_out_attention_equals_torch_multihead_attention():
     with torch.no_grad():
         ref, _ = fusion.attn(tokens[:, :1], tokens, tokens, key_padding_mask=missing, need_weights=False)
         assert torch.allclose(fusion.attend(tokens, missing), ref[:, 0], atol=1e-5)
+
+
+def test_attention_runs_only_where_partners_sent_and_equals_the_dense_result():
+    torch.manual_seed(1)
+    fusion = AttentionFusion(8, heads=2).eval()
+    feats = torch.randn(2, 4, 8, 6, 7)
+    present = torch.rand(2, 4, 6, 7) < 0.15
+    present[:, 0] = True
+    with torch.no_grad():
+        got = fusion(feats, present)
+        tokens = feats.permute(0, 3, 4, 1, 2).reshape(-1, 4, 8)
+        missing = ~present.permute(0, 2, 3, 1).reshape(-1, 4)
+        x = fusion.norm1(tokens[:, 0] + fusion.attend(tokens, missing))  # every cell through attention
+        dense = fusion.norm2(x + fusion.ffn(x)).view(2, 6, 7, 8).permute(0, 3, 1, 2)
+    assert torch.allclose(got, dense, atol=1e-5)
+    assert 0 < int(present[:, 1:].any(1).sum()) < 2 * 6 * 7  # both kinds of cells were there
