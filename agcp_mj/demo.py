@@ -121,7 +121,10 @@ def _report_rows(slot_log: list[dict], every: int) -> list[dict]:
     rows = []
     for i in range(0, len(slot_log), every):
         chunk = slot_log[i : i + every]
-        mean = lambda key: float(np.mean([float(s[key][0]) for s in chunk]))  # noqa: E731
+
+        def mean(key: str, chunk: list[dict] = chunk) -> float:
+            return float(np.mean([float(s[key][0]) for s in chunk]))
+
         rows.append(
             {
                 "slots": f"{i + 1}-{i + len(chunk)}",
