@@ -9,11 +9,13 @@ from typing import Annotated
 
 import tyro
 
+from agcp_mj.bench.env import EnvBenchCfg
 from agcp_mj.bench.lidar import LidarBenchCfg
 from agcp_mj.bench.perception import PerceptionBenchCfg
 from agcp_mj.bench.physics import PhysicsBenchCfg
 from agcp_mj.config import WorldCfg
 from agcp_mj.demo import DemoCfg
+from agcp_mj.env.record import TraceGenCfg
 from agcp_mj.perception.dataset import DatasetCfg as DatasetCfgArg
 from agcp_mj.perception.evaluate import PerceptionEvalCfg
 from agcp_mj.perception.pipeline import PipelineCfg
@@ -71,16 +73,22 @@ def bench(
     cfg: Annotated[
         Annotated[PhysicsBenchCfg, tyro.conf.subcommand("physics")]
         | Annotated[LidarBenchCfg, tyro.conf.subcommand("lidar")]
-        | Annotated[PerceptionBenchCfg, tyro.conf.subcommand("perception")],
+        | Annotated[PerceptionBenchCfg, tyro.conf.subcommand("perception")]
+        | Annotated[EnvBenchCfg, tyro.conf.subcommand("env")],
         NoPrefix,
     ],
 ) -> None:
     """Benchmarks (table + JSON): ``physics`` (default world, steps/s), ``lidar`` (rays/s against
-    mj_multiRay and mujoco_warp) or ``perception`` (encode / fuse time of the detector)."""
+    mj_multiRay and mujoco_warp), ``perception`` (encode / fuse time of the detector) or ``env`` (decision-env
+    slot-steps/s in trace and live mode)."""
     if isinstance(cfg, PhysicsBenchCfg):
         from agcp_mj.bench.physics import run_physics_bench
 
         run_physics_bench(cfg)
+    elif isinstance(cfg, EnvBenchCfg):
+        from agcp_mj.bench.env import run_env_bench
+
+        run_env_bench(cfg)
     elif isinstance(cfg, LidarBenchCfg):
         from agcp_mj.bench.lidar import run_lidar_bench
 
@@ -121,6 +129,15 @@ def perception_pipeline(cfg: Annotated[PipelineCfg, NoPrefix]) -> None:
     run_pipeline(cfg)
 
 
+def gen_traces(cfg: Annotated[TraceGenCfg, NoPrefix]) -> None:
+    """Record decision-env traces from live mode: per slot the AP of every partner subset at every operating
+    point of tau, payloads, confidence features, geometry, FLOPs (seeded, resumable; one .npz per episode)."""
+    from agcp_mj.env.record import generate_traces
+
+    paths = generate_traces(cfg)
+    print(f"{len(paths)} trace episodes in {cfg.out}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``agcp`` console script."""
     tyro.extras.subcommand_cli_from_dict(
@@ -132,6 +149,7 @@ def main(argv: list[str] | None = None) -> None:
             "train-perception": train_perception,
             "eval-perception": eval_perception,
             "perception-pipeline": perception_pipeline,
+            "gen-traces": gen_traces,
         },
         args=argv,
         description="agcp-mj: air-ground cooperative perception testbed in MuJoCo.",

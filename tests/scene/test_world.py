@@ -106,9 +106,21 @@ def test_smaller_worlds_from_config():
 def test_demo_summary_with_lidar(tmp_path):
     from agcp_mj.demo import DemoCfg, run_demo
 
-    summary = run_demo(DemoCfg(slots=10, lidar_every=5, progress=False, out=tmp_path))
+    summary = run_demo(DemoCfg(slots=10, lidar_every=5, progress=False, out=tmp_path, decisions=False))
+    assert summary["decisions"] is None
     lidar = summary["lidar"]
     assert lidar["scans"] == 2 and lidar["rays_per_scan"] == 8 * 32 * 1024
     assert lidar["returns_per_sensor"]["uav"] > 0.99 * 32 * 1024  # looking down at the ground
     assert 0 < lidar["seen_by_ego"] <= lidar["seen_by_any_agent"] <= lidar["vehicles_near_ego"]
     assert (tmp_path / "summary.json").exists() and (tmp_path / "config.json").exists()
+
+
+def test_demo_runs_the_live_decision_env(capsys):
+    from agcp_mj.demo import DemoCfg, run_demo
+
+    summary = run_demo(DemoCfg(slots=3, lidar_every=0, progress=False, report_every=2, policy="no-coop"))
+    d = summary["decisions"]
+    assert [r["slots"] for r in d["per_report"]] == ["1-2", "3-3"]
+    assert d["mean"]["partners"] == 0.0  # no-coop fuses nobody
+    assert 0.0 <= d["mean"]["ap"] <= 1.0 and 0.0 < d["mean"]["latency_ms"] < 100.0
+    assert "Tchebycheff" in capsys.readouterr().out

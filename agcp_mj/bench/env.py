@@ -1,0 +1,132 @@
+"""Decision-env benchmark: trace-mode slot-steps/s of the batched replay at several env counts, and live-mode
+slots/s of one world (physics, every agent's LiDAR, perception, radio and compute every slot).
+
+A slot-step is one env advancing one 200 ms slot. Timed work per decision: ``AgcpVecEnv.step`` with random
+intervals and partner masks (auto-resets included). The trace set is ``traces`` (a folder of trace
+episodes) or, without one, synthetic traces of the default layout (7 candidates, 3 operating points, 120
+slots; ``agcp_mj.env.trace.synthetic_trace``): replay cost does not depend on the recorded values.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from agcp_mj.bench.common import machine, print_table, write_json
+from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.trace import load_trace_set, save_trace, synthetic_trace
+from agcp_mj.env.vec_env import AgcpVecEnv
+from agcp_mj.paths import asset_path
+
+
+@dataclass(frozen=True, kw_only=True)
+class EnvBenchCfg:
+    """Env benchmark settings."""
+
+    device: str = "cpu"
+    """Torch device of the trace replay (``cpu`` or ``cuda``)."""
+    envs: tuple[int, ...] = (1, 256, 4096)
+    """Numbers of envs replayed together."""
+    decisions: int = 30
+    """Timed decisions (steps) per env count, after 3 warm-up steps."""
+    traces: Path | None = None
+    """Trace folder; none: synthetic traces of the default layout."""
+    live_slots: int = 10
+    """Slots of the live-mode measurement (0: skip it)."""
+    live_model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
+    threads: int = 0
+    """torch CPU threads (0: torch's default)."""
+    seed: int = 0
+    out: Path = Path("outputs/bench/env.json")
+    env: EnvCfg = field(default_factory=EnvCfg)
+
+
+def _trace_rate(cfg: EnvBenchCfg, traces, num_envs: int) -> dict:
+    env = AgcpVecEnv.from_traces(traces, cfg.env, num_envs=num_envs, seed=cfg.seed)
+    gen = torch.Generator().manual_seed(cfg.seed)
+    C, K = env.num_candidates, len(cfg.env.intervals)
+
+    def actions() -> torch.Tensor:
+        a = torch.zeros(num_envs, 1 + C)
+        a[:, 0] = torch.randint(K, (num_envs,), generator=gen).float()
+        a[:, 1:] = (torch.rand(num_envs, C, generator=gen) < 0.5).float()
+        return a.to(env.device)
+
+    sync = torch.cuda.synchronize if env.device.type == "cuda" else (lambda: None)
+    for _ in range(3):
+        env.step(actions())
+    sync()
+    slots = 0
+    t0 = time.perf_counter()
+    for _ in range(cfg.decisions):
+        _, _, _, extras = env.step(actions())
+        slots += int(extras["slots"].sum())
+    sync()
+    seconds = time.perf_counter() - t0
+    return {"envs": num_envs, "seconds": seconds, "slot_steps": slots, "slot_steps_per_s": slots / seconds,
+            "decisions_per_s": cfg.decisions * num_envs / seconds}  # fmt: skip
+
+
+def _live_rate(cfg: EnvBenchCfg) -> dict:
+    from agcp_mj.env.core import DecisionCore
+    from agcp_mj.env.live import LiveSource, model_taus
+    from agcp_mj.env.policies import FixedRulePolicy
+    from agcp_mj.perception.training import load_model
+
+    ckpt = torch.load(cfg.live_model, map_location="cpu", weights_only=False)
+    env_cfg = EnvCfg(**{**cfg.env.__dict__, "ap_bounds": "anchors"})
+    taus = model_taus(ckpt.get("evaluation"), (env_cfg.mask_ratio,))
+    device = "cuda" if cfg.device.startswith("cuda") else "cpu"
+    source = LiveSource(env_cfg, load_model(cfg.live_model, device), taus, seed=cfg.seed, chunk=1)
+    core = DecisionCore(env_cfg, source)
+    policy = FixedRulePolicy("full-coop", env_cfg, source.num_candidates)
+    core.step(*policy(core.observe()))
+    t0 = time.perf_counter()
+    for _ in range(cfg.live_slots):
+        core.step(*policy(core.observe()))
+    seconds = time.perf_counter() - t0
+    rate = cfg.live_slots / seconds
+    return {"slots": cfg.live_slots, "seconds": seconds, "slots_per_s": rate,
+            "real_time_factor": rate * env_cfg.compute.slot_s, "model": str(cfg.live_model)}  # fmt: skip
+
+
+def run_env_bench(cfg: EnvBenchCfg) -> dict:
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = cfg.traces
+        if folder is None:
+            folder = Path(tmp)
+            for s in range(4):
+                save_trace(folder / f"episode_{s:06d}.npz", synthetic_trace(s, slots=120, candidates=7, taus=3))
+        traces = load_trace_set(folder, cfg.device)
+    runs = [_trace_rate(cfg, traces, n) for n in cfg.envs]
+    live = _live_rate(cfg) if cfg.live_slots > 0 else None
+    rows = [
+        {"mode": f"trace [{cfg.device}]", "envs": r["envs"], "slot-steps/s": f"{r['slot_steps_per_s']:,.0f}",
+         "decisions/s": f"{r['decisions_per_s']:,.0f}"}
+        for r in runs
+    ]  # fmt: skip
+    if live is not None:
+        rows.append({"mode": "live, 1 world", "envs": 1, "slot-steps/s": f"{live['slots_per_s']:.2f}",
+                     "decisions/s": f"{live['slots_per_s']:.2f}"})  # fmt: skip
+    source = str(cfg.traces) if cfg.traces else "synthetic traces (7 candidates, 3 taus, 120 slots)"
+    print(f"decision env, {source}; torch threads {torch.get_num_threads()}")
+    print_table(rows, ["mode", "envs", "slot-steps/s", "decisions/s"])
+    payload = {
+        "benchmark": "env",
+        "machine": machine(),
+        "torch": torch.__version__,
+        "threads": torch.get_num_threads(),
+        "config": {"device": cfg.device, "envs": list(cfg.envs), "decisions": cfg.decisions, "traces": source},
+        "trace": runs,
+        "live": live,
+    }
+    if cfg.device.startswith("cuda"):
+        payload["machine"]["gpu"] = torch.cuda.get_device_name()
+    write_json(cfg.out, payload)
+    return payload

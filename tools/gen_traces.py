@@ -1,0 +1,12 @@
+"""Record decision-env traces from live mode (seeded, resumable). Same as ``agcp gen-traces``.
+
+python tools/gen_traces.py --model assets/models/perception_attention.pt --out assets/traces/attention \
+    --episodes 8 --device cuda --lidar.device cuda:0
+"""
+
+import tyro
+
+from agcp_mj.env.record import TraceGenCfg, generate_traces
+
+if __name__ == "__main__":
+    generate_traces(tyro.cli(TraceGenCfg))
