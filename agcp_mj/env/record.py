@@ -9,6 +9,7 @@ and operating point: on the GPU machine (``--device cuda --lidar.device cuda:0``
 from __future__ import annotations
 
 import json
+import multiprocessing
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -43,7 +44,12 @@ class TraceGenCfg:
     device: str = "auto"
     """Torch device of the perception model."""
     chunk: int = 16
-    """Subsets fused per batch."""
+    """Subsets fused per batch (live mode with the same chunk on the same device reproduces the trace
+    exactly)."""
+    workers: int = 1
+    """Episodes recorded in parallel processes (they share the GPU)."""
+    threads: int = 1
+    """torch CPU threads per process."""
     world: WorldCfg = field(default_factory=WorldCfg)
     lidar: LidarCfg = field(default_factory=LidarCfg)
     env: EnvCfg = field(default_factory=EnvCfg)
@@ -51,11 +57,11 @@ class TraceGenCfg:
     progress: bool = True
 
     def __post_init__(self) -> None:
-        check_min(self, ("episodes", "slots", "chunk"), 1)
+        check_min(self, ("episodes", "slots", "chunk", "workers", "threads"), 1)
         check_min(self, ("seed",), 0)
 
 
-def record_episode(source: LiveSource, slots: int, chunk: int, progress: tqdm | None = None) -> dict[str, np.ndarray]:
+def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.ndarray]:
     """Steps env 0 of a live source for ``slots`` slots and returns its trace arrays (``agcp_mj.env.trace``)."""
     C, T = source.num_candidates, len(source.taus)
     include = all_subsets(C).to(source.model_device)
@@ -80,8 +86,6 @@ def record_episode(source: LiveSource, slots: int, chunk: int, progress: tqdm | 
         rec["num_gt"].append(len(s.gt))
         if n + 1 < slots:
             source.advance(torch.ones(1, dtype=torch.bool))
-        if progress is not None:
-            progress.update(1)
     params = source.params_of[0]
     flops = source.flops
     return {
@@ -105,32 +109,40 @@ def record_episode(source: LiveSource, slots: int, chunk: int, progress: tqdm | 
 
 def generate_traces(cfg: TraceGenCfg) -> list[Path]:
     """Records (or completes) ``cfg.episodes`` trace episodes under ``cfg.out``; returns their paths."""
-    device = resolve_device(cfg.device)
     ckpt = torch.load(cfg.model, map_location="cpu", weights_only=False)
-    model = load_model(cfg.model, device)
-    fusion = model.cfg.fusion
     taus = model_taus(ckpt.get("evaluation"), cfg.mask_ratios)
-    sha = file_sha256(cfg.model)
     cfg.out.mkdir(parents=True, exist_ok=True)
-    (cfg.out / "meta.json").write_text(
-        json.dumps(
-            {
-                "trace_version": TRACE_VERSION,
-                "config": to_jsonable(asdict(cfg)),
-                "taus": {str(k): v for k, v in taus.items()},
-                "model_sha256": sha,
-            },
-            indent=2,
-        )
-    )
+    meta = {
+        "trace_version": TRACE_VERSION,
+        "config": to_jsonable(asdict(cfg)),
+        "taus": {str(k): v for k, v in taus.items()},
+        "model_sha256": file_sha256(cfg.model),
+    }
+    (cfg.out / "meta.json").write_text(json.dumps(meta, indent=2))
     paths = [cfg.out / f"episode_{cfg.seed + e:06d}.npz" for e in range(cfg.episodes)]
-    todo = [p for p in paths if not p.exists()]
-    bar = tqdm(total=len(todo) * cfg.slots, desc="trace slots", unit="slot", disable=not cfg.progress)
-    for path in todo:
-        seed = int(path.stem.split("_")[1])
-        source = LiveSource(cfg.env, model, taus, seed=seed, world=cfg.world, lidar=cfg.lidar, chunk=cfg.chunk)
-        data = record_episode(source, cfg.slots, cfg.chunk, bar)
-        data.update(fusion=np.array(fusion), model_sha256=np.array(sha))
-        save_trace(path, data)
+    todo = [(cfg, p) for p in paths if not p.exists()]
+    bar = tqdm(total=len(todo), desc="trace episodes", unit="episode", disable=not cfg.progress)
+    if todo and cfg.workers > 1:
+        bar.update(_record(todo.pop(0)))  # compiles the LiDAR kernels into Warp's cache for the workers
+        with multiprocessing.get_context("spawn").Pool(min(cfg.workers, max(len(todo), 1))) as pool:
+            for done in pool.imap_unordered(_record, todo):
+                bar.update(done)
+    else:
+        for job in todo:
+            bar.update(_record(job))
     bar.close()
     return paths
+
+
+def _record(job: tuple[TraceGenCfg, Path]) -> int:
+    cfg, path = job
+    torch.set_num_threads(max(1, cfg.threads))
+    ckpt = torch.load(cfg.model, map_location="cpu", weights_only=False)
+    model = load_model(cfg.model, resolve_device(cfg.device))
+    taus = model_taus(ckpt.get("evaluation"), cfg.mask_ratios)
+    seed = int(path.stem.split("_")[1])
+    source = LiveSource(cfg.env, model, taus, seed=seed, world=cfg.world, lidar=cfg.lidar, chunk=cfg.chunk)
+    data = record_episode(source, cfg.slots, cfg.chunk)
+    data.update(fusion=np.array(model.cfg.fusion), model_sha256=np.array(file_sha256(cfg.model)))
+    save_trace(path, data)
+    return 1

@@ -1,17 +1,17 @@
 """Detections and AP of the ego fused with many partner subsets at once (the env's per-slot AP, and the
-2^C subsets of every trace slot): each partner's message is made and warped once, and a batch of subsets is
-fused by switching partners' cells off in the fusion's ``present`` mask, which removes them exactly (their
-attention weight is exp(-inf) = 0; max fusion never sees them)."""
+2^C subsets of every trace slot): each partner's message is made and warped once, and the subsets are fused
+by ``SubsetFuser``, which shares the per-agent attention terms between them."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import torch
+from torch import nn
 
 from agcp_mj.perception.ap import frame_ap
 from agcp_mj.perception.detector import decode
-from agcp_mj.perception.fusion import warp_to_ego
+from agcp_mj.perception.fusion import AttentionFusion, warp_to_ego
 from agcp_mj.perception.message import make_message
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
 
@@ -38,22 +38,66 @@ def partner_messages(
     return PartnerMessages(enc.features[ego], warped, sent, msg.bits)
 
 
-def subset_heads(model: CoopDetector, msgs: PartnerMessages, include: torch.Tensor) -> torch.Tensor:
-    """Head outputs [B, 9, H, W] of the ego fused with the partner subsets ``include`` [B, K] (bool). Partners
-    in none of the subsets are left out of the batch (the ego alone fuses one map, not K + 1)."""
-    used = torch.nonzero(include.any(0)).flatten().to(msgs.warped.device)
-    include = include[:, used.to(include.device)]
-    B, K = include.shape
-    D, H, W = msgs.ego.shape
-    stack = torch.cat([msgs.ego[None], msgs.warped[used]])[None].expand(B, K + 1, D, H, W)
-    present = torch.cat(
-        [
-            torch.ones(B, 1, H, W, dtype=torch.bool, device=include.device),
-            msgs.sent[used][None] & include[:, :, None, None].to(msgs.sent.device),
-        ],
-        dim=1,
-    )
-    return model.head(model.fusion(stack, present))
+class SubsetFuser:
+    """Fuses the ego with many subsets of the same partners' messages (one slot, one tau), sharing what the
+    subsets share: the per-agent attention keys, values and scores are computed once, on the cells some
+    partner sent; each subset then recombines them only on the cells its own partners sent, and every other
+    cell keeps the ego-alone fused feature. Equal to ``model.fusion`` on each subset up to float rounding
+    (tested), and much cheaper for the 2^C subsets of a trace slot."""
+
+    def __init__(self, model: CoopDetector, msgs: PartnerMessages):
+        self.model, self.msgs = model, msgs
+        D, H, W = msgs.ego.shape
+        self.shape = (D, H, W)
+        fusion = model.fusion
+        ego = msgs.ego.permute(1, 2, 0).reshape(H * W, D)
+        self.ego = ego
+        sent = msgs.sent.reshape(len(msgs.sent), H * W)  # [K, N]
+        self.rows = torch.nonzero(sent.any(0)).flatten()  # cells some partner sent
+        self.sent_rows = sent[:, self.rows].T  # [R, K]
+        tokens = torch.cat([ego[None], msgs.warped.permute(0, 2, 3, 1).reshape(-1, H * W, D)])[:, self.rows]
+        self.tokens = tokens.permute(1, 0, 2)  # [R, A, D]
+        if isinstance(fusion, AttentionFusion):
+            self.base = self._finish(ego, fusion.ego_only(ego))  # every cell of the ego-alone fusion
+            h = fusion.attn.num_heads
+            w, b = fusion.attn.in_proj_weight, fusion.attn.in_proj_bias
+            R, A = self.tokens.shape[:2]
+            q = nn.functional.linear(self.tokens[:, 0], w[:D], b[:D]).view(R, h, D // h)
+            k = nn.functional.linear(self.tokens, w[D : 2 * D], b[D : 2 * D]).view(R, A, h, D // h)
+            self.values = nn.functional.linear(self.tokens, w[2 * D :], b[2 * D :]).view(R, A, h, D // h)
+            self.scores = torch.einsum("nhd,nahd->nha", q, k) / (D // h) ** 0.5
+        else:
+            self.base = ego
+
+    def _finish(self, ego: torch.Tensor, attended: torch.Tensor) -> torch.Tensor:
+        fusion = self.model.fusion
+        x = fusion.norm1(ego + attended)
+        return fusion.norm2(x + fusion.ffn(x))
+
+    def fused(self, include: torch.Tensor) -> torch.Tensor:
+        """Fused features [D, H, W] of the subset ``include`` [K] (bool)."""
+        D, H, W = self.shape
+        present = self.sent_rows & include.to(self.sent_rows.device)[None]  # [R, K]
+        changed = torch.nonzero(present.any(1)).flatten()
+        out = self.base.clone()
+        if len(changed):
+            rows = self.rows[changed]
+            with_ego = torch.cat([torch.ones_like(present[changed, :1]), present[changed]], dim=1)  # [n, A]
+            if isinstance(self.model.fusion, AttentionFusion):
+                fusion = self.model.fusion
+                scores = self.scores[changed].masked_fill(~with_ego[:, None, :], float("-inf"))
+                weights = torch.softmax(scores.float(), dim=-1).to(self.values.dtype)
+                mixed = torch.einsum("nha,nahd->nhd", weights, self.values[changed]).reshape(len(changed), D)
+                out[rows] = self._finish(self.ego[rows], fusion.attn.out_proj(mixed)).to(out.dtype)
+            else:  # max over the agents that sent the cell
+                tokens = self.tokens[changed]
+                masked = torch.where(with_ego[..., None], tokens, torch.full_like(tokens, -torch.inf))
+                out[rows] = masked.amax(dim=1)
+        return out.view(H, W, D).permute(2, 0, 1)
+
+    def heads(self, include: torch.Tensor) -> torch.Tensor:
+        """Head outputs [B, 9, H, W] of the subsets ``include`` [B, K]."""
+        return self.model.head(torch.stack([self.fused(row) for row in include]))
 
 
 @torch.no_grad()
@@ -61,12 +105,15 @@ def subset_aps(
     model: CoopDetector, msgs: PartnerMessages, include: torch.Tensor, gt_boxes: torch.Tensor, chunk: int = 8
 ) -> torch.Tensor:
     """AP@0.5 [B] (``frame_ap``: empty cases as documented there) of each subset of ``include`` [B, K]
-    against the frame's ground truth ``gt_boxes`` [G, 7] (ego level frame)."""
+    against the frame's ground truth ``gt_boxes`` [G, 7] (ego level frame). Decoding runs on the CPU: its
+    NMS is a sequential loop, which on a GPU would synchronise at every box."""
+    fuser = SubsetFuser(model, msgs)
+    gt = gt_boxes.cpu()
     out = []
     for i in range(0, len(include), chunk):
-        heads = subset_heads(model, msgs, include[i : i + chunk])
+        heads = fuser.heads(include[i : i + chunk]).float().cpu()
         for det in decode(heads, model.cfg.grid, model.stride):
-            out.append(frame_ap(det.boxes, det.scores, gt_boxes))
+            out.append(frame_ap(det.boxes, det.scores, gt))
     return torch.tensor(out, dtype=torch.float64)
 
 
