@@ -308,11 +308,12 @@ class LidarCfg:
     """(channels, azimuth steps) of the ray tiles that consecutive threads walk: on a GPU a warp of 32
     threads then shares one sector list (16 steps = one of 64 sectors of 1024 steps). A pattern whose
     channels or steps the tile does not divide is walked row by row. No effect on the results."""
-    cuda_block_dim: int = 256
-    """Threads per block of the scan launches (CUDA; on the CPU Warp runs one thread per block)."""
-    cuda_max_registers: int = 0
-    """Register cap per thread of the sector scan kernel on CUDA (0: the compiler's choice). A lower cap
-    puts more threads in flight and may spill; ``agcp bench lidar`` measures the effect."""
+    cuda_block_dim: int = 128
+    """Threads per block of the scan launches (CUDA; on the CPU Warp runs one thread per block). 128 was
+    the fastest of 128 / 256 on an H100 (``agcp bench lidar --sweep``, docs/PERFORMANCE.md)."""
+    cuda_max_registers: int = 64
+    """Register cap per thread of the sector scan kernel on CUDA (0: the compiler's choice, 88 on sm_90).
+    64 puts more threads in flight; it was the fastest of auto / 64 / 80 on an H100 (``--sweep``)."""
     range_noise_std_m: float = 0.0
     """Standard deviation of Gaussian range noise (0: exact geometry)."""
     dropout_prob: float = 0.0

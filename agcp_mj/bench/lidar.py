@@ -40,8 +40,9 @@ class LidarBenchCfg:
     mujoco_warp: bool = True
     """Measure ``mujoco_warp.rays`` with its BVH when mujoco-warp is installed."""
     sweep: bool = False
-    """Also time the sector caster at the largest world count over ray tiles, register caps and block
-    sizes (``LidarCfg.ray_tile``, ``cuda_max_registers``, ``cuda_block_dim``): for tuning on a GPU."""
+    """Also time the sector caster at the largest world count over ray tiles (row order, 2 x 16, 4 x 8),
+    register caps (auto, 64, 80) and block sizes (128, 256) (``LidarCfg.ray_tile``, ``cuda_max_registers``,
+    ``cuda_block_dim``): for tuning on a GPU."""
     warmup_slots: int = 5
     """Slots the default world is stepped before the scans (traffic in motion)."""
     seed: int = 0

@@ -21,9 +21,11 @@ from agcp_mj.config import LidarCfg, WorldCfg, check_min, to_jsonable
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.live import LiveSource, model_taus
 from agcp_mj.env.trace import TRACE_VERSION, file_sha256, save_trace
+from agcp_mj.lidar import WorldLidar
 from agcp_mj.paths import asset_path
 from agcp_mj.perception.subsets import all_subsets, subset_aps
 from agcp_mj.perception.training import load_model, resolve_device
+from agcp_mj.scene import World
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -123,8 +125,8 @@ def generate_traces(cfg: TraceGenCfg) -> list[Path]:
     todo = [(cfg, p) for p in paths if not p.exists()]
     bar = tqdm(total=len(todo), desc="trace episodes", unit="episode", disable=not cfg.progress)
     if todo and cfg.workers > 1:
-        bar.update(_record(todo.pop(0)))  # compiles the LiDAR kernels into Warp's cache for the workers
-        with multiprocessing.get_context("spawn").Pool(min(cfg.workers, max(len(todo), 1))) as pool:
+        _compile_lidar(cfg)  # into Warp's kernel cache, once, before the workers start
+        with multiprocessing.get_context("spawn").Pool(min(cfg.workers, len(todo))) as pool:
             for done in pool.imap_unordered(_record, todo):
                 bar.update(done)
     else:
@@ -132,6 +134,11 @@ def generate_traces(cfg: TraceGenCfg) -> list[Path]:
             bar.update(_record(job))
     bar.close()
     return paths
+
+
+def _compile_lidar(cfg: TraceGenCfg) -> None:
+    world = World.build(cfg.world)
+    WorldLidar(world, cfg.lidar).scan()
 
 
 def _record(job: tuple[TraceGenCfg, Path]) -> int:
