@@ -111,3 +111,27 @@ def test_non_learning_policies(recorded):
     assert len({int(s["t"][0]) for s in results["infrequent-random"]}) == SLOTS
     with pytest.raises(ValueError, match="unknown policy"):
         FixedRulePolicy("greedy", ENV, 3)
+
+
+def test_the_shipped_trace_replays_and_cooperation_pays():
+    from agcp_mj.paths import asset_path
+
+    traces = load_trace_set(asset_path("traces/attention"))
+    assert traces.fusion == "attention" and traces.num_candidates == 7 and traces.num_slots >= 100
+    assert traces.mask_ratios.tolist() == [0.0, 0.78, 0.98]
+    cfg = dataclasses.replace(ENV, episode_slots=100)
+    means = {}
+    for name in ("no-coop", "full-coop"):
+        core = DecisionCore(cfg, TraceSource(traces, cfg, 1, seed=0))
+        policy = FixedRulePolicy(name, cfg, 7)
+        done, ap, latency, slots = torch.zeros(1, dtype=torch.bool), 0.0, 0.0, 0
+        while not done.all():
+            _, done, info = core.step(*policy(core.observe()))
+            ap, latency, slots = (
+                ap + float(info["ap"][0]),
+                latency + float(info["latency_s"][0]),
+                slots + int(info["slots"][0]),
+            )
+        means[name] = (ap / slots, latency / slots)
+    assert means["full-coop"][0] > means["no-coop"][0] + 0.05  # partners add what the ego misses
+    assert means["full-coop"][1] > means["no-coop"][1]  # and cost latency
