@@ -1,0 +1,46 @@
+"""Table II defaults and the rsl-rl configurations of the two levels, built on the decision env's
+observations."""
+
+import types
+
+import pytest
+from rsl_rl.algorithms import PPO
+
+from agcp_mj.env import AgcpVecEnv, EnvCfg, load_trace_set, save_trace
+from agcp_mj.env.trace import synthetic_trace
+from agcp_mj.rl.config import AttentionCfg, HighLevelCfg, PPOCfg, high_level_train_cfg, low_level_train_cfg
+
+
+def test_table_ii_in_rsl_rl_terms():
+    ppo = PPOCfg()
+    alg = ppo.algorithm()
+    assert (alg["learning_rate"], alg["gamma"], alg["lam"], alg["clip_param"]) == (5e-5, 0.99, 0.95, 0.1)
+    assert (alg["entropy_coef"], alg["value_loss_coef"], alg["num_learning_epochs"]) == (0.01, 0.5, 10)
+    assert alg["num_mini_batches"] == 32 and ppo.num_envs == 16  # 4096 = 16 envs x 256 steps, 128 per batch
+    net = AttentionCfg()
+    assert (net.hidden, net.layers, net.heads, net.dropout, net.multiplier) == (128, 2, 4, 0.05, 2)
+    with pytest.raises(ValueError, match="minibatch_size"):
+        PPOCfg(minibatch_size=100)
+    with pytest.raises(ValueError, match="heads"):
+        AttentionCfg(heads=3)
+
+
+def test_both_levels_build_as_rsl_rl_ppo_on_the_env(tmp_path):
+    save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=30, candidates=7, taus=3))
+    cfg = EnvCfg(episode_slots=20)
+    env = AgcpVecEnv.from_traces(load_trace_set(tmp_path), cfg, num_envs=4)
+    obs = env.get_observations()
+    ppo = PPOCfg(train_batch_size=32, minibatch_size=8, rollout_fragment_length=8)
+    levels = {
+        "high": (high_level_train_cfg(ppo, HighLevelCfg(), len(cfg.intervals)), 1),
+        "low": (low_level_train_cfg(ppo, AttentionCfg(hidden=32, heads=2)), env.num_candidates),
+    }
+    for name, (train_cfg, num_actions) in levels.items():
+        proxy = types.SimpleNamespace(num_envs=env.num_envs, num_actions=num_actions)
+        alg = PPO.construct_algorithm(obs, proxy, {**train_cfg, "multi_gpu": None}, "cpu")
+        actions = alg.act(obs)
+        assert actions.shape == (4, num_actions), name
+        if name == "high":
+            assert int(actions.max()) < len(cfg.intervals) and bool((actions == actions.round()).all())
+        else:
+            assert float((actions * (1 - obs["available"])).sum()) == 0.0  # masked partners never chosen
