@@ -1,6 +1,8 @@
-"""Reinforcement learning on the decision environment: discrete action distributions for rsl-rl (more to
-come with issue 7: the two-level attention actor-critic, the hierarchical runner, baselines)."""
+"""Reinforcement learning on the decision environment (issue 7, in progress): discrete action distributions
+for rsl-rl, the low-level attention actor-critic (Eqs. 19-22) and its MLP counterpart, Table II
+configurations of both levels. The hierarchical runner, baselines and evaluation are still to come."""
 
 from agcp_mj.rl.distributions import MASK_LOGIT, BernoulliDistribution, CategoricalDistribution
+from agcp_mj.rl.models import AttentionModel, MaskedMLPModel
 
-__all__ = ["MASK_LOGIT", "BernoulliDistribution", "CategoricalDistribution"]
+__all__ = ["MASK_LOGIT", "AttentionModel", "BernoulliDistribution", "CategoricalDistribution", "MaskedMLPModel"]

@@ -9,6 +9,7 @@ Input: the observation group ``low`` [N, C, D] (F | G | M per candidate) and, fo
 from __future__ import annotations
 
 import torch
+from rsl_rl.models import MLPModel
 from rsl_rl.utils import resolve_class, unpad_trajectories
 from tensordict import TensorDict
 from torch import nn
@@ -172,3 +173,27 @@ class AttentionModel(nn.Module):
 
     def get_kl_divergence(self, old_params, new_params) -> torch.Tensor:
         return self.distribution.kl_divergence(old_params, new_params)
+
+
+class MaskedMLPModel(MLPModel):
+    """rsl-rl's ``MLPModel`` on flattened candidate groups ([N, C, D] -> [N, C D]), with the actor's logits
+    masked by ``available`` like ``AttentionModel``'s: the low level of the HPPO baseline (no attention)."""
+
+    def _get_obs_dim(self, obs: TensorDict, obs_groups: dict[str, list[str]], obs_set: str) -> tuple[list[str], int]:
+        groups = obs_groups[obs_set]
+        return groups, sum(obs[g][0].numel() for g in groups)
+
+    def get_latent(self, obs: TensorDict, masks=None, hidden_state=None) -> torch.Tensor:
+        return self.obs_normalizer(torch.cat([obs[g].flatten(1) for g in self.obs_groups], dim=-1))
+
+    def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
+        obs = unpad_trajectories(obs, masks) if masks is not None else obs
+        out = self.mlp(self.get_latent(obs))
+        if self.distribution is None:
+            return out
+        if "available" in obs:
+            out = out + (1.0 - obs["available"].to(out.dtype)) * MASK_LOGIT
+        if stochastic_output:
+            self.distribution.update(out)
+            return self.distribution.sample()
+        return self.distribution.deterministic_output(out)

@@ -46,3 +46,16 @@ def test_heads_and_the_critic(head):
         assert torch.allclose(logits[:, perm], logits_perm, atol=1e-4)  # equivariant
     with pytest.raises(ValueError, match="head must be"):
         AttentionModel(obs, {"actor": ["low"]}, "actor", 7, head="graph", distribution_cfg=BERNOULLI)
+
+
+def test_the_masked_mlp_low_level_flattens_candidates_and_masks():
+    from agcp_mj.rl.models import MaskedMLPModel
+
+    torch.manual_seed(2)
+    obs = obs_of()
+    actor = MaskedMLPModel(obs, {"actor": ["low"]}, "actor", 7, hidden_dims=[32], distribution_cfg=BERNOULLI)
+    critic = MaskedMLPModel(obs, {"critic": ["low"]}, "critic", 1, hidden_dims=[32])
+    with torch.no_grad():
+        x = actor(obs, stochastic_output=True)
+        assert x.shape == (6, 7) and float((x * (1 - obs["available"])).sum()) == 0.0
+        assert critic(obs).shape == (6, 1)
