@@ -1,6 +1,7 @@
 """Reinforcement learning on the decision environment (issue 7, in progress): discrete action distributions
 for rsl-rl, the low-level attention actor-critic (Eqs. 19-22) and its MLP counterpart, Table II
-configurations of both levels. The hierarchical runner, baselines and evaluation are still to come."""
+configurations of both levels, and the hierarchical runner (two rsl-rl PPOs, semi-Markov advantages). The
+CLI, baselines and evaluation are still to come."""
 
 from agcp_mj.rl.distributions import MASK_LOGIT, BernoulliDistribution, CategoricalDistribution
 from agcp_mj.rl.models import AttentionModel, MaskedMLPModel

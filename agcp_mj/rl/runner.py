@@ -1,0 +1,244 @@
+"""The hierarchical runner: two rsl-rl PPO instances, the high level picking the interval k at its decision
+points, the low level the partner mask x at every low-level decision (paper Sec. III-B).
+
+Credit assignment is semi-Markov: a low-level decision covers k slots and its return R^l is discounted
+by gamma^k into the next decision's value; a high-level decision covers its P low-level decisions (their
+slots) and R^h is discounted by gamma^slots. Each level's advantages come from ``semi_mdp_gae``. The high
+level acts only at its decision points, so its transitions are collected per env as they complete and
+trained from a storage that holds exactly those (no masked filler samples). Episodes end by time limit:
+as rsl-rl does, a time-out adds gamma^duration V(s) of the decision's own state to its reward.
+"""
+
+from __future__ import annotations
+
+import types
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from rsl_rl.algorithms import PPO
+from rsl_rl.storage import RolloutStorage
+from tensordict import TensorDict
+
+from agcp_mj.env.vec_env import AgcpVecEnv
+from agcp_mj.rl.config import AttentionCfg, HighLevelCfg, PPOCfg, high_level_train_cfg, low_level_train_cfg
+
+
+def semi_mdp_gae(
+    rewards: torch.Tensor,
+    values: torch.Tensor,
+    durations: torch.Tensor,
+    ends: torch.Tensor,
+    next_values: torch.Tensor,
+    gamma: float,
+    lam: float,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """GAE over decisions of varying duration, [T, N] each (time along dim 0).
+
+    delta_t = r_t + gamma^{d_t} V_{t+1} (1 - end_t) - V_t and A_t = delta_t + (gamma^{d_t} lam) A_{t+1} (1 - end_t),
+    where ``next_values`` [T, N] is V_{t+1} (the next decision's value, or a bootstrap at the rollout's
+    end) and ``ends`` marks the last decision of an episode. Returns (advantages, returns = A + V).
+    """
+    discount = gamma ** durations.to(values.dtype)
+    adv = torch.zeros_like(values)
+    running = torch.zeros_like(values[0])
+    for t in reversed(range(values.shape[0])):
+        live = 1.0 - ends[t].to(values.dtype)
+        delta = rewards[t] + discount[t] * next_values[t] * live - values[t]
+        running = delta + discount[t] * lam * live * running
+        adv[t] = running
+    return adv, adv + values
+
+
+@dataclass(frozen=True, kw_only=True)
+class HppoTrainCfg:
+    """Both levels of HPPO-AT (Table II defaults for each)."""
+
+    low: PPOCfg = field(default_factory=PPOCfg)
+    high: PPOCfg = field(default_factory=lambda: PPOCfg(train_batch_size=1024, minibatch_size=64))
+    """The high level decides about every P x mean(k) slots: fewer samples per rollout."""
+    attention: AttentionCfg = field(default_factory=AttentionCfg)
+    high_net: HighLevelCfg = field(default_factory=HighLevelCfg)
+
+
+class HierarchicalRunner:
+    """Trains both levels on an ``AgcpVecEnv`` (its ``num_envs`` envs, ``cfg.low.rollout_fragment_length``
+    low-level decisions per env per iteration)."""
+
+    def __init__(self, env: AgcpVecEnv, cfg: HppoTrainCfg, device: str = "cpu"):
+        self.env, self.cfg, self.device = env, cfg, device
+        obs = env.get_observations()
+        N, C, K = env.num_envs, env.num_candidates, len(env.cfg.intervals)
+        self.steps = cfg.low.rollout_fragment_length
+        low_cfg = {**low_level_train_cfg(cfg.low, cfg.attention), "multi_gpu": None}
+        high_cfg = {**high_level_train_cfg(cfg.high, cfg.high_net, K), "multi_gpu": None}
+        low_cfg["num_steps_per_env"] = self.steps
+        self.low = PPO.construct_algorithm(obs, types.SimpleNamespace(num_envs=N, num_actions=C), low_cfg, device)
+        self.high = PPO.construct_algorithm(obs, types.SimpleNamespace(num_envs=N, num_actions=1), high_cfg, device)
+        self.high_batches = high_cfg["algorithm"]["num_mini_batches"]
+        self.iteration = 0
+        self.history: list[dict[str, float]] = []
+
+    # ------------------------------------------------------------------ rollout
+    @torch.no_grad()
+    def _rollout(self) -> tuple[dict, dict]:
+        env, N, T = self.env, self.env.num_envs, self.steps
+        obs = env.get_observations()
+        held = torch.zeros(N, 1, device=self.device)
+        high = {"obs": [], "action": [], "log_prob": [], "value": [], "params": [], "env": [], "t": []}
+        pending = torch.full((N,), -1, dtype=torch.long)  # index into high[...] of each env's open decision
+        reward_acc = torch.zeros(N, device=self.device)
+        slot_acc = torch.zeros(N, device=self.device)
+        done_high = {"index": [], "reward": [], "slots": [], "end": [], "next_value": []}
+        durations = torch.zeros(T, N, device=self.device)
+        sums = {"reward": 0.0, "slots": 0.0, "ap": 0.0, "latency_ms": 0.0, "tchebycheff": 0.0}
+        for t in range(T):
+            turn = obs["high_turn"][:, 0] > 0.5
+            k = self.high.actor(obs, stochastic_output=True)
+            k_value = self.high.critic(obs)
+            if turn.any():
+                k_log_prob = self.high.actor.get_output_log_prob(k)
+                params = self.high.actor.output_distribution_params
+                ids = torch.nonzero(turn).flatten()
+                for key, value in (("obs", obs[ids]), ("action", k[ids]), ("log_prob", k_log_prob[ids]),
+                                   ("value", k_value[ids]), ("params", tuple(p[ids] for p in params))):  # fmt: skip
+                    high[key].append(value)
+                base = sum(len(e) for e in high["env"])
+                pending[ids.cpu()] = torch.arange(base, base + len(ids))
+                high["env"].append(ids)
+                high["t"].append(torch.full_like(ids, t))
+                held[ids] = k[ids]
+            x = self.low.act(obs)
+            next_obs, reward, done, extras = env.step(torch.cat([held, x], dim=1))
+            slots = extras["slots"].to(self.device).float()
+            durations[t] = slots
+            self.low.transition.rewards = reward.clone().to(self.device)
+            self.low.transition.dones = done.to(self.device)
+            # a time-out bootstraps with the decision's own value, discounted over its slots (as rsl-rl does)
+            timeout = extras["time_outs"].to(self.device).float()
+            self.low.transition.rewards += (self.cfg.low.gamma**slots) * self.low.transition.values[:, 0] * timeout
+            self.low.storage.add_transition(self.low.transition)
+            self.low.transition.clear()
+            reward_acc += reward.to(self.device)
+            slot_acc += slots
+            finished = extras["high_done"].to(self.device)
+            if finished.any():
+                ids = torch.nonzero(finished).flatten()
+                next_v = self.high.critic(next_obs)[ids, 0]
+                done_high["index"].append(pending[ids.cpu()].clone())
+                done_high["reward"].append(reward_acc[ids].clone())
+                done_high["slots"].append(slot_acc[ids].clone())
+                done_high["end"].append(done[ids].to(self.device).clone())
+                done_high["next_value"].append(next_v)
+                pending[ids.cpu()] = -1
+                reward_acc[ids] = 0.0
+                slot_acc[ids] = 0.0
+            log = extras["log"]
+            sums["reward"] += float(reward.sum())
+            sums["slots"] += float(slots.sum())
+            for key, name in (("ap", "Env/ap"), ("latency_ms", "Env/latency_ms"), ("tchebycheff", "Env/tchebycheff")):
+                sums[key] += log[name] * float(slots.sum())
+            obs = next_obs
+        self._last_obs = obs
+        return high, done_high, durations, sums
+
+    # ------------------------------------------------------------------ updates
+    def _update_low(self, durations: torch.Tensor) -> dict[str, float]:
+        st, cfg = self.low.storage, self.cfg.low
+        last = self.low.critic(self._last_obs).detach()[:, 0]
+        values = st.values[..., 0]
+        next_values = torch.cat([values[1:], last[None]], dim=0)
+        adv, ret = semi_mdp_gae(st.rewards[..., 0], values, durations, st.dones[..., 0].bool(), next_values,
+                                cfg.gamma, cfg.lam)  # fmt: skip
+        st.returns[..., 0] = ret
+        st.advantages[..., 0] = (adv - adv.mean()) / (adv.std() + 1e-8)
+        losses = self.low.update()
+        self.low.storage.clear()
+        return losses
+
+    def _update_high(self, high: dict, done_high: dict) -> dict[str, float] | None:
+        if not done_high["index"]:
+            return None
+        index = torch.cat(done_high["index"])
+        if len(index) < self.high_batches:
+            return None
+        obs = torch.cat(high["obs"])[index]
+        action = torch.cat(high["action"])[index]
+        log_prob = torch.cat(high["log_prob"])[index]
+        value = torch.cat(high["value"])[index][:, 0]
+        params = tuple(torch.cat([p[i] for p in high["params"]])[index] for i in range(len(high["params"][0])))
+        env_of = torch.cat(high["env"])[index]
+        t_of = torch.cat(high["t"])[index]
+        reward = torch.cat(done_high["reward"])
+        slots = torch.cat(done_high["slots"])
+        end = torch.cat(done_high["end"])
+        next_value = torch.cat(done_high["next_value"])
+        cfg = self.cfg.high
+        reward = reward + (cfg.gamma**slots) * value * end.float()  # time-out bootstrap
+        # each env's completed decisions in time order: the next decision's value is its bootstrap
+        M = len(index)
+        adv = torch.zeros(M, device=self.device)
+        for e in torch.unique(env_of).tolist():
+            rows = torch.nonzero(env_of == e).flatten()
+            rows = rows[torch.argsort(t_of[rows])]
+            a, _ = semi_mdp_gae(reward[rows][:, None], value[rows][:, None], slots[rows][:, None],
+                                end[rows][:, None], next_value[rows][:, None], cfg.gamma, cfg.lam)  # fmt: skip
+            adv[rows] = a[:, 0]
+        st = RolloutStorage("rl", M, 1, obs, [1], self.device)
+        st.observations[0] = obs
+        st.actions[0] = action
+        st.values[0, :, 0] = value
+        st.actions_log_prob[0, :, 0] = log_prob
+        st.distribution_params = tuple(p[None] for p in params)
+        st.returns[0, :, 0] = adv + value
+        st.advantages[0, :, 0] = (adv - adv.mean()) / (adv.std() + 1e-8)
+        st.step = 1
+        self.high.storage = st
+        return self.high.update()
+
+    def learn(self, iterations: int, log_every: int = 1) -> list[dict[str, float]]:
+        """Runs ``iterations`` rollouts and updates; returns per-iteration statistics (also kept in
+        ``history``): mean slot reward, AP, latency (ms), Tchebycheff distance, high-level decisions."""
+        for _ in range(iterations):
+            self.low.train_mode()
+            self.high.train_mode()
+            high, done_high, durations, sums = self._rollout()
+            low_losses = self._update_low(durations)
+            high_losses = self._update_high(high, done_high)
+            s = max(sums["slots"], 1.0)
+            row = {
+                "iteration": self.iteration,
+                "reward_per_slot": sums["reward"] / s,
+                "ap": sums["ap"] / s,
+                "latency_ms": sums["latency_ms"] / s,
+                "tchebycheff": sums["tchebycheff"] / s,
+                "high_decisions": float(sum(len(i) for i in done_high["index"])),
+                **{f"low/{k}": float(v) for k, v in (low_losses or {}).items()},
+                **{f"high/{k}": float(v) for k, v in (high_losses or {}).items()},
+            }
+            self.history.append(row)
+            self.iteration += 1
+            if log_every and self.iteration % log_every == 0:
+                print(
+                    f"[hppo-at] it {row['iteration']:4d}  reward/slot {row['reward_per_slot']:+.4f}  AP {row['ap']:.3f}"
+                    f"  latency {row['latency_ms']:6.2f} ms  T {row['tchebycheff']:.3f}",
+                    flush=True,
+                )
+        return self.history
+
+    def save(self, path: str | Path) -> None:
+        torch.save({"low": self.low.save(), "high": self.high.save(), "iteration": self.iteration}, path)
+
+    def load(self, path: str | Path) -> None:
+        ckpt = torch.load(path, map_location=self.device, weights_only=False)
+        self.low.load(ckpt["low"], None, True)
+        self.high.load(ckpt["high"], None, True)
+        self.iteration = int(ckpt["iteration"])
+
+    @torch.no_grad()
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        """Deterministic actions [N, 1 + C] (interval index, mask) for evaluation (models in eval mode: no
+        dropout)."""
+        self.low.eval_mode()
+        self.high.eval_mode()
+        return torch.cat([self.high.actor(obs), self.low.actor(obs)], dim=1)

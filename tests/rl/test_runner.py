@@ -1,0 +1,46 @@
+"""The hierarchical runner: semi-MDP advantages by hand, and a few iterations on a trace env."""
+
+import pytest
+import torch
+
+from agcp_mj.env import AgcpVecEnv, EnvCfg, load_trace_set, save_trace
+from agcp_mj.env.trace import synthetic_trace
+from agcp_mj.rl.config import AttentionCfg, PPOCfg
+from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg, semi_mdp_gae
+
+
+def test_semi_mdp_gae_by_hand():
+    r = torch.tensor([[1.0], [2.0], [0.5]])
+    v = torch.tensor([[0.5], [1.0], [0.2]])
+    d = torch.tensor([[2.0], [1.0], [3.0]])
+    end = torch.tensor([[False], [True], [False]])
+    nv = torch.tensor([[1.0], [9.0], [0.4]])  # the 9 is never used: decision 1 ends its episode
+    g, lam = 0.9, 0.8
+    adv, ret = semi_mdp_gae(r, v, d, end, nv, g, lam)
+    a2 = 0.5 + g**3 * 0.4 - 0.2
+    a1 = 2.0 - 1.0
+    a0 = 1.0 + g**2 * 1.0 - 0.5 + g**2 * lam * a1
+    assert adv[:, 0].tolist() == pytest.approx([a0, a1, a2])
+    assert torch.allclose(ret, adv + v)
+
+
+def test_a_few_iterations_run_and_checkpoint(tmp_path):
+    torch.manual_seed(0)
+    for s in range(2):
+        save_trace(tmp_path / f"episode_{s:06d}.npz", synthetic_trace(s, slots=40, candidates=7, taus=3))
+    env = AgcpVecEnv.from_traces(load_trace_set(tmp_path), EnvCfg(episode_slots=30), num_envs=8, seed=0)
+    small = PPOCfg(train_batch_size=128, minibatch_size=32, rollout_fragment_length=16, learning_rate=1e-3)
+    cfg = HppoTrainCfg(low=small, high=PPOCfg(train_batch_size=32, minibatch_size=8, rollout_fragment_length=4),
+                       attention=AttentionCfg(hidden=32, heads=2, layers=1))  # fmt: skip
+    runner = HierarchicalRunner(env, cfg)
+    history = runner.learn(3, log_every=0)
+    assert len(history) == 3 and all(h["high_decisions"] > 0 for h in history)
+    for h in history:
+        assert -1.0 <= h["reward_per_slot"] <= 0.0 and 0.0 <= h["ap"] <= 1.0
+        assert all(v == v for v in h.values())  # no NaN
+    assert any(k.startswith("high/") for k in history[-1])  # the high level was updated
+    runner.save(tmp_path / "ckpt.pt")
+    other = HierarchicalRunner(env, cfg)
+    other.load(tmp_path / "ckpt.pt")
+    obs = env.get_observations()
+    assert torch.equal(runner.act(obs), other.act(obs)) and other.iteration == 3
