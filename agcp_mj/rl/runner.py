@@ -122,6 +122,13 @@ class HierarchicalRunner:
             reward_acc += reward.to(self.device)
             slot_acc += slots
             finished = extras["high_done"].to(self.device)
+            # a period that began in an earlier rollout has no decision recorded here: its sample is dropped
+            opened = (pending >= 0).to(self.device)
+            if (finished & ~opened).any():
+                gone = torch.nonzero(finished & ~opened).flatten()
+                reward_acc[gone] = 0.0
+                slot_acc[gone] = 0.0
+            finished = finished & opened
             if finished.any():
                 ids = torch.nonzero(finished).flatten()
                 next_v = self.high.critic(next_obs)[ids, 0]

@@ -34,6 +34,9 @@ def test_a_few_iterations_run_and_checkpoint(tmp_path):
                        attention=AttentionCfg(hidden=32, heads=2, layers=1))  # fmt: skip
     runner = HierarchicalRunner(env, cfg)
     history = runner.learn(3, log_every=0)
+    # periods spill over rollouts (16 decisions of k in 1..5, P = 4): only periods opened in a rollout count
+    # (at most one per 4 decisions, plus one more per episode end, which closes a period early)
+    assert all(0 < h["high_decisions"] <= 8 * (16 / 4 + 2) for h in history), [h["high_decisions"] for h in history]
     assert len(history) == 3 and all(h["high_decisions"] > 0 for h in history)
     for h in history:
         assert -1.0 <= h["reward_per_slot"] <= 0.0 and 0.0 <= h["ap"] <= 1.0
