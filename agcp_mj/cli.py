@@ -20,6 +20,7 @@ from agcp_mj.perception.dataset import DatasetCfg as DatasetCfgArg
 from agcp_mj.perception.evaluate import PerceptionEvalCfg
 from agcp_mj.perception.pipeline import PipelineCfg
 from agcp_mj.perception.training import PerceptionTrainCfg
+from agcp_mj.rl.train import TrainCfg
 
 NoPrefix = tyro.conf.arg(name="")
 
@@ -138,6 +139,18 @@ def gen_traces(cfg: Annotated[TraceGenCfg, NoPrefix]) -> None:
     print(f"{len(paths)} trace episodes in {cfg.out}")
 
 
+def train(cfg: Annotated[TrainCfg, NoPrefix]) -> None:
+    """Train a hierarchical learner (HPPO-AT) on traces: progress bar, tensorboard, metrics.jsonl,
+    checkpoints; rerun with the same --out to resume."""
+    from agcp_mj.rl.train import train_hierarchical
+
+    rows = train_hierarchical(cfg)
+    if rows:
+        r = rows[-1]
+        print(f"iteration {r['iteration']}: AP {r['ap']:.3f}, latency {r['latency_ms']:.2f} ms, "
+              f"Tchebycheff {r['tchebycheff']:.3f}; run in {cfg.out}")  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``agcp`` console script."""
     tyro.extras.subcommand_cli_from_dict(
@@ -150,6 +163,7 @@ def main(argv: list[str] | None = None) -> None:
             "eval-perception": eval_perception,
             "perception-pipeline": perception_pipeline,
             "gen-traces": gen_traces,
+            "train": train,
         },
         args=argv,
         description="agcp-mj: air-ground cooperative perception testbed in MuJoCo.",

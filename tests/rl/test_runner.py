@@ -47,3 +47,25 @@ def test_a_few_iterations_run_and_checkpoint(tmp_path):
     other.load(tmp_path / "ckpt.pt")
     obs = env.get_observations()
     assert torch.equal(runner.act(obs), other.act(obs)) and other.iteration == 3
+
+
+def test_agcp_train_writes_its_run_and_resumes(tmp_path):
+    from agcp_mj.rl.train import TrainCfg, train_hierarchical
+
+    for s in range(2):
+        save_trace(tmp_path / f"episode_{s:06d}.npz", synthetic_trace(s, slots=40, candidates=7, taus=3))
+    small = HppoTrainCfg(
+        low=PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16),
+        high=PPOCfg(train_batch_size=16, minibatch_size=4, rollout_fragment_length=4),
+        attention=AttentionCfg(hidden=16, heads=2, layers=1),
+    )
+    cfg = TrainCfg(traces=tmp_path, out=tmp_path / "run", iterations=2, hppo=small, env=EnvCfg(episode_slots=30),
+                   progress=False, checkpoint_every=1)  # fmt: skip
+    assert len(train_hierarchical(cfg)) == 2
+    rows = train_hierarchical(TrainCfg(**{**cfg.__dict__, "iterations": 3}))  # resumes at iteration 2
+    assert [r["iteration"] for r in rows] == [2]
+    lines = (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
+    assert len(lines) == 3 and (tmp_path / "run" / "config.json").exists() and any((tmp_path / "run" / "tb").iterdir())
+    assert torch.load(tmp_path / "run" / "last.pt", weights_only=False)["iteration"] == 3
+    with pytest.raises(ValueError, match="unknown learner"):
+        TrainCfg(algo="hdqn")

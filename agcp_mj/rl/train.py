@@ -1,0 +1,92 @@
+"""``agcp train``: HPPO-AT on traces (trace mode, CPU by default), with a progress bar, tensorboard logs,
+``metrics.jsonl``, checkpoints and resume.
+
+Run folder: ``config.json`` (resolved config), ``metrics.jsonl`` (one line per iteration), ``last.pt``
+(both levels, written every ``checkpoint_every`` iterations and at the end; a rerun with the same ``out``
+resumes from it: the learners' weights and optimizers, with fresh episode draws, so not bit-identical to an
+uninterrupted run), tensorboard events under ``tb/`` with the metric names of ``HierarchicalRunner.learn``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from agcp_mj.config import check_min, to_jsonable
+from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.trace import load_trace_set
+from agcp_mj.env.vec_env import AgcpVecEnv
+from agcp_mj.paths import asset_path
+from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
+
+ALGOS = ("hppo-at",)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainCfg:
+    """One training run of a hierarchical learner on traces."""
+
+    algo: str = "hppo-at"
+    """Learner: ``hppo-at`` (its baselines are not built yet)."""
+    traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
+    """Folder of trace episodes (``agcp gen-traces``)."""
+    out: Path = Path("outputs/train/hppo-at")
+    iterations: int = 100
+    seed: int = 0
+    device: str = "cpu"
+    threads: int = 0
+    """torch CPU threads (0: torch's default)."""
+    checkpoint_every: int = 10
+    env: EnvCfg = field(default_factory=EnvCfg)
+    hppo: HppoTrainCfg = field(default_factory=HppoTrainCfg)
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"TrainCfg.algo: unknown learner {self.algo!r}; available: {', '.join(ALGOS)}")
+        check_min(self, ("iterations", "checkpoint_every"), 1)
+        check_min(self, ("seed", "threads"), 0)
+
+
+def train_hierarchical(cfg: TrainCfg) -> list[dict]:
+    """Trains (or resumes) and returns the per-iteration metrics of this run."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
+    torch.manual_seed(cfg.seed)
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
+    traces = load_trace_set(cfg.traces, cfg.device)
+    env = AgcpVecEnv.from_traces(traces, cfg.env, num_envs=cfg.hppo.low.num_envs, seed=cfg.seed)
+    runner = HierarchicalRunner(env, cfg.hppo, device=cfg.device)
+    last = cfg.out / "last.pt"
+    if last.exists():
+        runner.load(last)
+        # fresh episode draws for the remaining iterations (a resumed run is not bit-identical to an
+        # uninterrupted one: the env's generators are not checkpointed)
+        env.source.reseed(cfg.seed + 1_000_003 * runner.iteration)
+        env.core.reset(torch.arange(env.num_envs, device=env.device))
+    writer = SummaryWriter(str(cfg.out / "tb"))
+    todo = max(cfg.iterations - runner.iteration, 0)
+    rows = []
+    with (cfg.out / "metrics.jsonl").open("a") as log, tqdm(total=todo, desc=cfg.algo, disable=not cfg.progress) as bar:
+        for _ in range(todo):
+            row = runner.learn(1, log_every=0)[-1]
+            rows.append(row)
+            log.write(json.dumps(row) + "\n")
+            log.flush()
+            for key, value in row.items():
+                if key != "iteration":
+                    writer.add_scalar(key if "/" in key else f"Train/{key}", value, row["iteration"])
+            bar.set_postfix(T=f"{row['tchebycheff']:.3f}", AP=f"{row['ap']:.3f}")
+            bar.update(1)
+            if runner.iteration % cfg.checkpoint_every == 0:
+                runner.save(last)
+    runner.save(last)
+    writer.close()
+    return rows
