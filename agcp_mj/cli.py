@@ -20,6 +20,7 @@ from agcp_mj.perception.dataset import DatasetCfg as DatasetCfgArg
 from agcp_mj.perception.evaluate import PerceptionEvalCfg
 from agcp_mj.perception.pipeline import PipelineCfg
 from agcp_mj.perception.training import PerceptionTrainCfg
+from agcp_mj.rl.evaluate import EvalCfg
 from agcp_mj.rl.train import TrainCfg
 
 NoPrefix = tyro.conf.arg(name="")
@@ -151,6 +152,14 @@ def train(cfg: Annotated[TrainCfg, NoPrefix]) -> None:
               f"Tchebycheff {r['tchebycheff']:.3f}; run in {cfg.out}")  # fmt: skip
 
 
+def eval_(cfg: Annotated[EvalCfg, NoPrefix]) -> None:
+    """Evaluate the non-learning policies and, with --checkpoint, a trained HPPO-AT on the same trace
+    replays: per-slot AP, latency and Tchebycheff distance (table + JSON with --out)."""
+    from agcp_mj.rl.evaluate import evaluate_policies
+
+    evaluate_policies(cfg)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``agcp`` console script."""
     tyro.extras.subcommand_cli_from_dict(
@@ -164,6 +173,7 @@ def main(argv: list[str] | None = None) -> None:
             "perception-pipeline": perception_pipeline,
             "gen-traces": gen_traces,
             "train": train,
+            "eval": eval_,
         },
         args=argv,
         description="agcp-mj: air-ground cooperative perception testbed in MuJoCo.",

@@ -234,7 +234,9 @@ class HierarchicalRunner:
         return self.history
 
     def save(self, path: str | Path) -> None:
-        torch.save({"low": self.low.save(), "high": self.high.save(), "iteration": self.iteration}, path)
+        torch.save(
+            {"low": self.low.save(), "high": self.high.save(), "iteration": self.iteration, "cfg": self.cfg}, path
+        )
 
     def load(self, path: str | Path) -> None:
         ckpt = torch.load(path, map_location=self.device, weights_only=False)

@@ -69,3 +69,23 @@ def test_agcp_train_writes_its_run_and_resumes(tmp_path):
     assert torch.load(tmp_path / "run" / "last.pt", weights_only=False)["iteration"] == 3
     with pytest.raises(ValueError, match="unknown learner"):
         TrainCfg(algo="hdqn")
+
+
+def test_agcp_eval_compares_a_checkpoint_with_the_rules(tmp_path):
+    from agcp_mj.rl.evaluate import EvalCfg, evaluate_policies
+    from agcp_mj.rl.train import TrainCfg, train_hierarchical
+
+    save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
+    small = HppoTrainCfg(
+        low=PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16),
+        high=PPOCfg(train_batch_size=16, minibatch_size=4, rollout_fragment_length=4),
+        attention=AttentionCfg(hidden=16, heads=2, layers=1),
+    )
+    env = EnvCfg(episode_slots=20)
+    train_hierarchical(
+        TrainCfg(traces=tmp_path, out=tmp_path / "run", iterations=1, hppo=small, env=env, progress=False)
+    )
+    out = evaluate_policies(EvalCfg(traces=tmp_path, checkpoint=tmp_path / "run" / "last.pt", envs=3, env=env,
+                                    policies=("no-coop", "full-coop"), out=tmp_path / "eval.json"))  # fmt: skip
+    assert set(out) == {"hppo-at", "no-coop", "full-coop"} and (tmp_path / "eval.json").exists()
+    assert out["no-coop"]["partners"] == 0.0 and out["full-coop"]["partners"] > 0.0
