@@ -147,14 +147,23 @@ def high_level_train_cfg(ppo: PPOCfg, net: HighLevelCfg, num_intervals: int) -> 
     }
 
 
-def low_level_train_cfg(ppo: PPOCfg, net: AttentionCfg) -> dict:
+def low_level_train_cfg(ppo: PPOCfg, net: AttentionCfg, model: str = "attention") -> dict:
     """rsl-rl config of the low level: observation groups ``low`` (+ ``available`` for the mask), a Bernoulli
-    per candidate."""
+    per candidate; ``model`` ``attention`` (HPPO-AT) or ``mlp`` (the HPPO baseline: an MLP of the same
+    width on the flattened candidates)."""
+    bernoulli = {"class_name": f"{DISTRIBUTIONS}:BernoulliDistribution"}
+    if model == "attention":
+        actor, critic = net.model(bernoulli), net.model()
+    elif model == "mlp":
+        mlp = {"class_name": f"{MODELS}:MaskedMLPModel", "hidden_dims": [net.hidden, net.hidden], "activation": "relu"}
+        actor, critic = {**mlp, "distribution_cfg": bernoulli}, dict(mlp)
+    else:
+        raise ValueError(f"low-level model must be 'attention' or 'mlp', got {model!r}")
     return {
         "num_steps_per_env": ppo.rollout_fragment_length,
         "save_interval": 50,
         "obs_groups": {"actor": ["low"], "critic": ["low"]},
         "algorithm": ppo.algorithm(),
-        "actor": net.model({"class_name": f"{DISTRIBUTIONS}:BernoulliDistribution"}),
-        "critic": net.model(),
+        "actor": actor,
+        "critic": critic,
     }

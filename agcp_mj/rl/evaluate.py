@@ -28,7 +28,8 @@ class EvalCfg:
 
     traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
     checkpoint: Path | None = None
-    """An ``agcp train`` run's ``last.pt`` (HPPO-AT); none: only the non-learning policies."""
+    """An ``agcp train`` run's ``last.pt`` (HPPO-AT, HPPO or Fix-Frequency); none: only the non-learning
+    policies."""
     policies: tuple[str, ...] = POLICIES
     envs: int = 8
     """Replays (one episode each) per policy."""
@@ -73,7 +74,9 @@ def evaluate_policies(cfg: EvalCfg) -> dict[str, dict[str, float]]:
             a = runner.act(obs)
             return a[:, 0].round().long(), a[:, 1:] > 0.5
 
-        results["hppo-at"] = _episode_means(fresh_env(), learned)
+        rc = runner.cfg
+        name = "fix-frequency" if rc.fix_interval is not None else ("hppo" if rc.low_model == "mlp" else "hppo-at")
+        results[name] = _episode_means(fresh_env(), learned)
     for name in cfg.policies:
         env = fresh_env()
         policy = FixedRulePolicy(name, cfg.env, env.num_candidates, seed=cfg.seed)

@@ -59,6 +59,11 @@ class HppoTrainCfg:
     """The high level decides about every P x mean(k) slots: fewer samples per rollout."""
     attention: AttentionCfg = field(default_factory=AttentionCfg)
     high_net: HighLevelCfg = field(default_factory=HighLevelCfg)
+    low_model: str = "attention"
+    """``attention`` (HPPO-AT) or ``mlp`` (the HPPO baseline)."""
+    fix_interval: int | None = None
+    """An index into ``EnvCfg.intervals``: the high level is not learned and always picks it (the paper's
+    Fix-Frequency ablation: a learned low level under a fixed update interval)."""
 
 
 class HierarchicalRunner:
@@ -70,7 +75,9 @@ class HierarchicalRunner:
         obs = env.get_observations()
         N, C, K = env.num_envs, env.num_candidates, len(env.cfg.intervals)
         self.steps = cfg.low.rollout_fragment_length
-        low_cfg = {**low_level_train_cfg(cfg.low, cfg.attention), "multi_gpu": None}
+        if cfg.fix_interval is not None and not 0 <= cfg.fix_interval < K:
+            raise ValueError(f"fix_interval must index EnvCfg.intervals (0..{K - 1}), got {cfg.fix_interval}")
+        low_cfg = {**low_level_train_cfg(cfg.low, cfg.attention, cfg.low_model), "multi_gpu": None}
         high_cfg = {**high_level_train_cfg(cfg.high, cfg.high_net, K), "multi_gpu": None}
         low_cfg["num_steps_per_env"] = self.steps
         self.low = PPO.construct_algorithm(obs, types.SimpleNamespace(num_envs=N, num_actions=C), low_cfg, device)
@@ -94,6 +101,9 @@ class HierarchicalRunner:
         sums = {"reward": 0.0, "slots": 0.0, "ap": 0.0, "latency_ms": 0.0, "tchebycheff": 0.0}
         for t in range(T):
             turn = obs["high_turn"][:, 0] > 0.5
+            if self.cfg.fix_interval is not None:  # Fix-Frequency: no high-level decisions to learn
+                turn = torch.zeros_like(turn)
+                held[:] = float(self.cfg.fix_interval)
             k = self.high.actor(obs, stochastic_output=True)
             k_value = self.high.critic(obs)
             if turn.any():
@@ -211,7 +221,7 @@ class HierarchicalRunner:
             self.high.train_mode()
             high, done_high, durations, sums = self._rollout()
             low_losses = self._update_low(durations)
-            high_losses = self._update_high(high, done_high)
+            high_losses = None if self.cfg.fix_interval is not None else self._update_high(high, done_high)
             s = max(sums["slots"], 1.0)
             row = {
                 "iteration": self.iteration,
@@ -250,4 +260,7 @@ class HierarchicalRunner:
         dropout)."""
         self.low.eval_mode()
         self.high.eval_mode()
-        return torch.cat([self.high.actor(obs), self.low.actor(obs)], dim=1)
+        k = self.high.actor(obs)
+        if self.cfg.fix_interval is not None:
+            k = torch.full_like(k, float(self.cfg.fix_interval))
+        return torch.cat([k, self.low.actor(obs)], dim=1)

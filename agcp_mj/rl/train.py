@@ -9,6 +9,7 @@ uninterrupted run), tensorboard events under ``tb/`` with the metric names of ``
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -23,7 +24,8 @@ from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.paths import asset_path
 from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
 
-ALGOS = ("hppo-at",)
+ALGOS = ("hppo-at", "hppo", "fix-frequency")
+"""HPPO-AT; HPPO (MLP low level, no attention); Fix-Frequency (HPPO-AT's low level, a fixed interval)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -31,7 +33,7 @@ class TrainCfg:
     """One training run of a hierarchical learner on traces."""
 
     algo: str = "hppo-at"
-    """Learner: ``hppo-at`` (its baselines are not built yet)."""
+    """Learner: ``hppo-at``, ``hppo`` or ``fix-frequency`` (``ALGOS``)."""
     traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
     """Folder of trace episodes (``agcp gen-traces``)."""
     out: Path = Path("outputs/train/hppo-at")
@@ -52,6 +54,16 @@ class TrainCfg:
         check_min(self, ("seed", "threads"), 0)
 
 
+def algo_cfg(cfg: TrainCfg) -> HppoTrainCfg:
+    """The runner config of ``cfg.algo``: Fix-Frequency holds the middle interval of K."""
+    if cfg.algo == "hppo":
+        return dataclasses.replace(cfg.hppo, low_model="mlp")
+    if cfg.algo == "fix-frequency":
+        fixed = cfg.hppo.fix_interval if cfg.hppo.fix_interval is not None else len(cfg.env.intervals) // 2
+        return dataclasses.replace(cfg.hppo, fix_interval=fixed)
+    return cfg.hppo
+
+
 def train_hierarchical(cfg: TrainCfg) -> list[dict]:
     """Trains (or resumes) and returns the per-iteration metrics of this run."""
     from torch.utils.tensorboard import SummaryWriter
@@ -63,7 +75,7 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
     (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
     traces = load_trace_set(cfg.traces, cfg.device)
     env = AgcpVecEnv.from_traces(traces, cfg.env, num_envs=cfg.hppo.low.num_envs, seed=cfg.seed)
-    runner = HierarchicalRunner(env, cfg.hppo, device=cfg.device)
+    runner = HierarchicalRunner(env, algo_cfg(cfg), device=cfg.device)
     last = cfg.out / "last.pt"
     if last.exists():
         runner.load(last)

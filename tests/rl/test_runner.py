@@ -89,3 +89,27 @@ def test_agcp_eval_compares_a_checkpoint_with_the_rules(tmp_path):
                                     policies=("no-coop", "full-coop"), out=tmp_path / "eval.json"))  # fmt: skip
     assert set(out) == {"hppo-at", "no-coop", "full-coop"} and (tmp_path / "eval.json").exists()
     assert out["no-coop"]["partners"] == 0.0 and out["full-coop"]["partners"] > 0.0
+
+
+@pytest.mark.parametrize("algo", ["hppo", "fix-frequency"])
+def test_the_ablation_learners_train(tmp_path, algo):
+    from agcp_mj.rl.train import TrainCfg, algo_cfg, train_hierarchical
+
+    save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
+    small = HppoTrainCfg(
+        low=PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16),
+        high=PPOCfg(train_batch_size=16, minibatch_size=4, rollout_fragment_length=4),
+        attention=AttentionCfg(hidden=16, heads=2, layers=1),
+    )
+    cfg = TrainCfg(algo=algo, traces=tmp_path, out=tmp_path / "run", iterations=1, hppo=small,
+                   env=EnvCfg(episode_slots=20), progress=False)  # fmt: skip
+    rows = train_hierarchical(cfg)
+    assert len(rows) == 1
+    if algo == "fix-frequency":
+        assert algo_cfg(cfg).fix_interval == 2 and not any(k.startswith("high/") for k in rows[0])
+        runner_cfg = algo_cfg(cfg)
+        env = AgcpVecEnv.from_traces(load_trace_set(tmp_path), cfg.env, num_envs=4)
+        runner = HierarchicalRunner(env, runner_cfg)
+        assert bool((runner.act(env.get_observations())[:, 0] == 2).all())
+    else:
+        assert algo_cfg(cfg).low_model == "mlp"
