@@ -56,20 +56,34 @@ class AttentionFusion(nn.Module):
         )
         self.norm2 = nn.LayerNorm(channels)
 
-    def attend(self, tokens: torch.Tensor, missing: torch.Tensor) -> torch.Tensor:
-        """Multi-head attention of the ego token (agent 0) over the agents of each cell, [N, A, C] -> [N, C],
-        with the weights of ``self.attn``. Written out (A is at most a few agents) rather than through
-        ``nn.MultiheadAttention``, whose cuDNN attention kernel fails on CUDA for the ~10^5 cells of a map."""
+    def scores_values(self, tokens: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The ego query's scaled scores against every agent [N, heads, A] and the agents' values
+        [N, A, heads, C / heads], from tokens [N, A, C] (agent 0 the ego) and the weights of ``self.attn``."""
         N, A, C = tokens.shape
         h = self.attn.num_heads
         w, b = self.attn.in_proj_weight, self.attn.in_proj_bias
         q = nn.functional.linear(tokens[:, 0], w[:C], b[:C]).view(N, h, C // h)
         k = nn.functional.linear(tokens, w[C : 2 * C], b[C : 2 * C]).view(N, A, h, C // h)
         v = nn.functional.linear(tokens, w[2 * C :], b[2 * C :]).view(N, A, h, C // h)
-        scores = torch.einsum("nhd,nahd->nha", q, k) / (C // h) ** 0.5
-        scores = scores.masked_fill(missing[:, None, :], float("-inf"))
-        out = torch.einsum("nha,nahd->nhd", torch.softmax(scores.float(), dim=-1).to(v.dtype), v)
-        return self.attn.out_proj(out.reshape(N, C))
+        return torch.einsum("nhd,nahd->nha", q, k) / (C // h) ** 0.5, v
+
+    def mix(self, scores: torch.Tensor, values: torch.Tensor, missing: torch.Tensor) -> torch.Tensor:
+        """Softmax over the agents present (``missing`` [N, A] excluded) and the output projection, [N, C]."""
+        N, _, h, d = values.shape
+        weights = torch.softmax(scores.masked_fill(missing[:, None, :], float("-inf")).float(), dim=-1)
+        out = torch.einsum("nha,nahd->nhd", weights.to(values.dtype), values)
+        return self.attn.out_proj(out.reshape(N, h * d))
+
+    def attend(self, tokens: torch.Tensor, missing: torch.Tensor) -> torch.Tensor:
+        """Multi-head attention of the ego token (agent 0) over the agents of each cell, [N, A, C] -> [N, C],
+        with the weights of ``self.attn``. Written out (A is at most a few agents) rather than through
+        ``nn.MultiheadAttention``, whose cuDNN attention kernel fails on CUDA for the ~10^5 cells of a map."""
+        return self.mix(*self.scores_values(tokens), missing)
+
+    def finish(self, ego: torch.Tensor, attended: torch.Tensor) -> torch.Tensor:
+        """The residual LayerNorm and feed-forward layer after the attention, [N, C]."""
+        x = self.norm1(ego + attended)
+        return self.norm2(x + self.ffn(x))
 
     def ego_only(self, ego: torch.Tensor) -> torch.Tensor:
         """``attend`` where only the ego provides the cell: softmax over one key is 1, the output is the
@@ -99,9 +113,7 @@ class AttentionFusion(nn.Module):
             tokens = features.permute(0, 3, 4, 1, 2).reshape(B * H * W, A, C)[cells]
             missing = ~present.permute(0, 2, 3, 1).reshape(B * H * W, A)[cells]
             attended = attended.index_copy(0, cells, self.attend(tokens, missing).to(ego.dtype))
-        x = self.norm1(ego + attended)
-        x = self.norm2(x + self.ffn(x))
-        return x.view(B, H, W, C).permute(0, 3, 1, 2)
+        return self.finish(ego, attended).view(B, H, W, C).permute(0, 3, 1, 2)
 
 
 class MaxFusion(nn.Module):

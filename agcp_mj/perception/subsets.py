@@ -7,7 +7,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from torch import nn
 
 from agcp_mj.perception.ap import frame_ap
 from agcp_mj.perception.detector import decode
@@ -58,21 +57,10 @@ class SubsetFuser:
         tokens = torch.cat([ego[None], msgs.warped.permute(0, 2, 3, 1).reshape(-1, H * W, D)])[:, self.rows]
         self.tokens = tokens.permute(1, 0, 2)  # [R, A, D]
         if isinstance(fusion, AttentionFusion):
-            self.base = self._finish(ego, fusion.ego_only(ego))  # every cell of the ego-alone fusion
-            h = fusion.attn.num_heads
-            w, b = fusion.attn.in_proj_weight, fusion.attn.in_proj_bias
-            R, A = self.tokens.shape[:2]
-            q = nn.functional.linear(self.tokens[:, 0], w[:D], b[:D]).view(R, h, D // h)
-            k = nn.functional.linear(self.tokens, w[D : 2 * D], b[D : 2 * D]).view(R, A, h, D // h)
-            self.values = nn.functional.linear(self.tokens, w[2 * D :], b[2 * D :]).view(R, A, h, D // h)
-            self.scores = torch.einsum("nhd,nahd->nha", q, k) / (D // h) ** 0.5
+            self.base = fusion.finish(ego, fusion.ego_only(ego))  # every cell of the ego-alone fusion
+            self.scores, self.values = fusion.scores_values(self.tokens)
         else:
             self.base = ego
-
-    def _finish(self, ego: torch.Tensor, attended: torch.Tensor) -> torch.Tensor:
-        fusion = self.model.fusion
-        x = fusion.norm1(ego + attended)
-        return fusion.norm2(x + fusion.ffn(x))
 
     def fused(self, include: torch.Tensor) -> torch.Tensor:
         """Fused features [D, H, W] of the subset ``include`` [K] (bool)."""
@@ -83,16 +71,12 @@ class SubsetFuser:
         if len(changed):
             rows = self.rows[changed]
             with_ego = torch.cat([torch.ones_like(present[changed, :1]), present[changed]], dim=1)  # [n, A]
-            if isinstance(self.model.fusion, AttentionFusion):
-                fusion = self.model.fusion
-                scores = self.scores[changed].masked_fill(~with_ego[:, None, :], float("-inf"))
-                weights = torch.softmax(scores.float(), dim=-1).to(self.values.dtype)
-                mixed = torch.einsum("nha,nahd->nhd", weights, self.values[changed]).reshape(len(changed), D)
-                out[rows] = self._finish(self.ego[rows], fusion.attn.out_proj(mixed)).to(out.dtype)
-            else:  # max over the agents that sent the cell
-                tokens = self.tokens[changed]
-                masked = torch.where(with_ego[..., None], tokens, torch.full_like(tokens, -torch.inf))
-                out[rows] = masked.amax(dim=1)
+            fusion = self.model.fusion
+            if isinstance(fusion, AttentionFusion):
+                mixed = fusion.mix(self.scores[changed], self.values[changed], ~with_ego)
+                out[rows] = fusion.finish(self.ego[rows], mixed).to(out.dtype)
+            else:  # the same fusion on the changed cells, as one-cell maps
+                out[rows] = fusion(self.tokens[changed][..., None, None], with_ego[..., None, None])[..., 0, 0]
         return out.view(H, W, D).permute(2, 0, 1)
 
     def heads(self, include: torch.Tensor) -> torch.Tensor:
