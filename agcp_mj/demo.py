@@ -101,17 +101,13 @@ class _LidarStats:
 
 def _decision_loop(cfg: DemoCfg, world_seed: int):
     """The live decision env on the demo's world; returns (source, core, per-report rows)."""
-    import torch
-
     from agcp_mj.env.core import DecisionCore
-    from agcp_mj.env.live import LiveSource, model_taus
+    from agcp_mj.env.live import LiveSource, load_model_and_taus
     from agcp_mj.env.policies import FixedRulePolicy
-    from agcp_mj.perception.training import load_model
 
-    ckpt = torch.load(cfg.model, map_location="cpu", weights_only=False)
-    taus = model_taus(ckpt.get("evaluation"), (cfg.env.mask_ratio,))
+    model, taus = load_model_and_taus(cfg.model, (cfg.env.mask_ratio,))
     env = dataclasses.replace(cfg.env, episode_slots=cfg.slots)
-    source = LiveSource(env, load_model(cfg.model), taus, seed=world_seed, world=cfg.world, lidar=cfg.lidar, chunk=1)
+    source = LiveSource(env, model, taus, seed=world_seed, world=cfg.world, lidar=cfg.lidar, chunk=1)
     core = DecisionCore(env, source)
     core.slot_log = []
     return source, core, FixedRulePolicy(cfg.policy, env, source.num_candidates, seed=world_seed)

@@ -73,15 +73,13 @@ def _trace_rate(cfg: EnvBenchCfg, traces, num_envs: int) -> dict:
 
 def _live_rate(cfg: EnvBenchCfg) -> dict:
     from agcp_mj.env.core import DecisionCore
-    from agcp_mj.env.live import LiveSource, model_taus
+    from agcp_mj.env.live import LiveSource, load_model_and_taus
     from agcp_mj.env.policies import FixedRulePolicy
-    from agcp_mj.perception.training import load_model
 
-    ckpt = torch.load(cfg.live_model, map_location="cpu", weights_only=False)
     env_cfg = EnvCfg(**{**cfg.env.__dict__, "ap_bounds": "anchors"})
-    taus = model_taus(ckpt.get("evaluation"), (env_cfg.mask_ratio,))
     device = "cuda" if cfg.device.startswith("cuda") else "cpu"
-    source = LiveSource(env_cfg, load_model(cfg.live_model, device), taus, seed=cfg.seed, chunk=1)
+    model, taus = load_model_and_taus(cfg.live_model, (env_cfg.mask_ratio,), device)
+    source = LiveSource(env_cfg, model, taus, seed=cfg.seed, chunk=1)
     core = DecisionCore(env_cfg, source)
     policy = FixedRulePolicy("full-coop", env_cfg, source.num_candidates)
     core.step(*policy(core.observe()))

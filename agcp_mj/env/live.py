@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -29,6 +30,7 @@ from agcp_mj.perception.model import CoopDetector
 from agcp_mj.perception.pillars import crop
 from agcp_mj.perception.samples import Frame, episode_frames, relative_poses
 from agcp_mj.perception.subsets import PartnerMessages, all_subsets, partner_messages, subset_aps
+from agcp_mj.perception.training import model_from_checkpoint
 from agcp_mj.scene import World
 
 
@@ -43,6 +45,14 @@ def model_taus(model_evaluation: dict | None, mask_ratios: tuple[float, ...]) ->
             raise ValueError(f"the model's evaluation has no tau for mask ratio {r}; it has {sorted(table)}")
         taus[float(r)] = float(match[0])
     return taus
+
+
+def load_model_and_taus(
+    path: str | Path, mask_ratios: tuple[float, ...], device: str | torch.device = "cpu"
+) -> tuple[CoopDetector, dict[float, float]]:
+    """A perception checkpoint's detector and its {mask ratio: tau} (``model_taus``), read once."""
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    return model_from_checkpoint(ckpt, path, device), model_taus(ckpt.get("evaluation"), mask_ratios)
 
 
 @dataclass

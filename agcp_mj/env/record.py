@@ -19,12 +19,12 @@ from tqdm import tqdm
 
 from agcp_mj.config import LidarCfg, WorldCfg, check_min, to_jsonable
 from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.live import LiveSource, model_taus
+from agcp_mj.env.live import LiveSource, load_model_and_taus, model_taus
 from agcp_mj.env.trace import TRACE_VERSION, file_sha256, save_trace
 from agcp_mj.lidar import WorldLidar
 from agcp_mj.paths import asset_path
 from agcp_mj.perception.subsets import all_subsets, subset_aps
-from agcp_mj.perception.training import load_model, resolve_device
+from agcp_mj.perception.training import resolve_device
 from agcp_mj.scene import World
 
 
@@ -111,8 +111,7 @@ def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.n
 
 def generate_traces(cfg: TraceGenCfg) -> list[Path]:
     """Records (or completes) ``cfg.episodes`` trace episodes under ``cfg.out``; returns their paths."""
-    ckpt = torch.load(cfg.model, map_location="cpu", weights_only=False)
-    taus = model_taus(ckpt.get("evaluation"), cfg.mask_ratios)
+    taus = model_taus(torch.load(cfg.model, map_location="cpu", weights_only=False).get("evaluation"), cfg.mask_ratios)
     cfg.out.mkdir(parents=True, exist_ok=True)
     meta = {
         "trace_version": TRACE_VERSION,
@@ -144,9 +143,7 @@ def _compile_lidar(cfg: TraceGenCfg) -> None:
 def _record(job: tuple[TraceGenCfg, Path]) -> int:
     cfg, path = job
     torch.set_num_threads(max(1, cfg.threads))
-    ckpt = torch.load(cfg.model, map_location="cpu", weights_only=False)
-    model = load_model(cfg.model, resolve_device(cfg.device))
-    taus = model_taus(ckpt.get("evaluation"), cfg.mask_ratios)
+    model, taus = load_model_and_taus(cfg.model, cfg.mask_ratios, resolve_device(cfg.device))
     seed = int(path.stem.split("_")[1])
     source = LiveSource(cfg.env, model, taus, seed=seed, world=cfg.world, lidar=cfg.lidar, chunk=cfg.chunk)
     data = record_episode(source, cfg.slots, cfg.chunk)

@@ -166,7 +166,11 @@ def save_checkpoint(path: Path, **state) -> None:
 
 def load_model(path: str | Path, device: str | torch.device = "cpu") -> CoopDetector:
     """A detector from a checkpoint (``model.pt``, ``last.pt`` or a shipped ``assets/models`` file)."""
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    return model_from_checkpoint(torch.load(path, map_location="cpu", weights_only=False), path, device)
+
+
+def model_from_checkpoint(ckpt: dict, path: str | Path, device: str | torch.device = "cpu") -> CoopDetector:
+    """``load_model`` of a checkpoint already read from ``path``."""
     if ckpt.get("version") != CHECKPOINT_VERSION:
         raise ValueError(f"{path}: checkpoint version {ckpt.get('version')}, this agcp-mj reads {CHECKPOINT_VERSION}")
     model = CoopDetector(ckpt["model_cfg"])

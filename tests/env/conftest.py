@@ -7,11 +7,10 @@ import torch
 
 from agcp_mj.config import TrafficCfg, UavCfg, WorldCfg
 from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.live import LiveSource, model_taus
+from agcp_mj.env.live import LiveSource, load_model_and_taus
 from agcp_mj.env.record import record_episode
 from agcp_mj.env.trace import save_trace, synthetic_trace  # noqa: F401 (tests import it from here)
 from agcp_mj.paths import asset_path
-from agcp_mj.perception.training import load_model
 
 SMALL_WORLD = WorldCfg(traffic=TrafficCfg(num_cavs=2, num_background=10), uav=UavCfg(num_uavs=1))
 SLOTS = 8
@@ -20,10 +19,8 @@ ENV = EnvCfg(episode_slots=SLOTS)
 
 @pytest.fixture(scope="session")
 def shipped():
-    path = asset_path("models/perception_attention.pt")
     torch.set_num_threads(2)
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    return load_model(path), model_taus(ckpt["evaluation"], (0.78, 0.98))
+    return load_model_and_taus(asset_path("models/perception_attention.pt"), (0.78, 0.98))
 
 
 def live_source(shipped, cfg: EnvCfg = ENV, seed: int = 3, chunk: int = 8) -> LiveSource:
