@@ -18,3 +18,9 @@ def assets_root() -> Path:
 def asset_path(*parts: str) -> Path:
     """Path of a shipped asset, e.g. ``asset_path("mjcf", "car.xml")``."""
     return assets_root().joinpath(*parts)
+
+
+def episode_files(folder: str | Path) -> list[Path]:
+    """The ``episode_*.npz`` files of a folder in name order, without the ``.tmp.npz`` of unfinished ones
+    (datasets and traces are written to a temporary file and renamed when complete)."""
+    return [p for p in sorted(Path(folder).glob("episode_*.npz")) if not p.name.endswith(".tmp.npz")]

@@ -9,7 +9,6 @@ and operating point: on the GPU machine (``--device cuda --lidar.device cuda:0``
 from __future__ import annotations
 
 import json
-import multiprocessing
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -21,6 +20,7 @@ from agcp_mj.config import LidarCfg, WorldCfg, check_min, to_jsonable
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.live import LiveSource, load_model_and_taus, model_taus
 from agcp_mj.env.trace import TRACE_VERSION, file_sha256, save_trace
+from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import WorldLidar
 from agcp_mj.paths import asset_path
 from agcp_mj.perception.subsets import all_subsets, subset_aps
@@ -125,12 +125,7 @@ def generate_traces(cfg: TraceGenCfg) -> list[Path]:
     bar = tqdm(total=len(todo), desc="trace episodes", unit="episode", disable=not cfg.progress)
     if todo and cfg.workers > 1:
         _compile_lidar(cfg)  # into Warp's kernel cache, once, before the workers start
-        with multiprocessing.get_context("spawn").Pool(min(cfg.workers, len(todo))) as pool:
-            for done in pool.imap_unordered(_record, todo):
-                bar.update(done)
-    else:
-        for job in todo:
-            bar.update(_record(job))
+    run_jobs(_record, todo, cfg.workers, bar)
     bar.close()
     return paths
 

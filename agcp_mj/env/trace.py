@@ -34,6 +34,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from agcp_mj.paths import episode_files
+
 TRACE_VERSION = 1
 CONF_FEATURES = ("max", "mean", "std", "frac>0.05", "frac>0.1", "frac>0.2", "frac>0.3", "frac>0.5")
 """The D_g = 8 entries of a candidate's confidence summary g_i."""
@@ -142,8 +144,7 @@ def load_trace(path: str | Path) -> dict[str, np.ndarray]:
 
 
 def trace_paths(folder: str | Path) -> list[Path]:
-    paths = sorted(Path(folder).glob("episode_*.npz"))
-    paths = [p for p in paths if not p.name.endswith(".tmp.npz")]
+    paths = episode_files(folder)
     if not paths:
         raise FileNotFoundError(f"no trace episodes (episode_*.npz) in {folder}")
     return paths

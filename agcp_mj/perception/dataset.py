@@ -21,7 +21,6 @@ bar. Format (version ``DATASET_VERSION``), per episode with F frames, S agents, 
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -31,6 +30,7 @@ from tqdm import tqdm
 
 from agcp_mj.comm.rate import TYPE_NAMES
 from agcp_mj.config import BevGridCfg, LidarCfg, WorldCfg, check_min, to_jsonable
+from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import Scan, WorldLidar
 from agcp_mj.scene import World
 from agcp_mj.scene.world import quat_to_mat
@@ -166,12 +166,7 @@ def generate_dataset(cfg: DatasetCfg) -> list[Path]:
     if todo and cfg.workers > 1:
         # the first episode in this process compiles the LiDAR kernels into Warp's cache for the workers
         bar.update(_record_episode(todo.pop(0)))
-        with multiprocessing.get_context("spawn").Pool(min(cfg.workers, max(len(todo), 1))) as pool:
-            for done in pool.imap_unordered(_record_episode, todo):
-                bar.update(done)
-    else:
-        for job in todo:
-            bar.update(_record_episode(job))
+    run_jobs(_record_episode, todo, cfg.workers, bar)
     bar.close()
     return paths
 

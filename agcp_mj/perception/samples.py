@@ -15,6 +15,7 @@ import torch
 
 from agcp_mj.comm.rate import TYPE_NAMES
 from agcp_mj.config import BevGridCfg
+from agcp_mj.paths import episode_files
 from agcp_mj.perception.dataset import Episode, load_episode
 from agcp_mj.perception.model import level_frame
 from agcp_mj.scene.world import quat_to_mat
@@ -112,8 +113,7 @@ def episode_frames(ep: Episode, device: torch.device) -> list[Frame]:
 
 def episode_paths(folder: str | Path) -> list[Path]:
     """The episode files of a dataset folder (``agcp gen-dataset --out``), in order; none raises."""
-    paths = sorted(Path(folder).glob("episode_*.npz"))
-    paths = [p for p in paths if not p.name.endswith(".tmp.npz")]
+    paths = episode_files(folder)
     if not paths:
         raise FileNotFoundError(f"{folder}: no episode_*.npz files (make them with `agcp gen-dataset --out {folder}`)")
     return paths
