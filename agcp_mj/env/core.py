@@ -122,7 +122,7 @@ class DecisionCore:
         f = obs_lib.spatial_features(src.link_type, pos, yaw_roll, speed)
         g = src.conf_features()
         m = obs_lib.resource_features(
-            inp.tflops, avail.state_prob, inp.pool_hz, src.link_type, self.previous.sum(-1), avail.available
+            inp.tflops, inp.state_prob, inp.pool_hz, src.link_type, self.previous.sum(-1), avail.available
         )
         high = obs_lib.high_level_features(
             f, g, m, self.k, int(self.intervals.max()), self.r_low_prev, self.r_high_prev

@@ -59,7 +59,6 @@ def load_model_and_taus(
 class LiveSlot:
     """The perception state of one env at its current slot."""
 
-    frame: Frame
     gt: torch.Tensor  # [G, 7] cooperative ground truth, ego level frame
     messages: list[PartnerMessages]  # per tau
     conf_feat: torch.Tensor  # [C, D_g]
@@ -162,10 +161,6 @@ class LiveSource:
             self.params_of[e] = {k: getattr(p, k)[0] for k in ("p_tx_dbm", "pool_hz", "tflops", "ego_tflops")}
             self.slots[e] = self._observe(e)
 
-    def set_params(self, env: int, params: dict[str, torch.Tensor]) -> None:
-        """Replaces an env's radio and compute parameters (e.g. those of a trace, to compare)."""
-        self.params_of[env] = {k: torch.as_tensor(v, dtype=torch.float64) for k, v in params.items()}
-
     @torch.no_grad()
     def _observe(self, e: int) -> LiveSlot:
         world, lidar, model = self.worlds[e], self.lidars[e], self.model
@@ -186,7 +181,6 @@ class LiveSource:
         cav = cav_link_states(lidar.caster, pos[None, 0], pos[None, 1:], roots[None, 0], roots[None, 1:])[0]
         conf = enc.confidence[1:]
         return LiveSlot(
-            frame=frame,
             gt=gt,
             messages=msgs,
             conf_feat=confidence_features(conf).cpu(),

@@ -55,9 +55,6 @@ class SlotInputs:
 @dataclass
 class Availability:
     available: torch.Tensor  # [E, C] bool, A_n(k)
-    in_range: torch.Tensor  # [E, C] bool
-    state_prob: torch.Tensor  # [E, C, 3] P(LoS), P(NLoS), P(NLoSv)
-    sinr_db: torch.Tensor  # [E, C] at the fair share with the previous set
     received_w: torch.Tensor  # [E, C] Eq. 5 expected received power (independent of the bandwidth)
 
 
@@ -110,7 +107,7 @@ def availability(cfg: EnvCfg, inp: SlotInputs, previous: torch.Tensor) -> Availa
     sinr_db, _ = _sinr_db(cfg, received, inp, previous)
     pool = inp.pool_hz[:, inp.link_type]  # [E, C]
     ok = in_range & (inp.conf_peak >= cfg.conf_min) & (pool >= cfg.b_min_mhz * 1e6) & (sinr_db >= cfg.sinr_min_db)
-    return Availability(ok, in_range, inp.state_prob, sinr_db, received)
+    return Availability(ok, received)
 
 
 def _bandwidth_limit(cfg: EnvCfg, inp: SlotInputs, chosen: torch.Tensor, rate: torch.Tensor) -> torch.Tensor:

@@ -88,7 +88,9 @@ class HierarchicalRunner:
 
     # ------------------------------------------------------------------ rollout
     @torch.no_grad()
-    def _rollout(self) -> tuple[dict, dict]:
+    def _rollout(self) -> tuple[dict, dict, torch.Tensor, dict]:
+        """(high-level decisions opened, high-level periods completed, low-level decision durations [T, N],
+        sums of the logged quantities) of one rollout; the low level's transitions go to its storage."""
         env, N, T = self.env, self.env.num_envs, self.steps
         obs = env.get_observations()
         held = torch.zeros(N, 1, device=self.device)
