@@ -1,5 +1,5 @@
 """Decision-env benchmark: trace-mode slot-steps/s of the batched replay at several env counts, and live-mode
-slots/s of one world (physics, every agent's LiDAR, perception, radio and compute every slot).
+slots/s of one or more worlds (physics, every agent's LiDAR, perception, radio and compute every slot).
 
 A slot-step is one env advancing one 200 ms slot. Timed work per decision: ``AgcpVecEnv.step`` with random
 intervals and partner masks (auto-resets included). The trace set is ``traces`` (a folder of trace
@@ -17,6 +17,7 @@ from pathlib import Path
 import torch
 
 from agcp_mj.bench.common import machine, print_table, write_json
+from agcp_mj.config import LidarCfg
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import load_trace_set, save_trace, synthetic_trace
 from agcp_mj.env.vec_env import AgcpVecEnv
@@ -38,6 +39,8 @@ class EnvBenchCfg:
     live_slots: int = 10
     """Slots of the live-mode measurement (0: skip it)."""
     live_model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
+    live_envs: tuple[int, ...] = (1,)
+    """Numbers of live worlds stepped together (each slot steps every world)."""
     threads: int = 0
     """torch CPU threads (0: torch's default)."""
     seed: int = 0
@@ -71,7 +74,7 @@ def _trace_rate(cfg: EnvBenchCfg, traces, num_envs: int) -> dict:
             "decisions_per_s": cfg.decisions * num_envs / seconds}  # fmt: skip
 
 
-def _live_rate(cfg: EnvBenchCfg) -> dict:
+def _live_rate(cfg: EnvBenchCfg, num_envs: int) -> dict:
     from agcp_mj.env.core import DecisionCore
     from agcp_mj.env.live import LiveSource, load_model_and_taus
     from agcp_mj.env.policies import FixedRulePolicy
@@ -79,7 +82,8 @@ def _live_rate(cfg: EnvBenchCfg) -> dict:
     env_cfg = EnvCfg(**{**cfg.env.__dict__, "ap_bounds": "anchors"})
     device = "cuda" if cfg.device.startswith("cuda") else "cpu"
     model, taus = load_model_and_taus(cfg.live_model, (env_cfg.mask_ratio,), device)
-    source = LiveSource(env_cfg, model, taus, seed=cfg.seed, chunk=1)
+    lidar = LidarCfg(device="cuda:0" if device == "cuda" else "cpu")
+    source = LiveSource(env_cfg, model, taus, num_envs=num_envs, seed=cfg.seed, lidar=lidar, chunk=1)
     core = DecisionCore(env_cfg, source)
     policy = FixedRulePolicy("full-coop", env_cfg, source.num_candidates)
     core.step(*policy(core.observe()))
@@ -87,8 +91,8 @@ def _live_rate(cfg: EnvBenchCfg) -> dict:
     for _ in range(cfg.live_slots):
         core.step(*policy(core.observe()))
     seconds = time.perf_counter() - t0
-    rate = cfg.live_slots / seconds
-    return {"slots": cfg.live_slots, "seconds": seconds, "slots_per_s": rate,
+    rate = cfg.live_slots * num_envs / seconds
+    return {"envs": num_envs, "slots": cfg.live_slots, "seconds": seconds, "slots_per_s": rate,
             "real_time_factor": rate * env_cfg.compute.slot_s, "model": str(cfg.live_model)}  # fmt: skip
 
 
@@ -103,15 +107,15 @@ def run_env_bench(cfg: EnvBenchCfg) -> dict:
                 save_trace(folder / f"episode_{s:06d}.npz", synthetic_trace(s, slots=120, candidates=7, taus=3))
         traces = load_trace_set(folder, cfg.device)
     runs = [_trace_rate(cfg, traces, n) for n in cfg.envs]
-    live = _live_rate(cfg) if cfg.live_slots > 0 else None
+    live = [_live_rate(cfg, n) for n in cfg.live_envs] if cfg.live_slots > 0 else []
     rows = [
         {"mode": f"trace [{cfg.device}]", "envs": r["envs"], "slot-steps/s": f"{r['slot_steps_per_s']:,.0f}",
          "decisions/s": f"{r['decisions_per_s']:,.0f}"}
         for r in runs
     ]  # fmt: skip
-    if live is not None:
-        rows.append({"mode": "live, 1 world", "envs": 1, "slot-steps/s": f"{live['slots_per_s']:.2f}",
-                     "decisions/s": f"{live['slots_per_s']:.2f}"})  # fmt: skip
+    for r in live:
+        rows.append({"mode": f"live [{cfg.device}]", "envs": r["envs"], "slot-steps/s": f"{r['slots_per_s']:.2f}",
+                     "decisions/s": f"{r['slots_per_s']:.2f}"})  # fmt: skip
     source = str(cfg.traces) if cfg.traces else "synthetic traces (7 candidates, 3 taus, 120 slots)"
     print(f"decision env, {source}; torch threads {torch.get_num_threads()}")
     print_table(rows, ["mode", "envs", "slot-steps/s", "decisions/s"])
