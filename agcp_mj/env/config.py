@@ -38,6 +38,10 @@ class EnvCfg:
     l_max_s: float = 0.1
     """C8: the ego waits at most this long; a partner whose message would come later is dropped from the
     fusion and the slot's latency is L_max."""
+    high_history: int = 8
+    """H: the ``high_hist`` observation group holds the high-level state at this episode's last H - 1
+    high-level decision points and the current one (zeros before the first; the HPPO-GRU high level reads
+    it)."""
     ap_bounds: str = "subsets"
     """Per-slot AP_max / AP_min of d_AP: ``subsets`` = over every subset of the available candidates
     (exact; trace mode, or live mode at 2^C fusions per slot); ``anchors`` = over the ego alone and all
@@ -53,7 +57,7 @@ class EnvCfg:
             f"needs positive slot counts, got {self.intervals}",
         )
         _check(len(set(self.intervals)) == len(self.intervals), self, "intervals", f"repeats values: {self.intervals}")
-        check_min(self, ("high_level_period", "episode_slots"), 1)
+        check_min(self, ("high_level_period", "episode_slots", "high_history"), 1)
         _check(
             len(self.weights) == 2 and min(self.weights) >= 0 and sum(self.weights) > 0,
             self,

@@ -123,6 +123,9 @@ class HighLevelCfg:
 
     hidden: tuple[int, ...] = (128, 128)
     activation: str = "relu"
+    kind: str = "mlp"
+    """``mlp`` (Eq. 18, on ``high``) or ``gru`` (HPPO-GRU: a GRU of width hidden[0] over ``high_hist``, then a
+    layer of hidden[1])."""
 
     def __post_init__(self) -> None:
         _check(
@@ -131,19 +134,26 @@ class HighLevelCfg:
             "hidden",
             f"needs two layer widths, got {self.hidden}",
         )
+        _check(self.kind in ("mlp", "gru"), self, "kind", f"must be 'mlp' or 'gru', got {self.kind!r}")
 
 
 def high_level_train_cfg(ppo: PPOCfg, net: HighLevelCfg, num_intervals: int) -> dict:
-    """rsl-rl config of the high level: observation group ``high``, a Categorical over K."""
-    mlp = {"class_name": "MLPModel", "hidden_dims": list(net.hidden), "activation": net.activation}
+    """rsl-rl config of the high level: a Categorical over K, from observation group ``high`` (MLP) or
+    ``high_hist`` (GRU)."""
+    if net.kind == "gru":
+        model = {"class_name": f"{MODELS}:HistoryGRUModel", "hidden": net.hidden[0], "head_hidden": [net.hidden[1]]}
+        group = "high_hist"
+    else:
+        model = {"class_name": "MLPModel", "hidden_dims": list(net.hidden), "activation": net.activation}
+        group = "high"
     categorical = {"class_name": f"{DISTRIBUTIONS}:CategoricalDistribution", "num_categories": num_intervals}
     return {
         "num_steps_per_env": ppo.rollout_fragment_length,
         "save_interval": 50,
-        "obs_groups": {"actor": ["high"], "critic": ["high"]},
+        "obs_groups": {"actor": [group], "critic": [group]},
         "algorithm": ppo.algorithm(),
-        "actor": {**mlp, "distribution_cfg": categorical},
-        "critic": dict(mlp),
+        "actor": {**model, "distribution_cfg": categorical},
+        "critic": dict(model),
     }
 
 

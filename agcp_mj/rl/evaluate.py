@@ -46,7 +46,8 @@ def _episode_means(env: AgcpVecEnv, act) -> dict[str, float]:
     finished = torch.zeros(n, dtype=torch.bool)
     while not finished.all():
         k, x = act(env.get_observations())
-        _, done, info = env.core.step(k, x)
+        _, _, done, _ = env.step(torch.cat([k[:, None].float(), x.float()], dim=1))
+        info = env.last_info
         live = (~finished).double()
         for key in ("ap", "latency_s", "tchebycheff", "partners"):
             sums[key] += info[key].cpu() * live
@@ -74,9 +75,7 @@ def evaluate_policies(cfg: EvalCfg) -> dict[str, dict[str, float]]:
             a = runner.act(obs)
             return a[:, 0].round().long(), a[:, 1:] > 0.5
 
-        rc = runner.cfg
-        name = "fix-frequency" if rc.fix_interval is not None else ("hppo" if rc.low_model == "mlp" else "hppo-at")
-        results[name] = _episode_means(fresh_env(), learned)
+        results[runner.cfg.learner] = _episode_means(fresh_env(), learned)
     for name in cfg.policies:
         env = fresh_env()
         policy = FixedRulePolicy(name, cfg.env, env.num_candidates, seed=cfg.seed)

@@ -1,15 +1,16 @@
-"""The low-level attention actor-critic of HPPO-AT (paper Sec. III-B, Eqs. 19-22, Table II) as rsl-rl 5.5.1
-models: ``Cls(obs, obs_groups, obs_set, output_dim, **cfg)`` with the model contract of
-../shared/notes/rsl_rl-5.5.1.md (section 2).
+"""The low-level attention actor-critic of HPPO-AT (paper Sec. III-B, Eqs. 19-22, Table II), the MLP low level
+of HPPO and the GRU high level of HPPO-GRU as rsl-rl 5.5.1 models: ``Cls(obs, obs_groups, obs_set,
+output_dim, **cfg)`` with the model contract of ../shared/notes/rsl_rl-5.5.1.md (section 2).
 
-Input: the observation group ``low`` [N, C, D] (F | G | M per candidate) and, for the actor, ``available``
-[N, C] (unavailable candidates get ``MASK_LOGIT`` added to their logits).
+Low-level input: the observation group ``low`` [N, C, D] (F | G | M per candidate) and, for the actor,
+``available`` [N, C] (unavailable candidates get ``MASK_LOGIT`` added to their logits).
 """
 
 from __future__ import annotations
 
 import torch
 from rsl_rl.models import MLPModel
+from rsl_rl.modules import MLP
 from rsl_rl.utils import resolve_class, unpad_trajectories
 from tensordict import TensorDict
 from torch import nn
@@ -63,7 +64,68 @@ def pooled(h: torch.Tensor) -> torch.Tensor:
     return torch.cat([h.mean(dim=1), h.amax(dim=1)], dim=-1)
 
 
-class AttentionModel(nn.Module):
+def mlp(dims: list[int]) -> nn.Sequential:
+    """Linear layers with ReLU between them."""
+    layers: list[nn.Module] = []
+    for i in range(len(dims) - 1):
+        layers.append(nn.Linear(dims[i], dims[i + 1]))
+        if i < len(dims) - 2:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class ModelContract(nn.Module):
+    """The parts of rsl-rl's model contract that a feed-forward actor (``self.distribution`` set) or critic
+    (``self.distribution`` None) without an observation normalizer shares. Subclasses set
+    ``self.distribution`` in their constructor (an ``nn.Module``: a class attribute would shadow it)."""
+
+    is_recurrent = False
+
+    def output(self, out: torch.Tensor, stochastic_output: bool) -> torch.Tensor:
+        """A critic's values, or the actor's sampled (``stochastic_output``) / deterministic action."""
+        if self.distribution is None:
+            return out
+        if stochastic_output:
+            self.distribution.update(out)
+            return self.distribution.sample()
+        return self.distribution.deterministic_output(out)
+
+    def reset(self, dones=None, hidden_state=None) -> None:
+        pass
+
+    def get_hidden_state(self):
+        return None
+
+    def detach_hidden_state(self, dones=None) -> None:
+        pass
+
+    def update_normalization(self, obs: TensorDict) -> None:
+        pass  # observations are scaled by the env (docs/env.md); one-hot and flag entries must stay as they are
+
+    @property
+    def output_mean(self) -> torch.Tensor:
+        return self.distribution.mean
+
+    @property
+    def output_std(self) -> torch.Tensor:
+        return self.distribution.std
+
+    @property
+    def output_entropy(self) -> torch.Tensor:
+        return self.distribution.entropy
+
+    @property
+    def output_distribution_params(self) -> tuple[torch.Tensor, ...]:
+        return self.distribution.params
+
+    def get_output_log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
+        return self.distribution.log_prob(outputs)
+
+    def get_kl_divergence(self, old_params, new_params) -> torch.Tensor:
+        return self.distribution.kl_divergence(old_params, new_params)
+
+
+class AttentionModel(ModelContract):
     """Actor (with ``distribution_cfg``) or critic (without) over the candidate encoder.
 
     Args:
@@ -71,8 +133,6 @@ class AttentionModel(nn.Module):
             ``per_candidate`` (a shared MLP on each node embedding gives its logit: permutation-equivariant,
             and works for any number of candidates). A critic always reads the [mean | max] pooling.
     """
-
-    is_recurrent = False
 
     def __init__(
         self,
@@ -110,13 +170,7 @@ class AttentionModel(nn.Module):
                                  f"{self.distribution.input_dim}")  # fmt: skip
         in_dim = {"flat": C * hidden, "per_candidate": hidden, "critic": 2 * hidden}[self.head_kind]
         out = 1 if self.head_kind == "per_candidate" else out
-        dims = [in_dim, *head_hidden, out]
-        mlp: list[nn.Module] = []
-        for i in range(len(dims) - 1):
-            mlp.append(nn.Linear(dims[i], dims[i + 1]))
-            if i < len(dims) - 2:
-                mlp.append(nn.ReLU())
-        self.head = nn.Sequential(*mlp)
+        self.head = mlp([in_dim, *head_hidden, out])
         if self.distribution is not None:
             self.distribution.init_mlp_weights(self.head)
 
@@ -131,48 +185,45 @@ class AttentionModel(nn.Module):
 
     def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
         obs = unpad_trajectories(obs, masks) if masks is not None else obs
-        out = self.logits(obs)
-        if self.distribution is None:
-            return out
-        if stochastic_output:
-            self.distribution.update(out)
-            return self.distribution.sample()
-        return self.distribution.deterministic_output(out)
+        return self.output(self.logits(obs), stochastic_output)
 
-    # the rest of the rsl-rl model contract
-    def reset(self, dones=None, hidden_state=None) -> None:
-        pass
 
-    def get_hidden_state(self):
-        return None
+class HistoryGRUModel(ModelContract):
+    """The HPPO-GRU high level (paper Sec. IV-B: "a GRU-based high-level policy to capture temporal
+    dependencies"): a GRU runs over the observation group ``high_hist`` [N, H, D] (the high-level state at the
+    episode's last H decision points, the current one last) and an MLP maps its last output to the K logits
+    (actor) or the value (critic). The history is part of the observation, so PPO treats the model as
+    feed-forward (no hidden state to store or pad)."""
 
-    def detach_hidden_state(self, dones=None) -> None:
-        pass
+    def __init__(
+        self,
+        obs: TensorDict,
+        obs_groups: dict[str, list[str]],
+        obs_set: str,
+        output_dim: int,
+        hidden: int = 128,
+        head_hidden: tuple[int, ...] = (128,),
+        distribution_cfg: dict | None = None,
+    ):
+        super().__init__()
+        groups = obs_groups[obs_set]
+        if len(groups) != 1 or obs[groups[0]].dim() != 3:
+            raise ValueError(f"HistoryGRUModel reads one history group ([N, H, D]), got {groups}")
+        self.group = groups[0]
+        self.gru = nn.GRU(obs[self.group].shape[-1], hidden, batch_first=True)
+        self.distribution = None
+        if distribution_cfg is not None:
+            dist_class, dist_cfg = resolve_class(distribution_cfg)
+            self.distribution = dist_class(output_dim, **dist_cfg)
+            output_dim = self.distribution.input_dim
+        self.head = MLP(hidden, output_dim, list(head_hidden), "relu")  # output_dim may be a shape ([1, K])
+        if self.distribution is not None:
+            self.distribution.init_mlp_weights(self.head)
 
-    def update_normalization(self, obs: TensorDict) -> None:
-        pass  # observations are scaled by the env (docs/env.md); one-hot and flag entries must stay as they are
-
-    @property
-    def output_mean(self) -> torch.Tensor:
-        return self.distribution.mean
-
-    @property
-    def output_std(self) -> torch.Tensor:
-        return self.distribution.std
-
-    @property
-    def output_entropy(self) -> torch.Tensor:
-        return self.distribution.entropy
-
-    @property
-    def output_distribution_params(self) -> tuple[torch.Tensor, ...]:
-        return self.distribution.params
-
-    def get_output_log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
-        return self.distribution.log_prob(outputs)
-
-    def get_kl_divergence(self, old_params, new_params) -> torch.Tensor:
-        return self.distribution.kl_divergence(old_params, new_params)
+    def forward(self, obs: TensorDict, masks=None, hidden_state=None, stochastic_output: bool = False) -> torch.Tensor:
+        obs = unpad_trajectories(obs, masks) if masks is not None else obs
+        out, _ = self.gru(obs[self.group])
+        return self.output(self.head(out[:, -1]), stochastic_output)
 
 
 class MaskedMLPModel(MLPModel):

@@ -65,6 +65,15 @@ class HppoTrainCfg:
     """An index into ``EnvCfg.intervals``: the high level is not learned and always picks it (the paper's
     Fix-Frequency ablation: a learned low level under a fixed update interval)."""
 
+    @property
+    def learner(self) -> str:
+        """The method's name (``agcp train --algo``)."""
+        if self.fix_interval is not None:
+            return "fix-frequency"
+        if self.high_net.kind == "gru":
+            return "hppo-gru"
+        return "hppo" if self.low_model == "mlp" else "hppo-at"
+
 
 class HierarchicalRunner:
     """Trains both levels on an ``AgcpVecEnv`` (its ``num_envs`` envs, ``cfg.low.rollout_fragment_length``
@@ -239,7 +248,7 @@ class HierarchicalRunner:
             self.iteration += 1
             if log_every and self.iteration % log_every == 0:
                 print(
-                    f"[hppo-at] it {row['iteration']:4d}  reward/slot {row['reward_per_slot']:+.4f}  AP {row['ap']:.3f}"
+                    f"[{self.cfg.learner}] it {row['iteration']:4d}  reward/slot {row['reward_per_slot']:+.4f}  AP {row['ap']:.3f}"
                     f"  latency {row['latency_ms']:6.2f} ms  T {row['tchebycheff']:.3f}",
                     flush=True,
                 )

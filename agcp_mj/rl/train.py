@@ -24,8 +24,9 @@ from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.paths import asset_path
 from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
 
-ALGOS = ("hppo-at", "hppo", "fix-frequency")
-"""HPPO-AT; HPPO (MLP low level, no attention); Fix-Frequency (HPPO-AT's low level, a fixed interval)."""
+ALGOS = ("hppo-at", "hppo", "hppo-gru", "fix-frequency")
+"""HPPO-AT; HPPO (MLP low level, no attention); HPPO-GRU (GRU high level, MLP low level); Fix-Frequency
+(HPPO-AT's low level, a fixed interval)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -33,7 +34,7 @@ class TrainCfg:
     """One training run of a hierarchical learner on traces."""
 
     algo: str = "hppo-at"
-    """Learner: ``hppo-at``, ``hppo`` or ``fix-frequency`` (``ALGOS``)."""
+    """Learner: ``hppo-at``, ``hppo``, ``hppo-gru`` or ``fix-frequency`` (``ALGOS``)."""
     traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
     """Folder of trace episodes (``agcp gen-traces``)."""
     out: Path = Path("outputs/train/hppo-at")
@@ -58,6 +59,8 @@ def algo_cfg(cfg: TrainCfg) -> HppoTrainCfg:
     """The runner config of ``cfg.algo``: Fix-Frequency holds the middle interval of K."""
     if cfg.algo == "hppo":
         return dataclasses.replace(cfg.hppo, low_model="mlp")
+    if cfg.algo == "hppo-gru":
+        return dataclasses.replace(cfg.hppo, low_model="mlp", high_net=dataclasses.replace(cfg.hppo.high_net, kind="gru"))
     if cfg.algo == "fix-frequency":
         fixed = cfg.hppo.fix_interval if cfg.hppo.fix_interval is not None else len(cfg.env.intervals) // 2
         return dataclasses.replace(cfg.hppo, fix_interval=fixed)

@@ -135,3 +135,24 @@ def test_the_shipped_trace_replays_and_cooperation_pays():
         means[name] = (ap / slots, latency / slots)
     assert means["full-coop"][0] > means["no-coop"][0] + 0.05  # partners add what the ego misses
     assert means["full-coop"][1] > means["no-coop"][1]  # and cost latency
+
+
+def test_the_high_level_history_keeps_the_states_of_past_decision_points(tmp_path):
+    from agcp_mj.env import save_trace
+
+    save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=30))
+    # P = 1: every decision is a high-level one; k = 1: 12 decisions per episode
+    cfg = dataclasses.replace(ENV, episode_slots=12, high_level_period=1, high_history=3)
+    env = AgcpVecEnv.from_traces(load_trace_set(tmp_path), cfg, num_envs=2, seed=0)
+    actions = torch.zeros(2, env.num_actions)
+    seen = [env.get_observations()]
+    assert seen[0]["high_hist"].shape == (2, 3, 27)
+    assert bool((seen[0]["high_hist"][:, :2] == 0).all()) and torch.equal(seen[0]["high_hist"][:, 2], seen[0]["high"])
+    for _ in range(3):
+        seen.append(env.step(actions)[0])
+    h = seen[3]["high_hist"]  # oldest first: the states at decisions 1 and 2, then the current one
+    assert torch.equal(h[:, 0], seen[1]["high"]) and torch.equal(h[:, 1], seen[2]["high"])
+    assert torch.equal(h[:, 2], seen[3]["high"])
+    for _ in range(9):
+        obs, _, done, _ = env.step(actions)
+    assert bool(done.all()) and bool((obs["high_hist"][:, :2] == 0).all())  # a new episode starts empty

@@ -59,3 +59,23 @@ def test_the_masked_mlp_low_level_flattens_candidates_and_masks():
         x = actor(obs, stochastic_output=True)
         assert x.shape == (6, 7) and float((x * (1 - obs["available"])).sum()) == 0.0
         assert critic(obs).shape == (6, 1)
+
+
+def test_the_gru_high_level_reads_the_whole_history():
+    from agcp_mj.rl.models import HistoryGRUModel
+
+    torch.manual_seed(3)
+    hist = torch.randn(5, 4, 27)
+    obs = TensorDict({"high_hist": hist}, batch_size=[5])
+    categorical = {"class_name": "agcp_mj.rl.distributions:CategoricalDistribution", "num_categories": 5}
+    actor = HistoryGRUModel(obs, {"actor": ["high_hist"]}, "actor", 1, hidden=16, distribution_cfg=categorical)
+    critic = HistoryGRUModel(obs, {"critic": ["high_hist"]}, "critic", 1, hidden=16)
+    with torch.no_grad():
+        k = actor(obs, stochastic_output=True)
+        assert k.shape == (5, 1) and bool(((k >= 0) & (k < 5)).all()) and critic(obs).shape == (5, 1)
+        older = hist.clone()
+        older[:, 0] += 1.0  # only the oldest decision point differs
+        v, v_older = critic(obs), critic(TensorDict({"high_hist": older}, batch_size=[5]))
+    assert not torch.allclose(v, v_older)  # the GRU carries the past into the value
+    with pytest.raises(ValueError, match="one history group"):
+        HistoryGRUModel(TensorDict({"high": hist[:, 0]}, batch_size=[5]), {"actor": ["high"]}, "actor", 1)

@@ -91,7 +91,7 @@ def test_agcp_eval_compares_a_checkpoint_with_the_rules(tmp_path):
     assert out["no-coop"]["partners"] == 0.0 and out["full-coop"]["partners"] > 0.0
 
 
-@pytest.mark.parametrize("algo", ["hppo", "fix-frequency"])
+@pytest.mark.parametrize("algo", ["hppo", "hppo-gru", "fix-frequency"])
 def test_the_ablation_learners_train(tmp_path, algo):
     from agcp_mj.rl.train import TrainCfg, algo_cfg, train_hierarchical
 
@@ -112,4 +112,5 @@ def test_the_ablation_learners_train(tmp_path, algo):
         runner = HierarchicalRunner(env, runner_cfg)
         assert bool((runner.act(env.get_observations())[:, 0] == 2).all())
     else:
-        assert algo_cfg(cfg).low_model == "mlp"
+        assert algo_cfg(cfg).low_model == "mlp" and algo_cfg(cfg).learner == algo
+        assert any(k.startswith("high/") for k in rows[0])
