@@ -21,6 +21,7 @@ from agcp_mj.perception.evaluate import PerceptionEvalCfg
 from agcp_mj.perception.pipeline import PipelineCfg
 from agcp_mj.perception.training import PerceptionTrainCfg
 from agcp_mj.rl.evaluate import EvalCfg
+from agcp_mj.rl.export import ExportCfg
 from agcp_mj.rl.train import TrainCfg
 
 NoPrefix = tyro.conf.arg(name="")
@@ -141,8 +142,8 @@ def gen_traces(cfg: Annotated[TraceGenCfg, NoPrefix]) -> None:
 
 
 def train(cfg: Annotated[TrainCfg, NoPrefix]) -> None:
-    """Train a hierarchical learner (HPPO-AT) on traces: progress bar, tensorboard, metrics.jsonl,
-    checkpoints; rerun with the same --out to resume."""
+    """Train a hierarchical learner (HPPO-AT, HPPO, HPPO-GRU, Fix-Frequency) on traces: progress bar,
+    tensorboard, metrics.jsonl, checkpoints; rerun with the same --out to resume."""
     from agcp_mj.rl.train import train_hierarchical
 
     rows = train_hierarchical(cfg)
@@ -153,11 +154,19 @@ def train(cfg: Annotated[TrainCfg, NoPrefix]) -> None:
 
 
 def eval_(cfg: Annotated[EvalCfg, NoPrefix]) -> None:
-    """Evaluate the non-learning policies and, with --checkpoint, a trained HPPO-AT on the same trace
+    """Evaluate the non-learning policies and, with --checkpoint, a trained learner on the same trace
     replays: per-slot AP, latency and Tchebycheff distance (table + JSON with --out)."""
     from agcp_mj.rl.evaluate import evaluate_policies
 
     evaluate_policies(cfg)
+
+
+def export(cfg: Annotated[ExportCfg, NoPrefix]) -> None:
+    """Export both levels of an ``agcp train`` checkpoint as deterministic TorchScript and ONNX policies
+    (``low_policy``, ``high_policy``; inputs and outputs in ``policies.json``)."""
+    from agcp_mj.rl.export import export_policies
+
+    export_policies(cfg)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -174,6 +183,7 @@ def main(argv: list[str] | None = None) -> None:
             "gen-traces": gen_traces,
             "train": train,
             "eval": eval_,
+            "export": export,
         },
         args=argv,
         description="agcp-mj: air-ground cooperative perception testbed in MuJoCo.",

@@ -27,15 +27,23 @@ class BernoulliDistribution(Distribution):
     def input_dim(self) -> int:
         return self.output_dim
 
+    @property
+    def logits(self) -> torch.Tensor:
+        """The logits of the last ``update`` (AttributeError before it, so that ``hasattr`` on a model's
+        distribution properties is False, as ``torch.jit.trace`` probes them)."""
+        if self._logits is None:
+            raise AttributeError("no distribution yet: call update() first")
+        return self._logits
+
     def update(self, mlp_output: torch.Tensor) -> None:
         self._logits = mlp_output
 
     @property
     def probs(self) -> torch.Tensor:
-        return torch.sigmoid(self._logits)
+        return torch.sigmoid(self.logits)
 
     def sample(self) -> torch.Tensor:
-        return torch.bernoulli(self.probs).to(self._logits.dtype)
+        return torch.bernoulli(self.probs).to(self.logits.dtype)
 
     def deterministic_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
         return (mlp_output > 0).to(mlp_output.dtype)
@@ -54,18 +62,18 @@ class BernoulliDistribution(Distribution):
 
     @property
     def entropy(self) -> torch.Tensor:
-        logits = self._logits
+        logits = self.logits
         p = torch.sigmoid(logits)
         # H = softplus(l) - p l, stable for large |l|
         return (nn.functional.softplus(logits) - p * logits).sum(-1)
 
     @property
     def params(self) -> tuple[torch.Tensor, ...]:
-        return (self._logits,)
+        return (self.logits,)
 
     def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
         return -nn.functional.binary_cross_entropy_with_logits(
-            self._logits, outputs.to(self._logits.dtype), reduction="none"
+            self.logits, outputs.to(self.logits.dtype), reduction="none"
         ).sum(-1)
 
     def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
@@ -99,13 +107,21 @@ class CategoricalDistribution(Distribution):
     def input_dim(self) -> list[int]:
         return [self.output_dim, self.num_categories]
 
+    @property
+    def logits(self) -> torch.Tensor:
+        """The logits of the last ``update`` (AttributeError before it, so that ``hasattr`` on a model's
+        distribution properties is False, as ``torch.jit.trace`` probes them)."""
+        if self._logits is None:
+            raise AttributeError("no distribution yet: call update() first")
+        return self._logits
+
     def update(self, mlp_output: torch.Tensor) -> None:
         self._logits = torch.log_softmax(mlp_output, dim=-1)
 
     def sample(self) -> torch.Tensor:
-        flat = self._logits.reshape(-1, self.num_categories)
+        flat = self.logits.reshape(-1, self.num_categories)
         idx = torch.multinomial(flat.exp(), 1)[:, 0]
-        return idx.view(self._logits.shape[:-1]).to(self._logits.dtype)
+        return idx.view(self.logits.shape[:-1]).to(self.logits.dtype)
 
     def deterministic_output(self, mlp_output: torch.Tensor) -> torch.Tensor:
         return mlp_output.argmax(-1).to(mlp_output.dtype)
@@ -115,31 +131,31 @@ class CategoricalDistribution(Distribution):
 
     @property
     def probs(self) -> torch.Tensor:
-        return self._logits.exp()
+        return self.logits.exp()
 
     @property
     def mean(self) -> torch.Tensor:
         """Expected index [..., H]."""
-        idx = torch.arange(self.num_categories, device=self._logits.device, dtype=self._logits.dtype)
+        idx = torch.arange(self.num_categories, device=self.logits.device, dtype=self.logits.dtype)
         return (self.probs * idx).sum(-1)
 
     @property
     def std(self) -> torch.Tensor:
-        idx = torch.arange(self.num_categories, device=self._logits.device, dtype=self._logits.dtype)
+        idx = torch.arange(self.num_categories, device=self.logits.device, dtype=self.logits.dtype)
         mean = self.mean
         return torch.sqrt(torch.clamp((self.probs * (idx - mean[..., None]) ** 2).sum(-1), min=0.0))
 
     @property
     def entropy(self) -> torch.Tensor:
-        return -(self.probs * self._logits).sum(-1).sum(-1)
+        return -(self.probs * self.logits).sum(-1).sum(-1)
 
     @property
     def params(self) -> tuple[torch.Tensor, ...]:
-        return (self._logits,)
+        return (self.logits,)
 
     def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
         idx = outputs.long().clamp(0, self.num_categories - 1)
-        return torch.gather(self._logits, -1, idx[..., None])[..., 0].sum(-1)
+        return torch.gather(self.logits, -1, idx[..., None])[..., 0].sum(-1)
 
     def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
         old, new = old_params[0], new_params[0]

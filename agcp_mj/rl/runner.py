@@ -248,7 +248,8 @@ class HierarchicalRunner:
             self.iteration += 1
             if log_every and self.iteration % log_every == 0:
                 print(
-                    f"[{self.cfg.learner}] it {row['iteration']:4d}  reward/slot {row['reward_per_slot']:+.4f}  AP {row['ap']:.3f}"
+                    f"[{self.cfg.learner}] it {row['iteration']:4d}  reward/slot {row['reward_per_slot']:+.4f}"
+                    f"  AP {row['ap']:.3f}"
                     f"  latency {row['latency_ms']:6.2f} ms  T {row['tchebycheff']:.3f}",
                     flush=True,
                 )
@@ -256,7 +257,14 @@ class HierarchicalRunner:
 
     def save(self, path: str | Path) -> None:
         torch.save(
-            {"low": self.low.save(), "high": self.high.save(), "iteration": self.iteration, "cfg": self.cfg}, path
+            {
+                "low": self.low.save(),
+                "high": self.high.save(),
+                "iteration": self.iteration,
+                "cfg": self.cfg,
+                "env_cfg": self.env.cfg,
+            },
+            path,
         )
 
     def load(self, path: str | Path) -> None:

@@ -60,7 +60,8 @@ def algo_cfg(cfg: TrainCfg) -> HppoTrainCfg:
     if cfg.algo == "hppo":
         return dataclasses.replace(cfg.hppo, low_model="mlp")
     if cfg.algo == "hppo-gru":
-        return dataclasses.replace(cfg.hppo, low_model="mlp", high_net=dataclasses.replace(cfg.hppo.high_net, kind="gru"))
+        gru = dataclasses.replace(cfg.hppo.high_net, kind="gru")
+        return dataclasses.replace(cfg.hppo, low_model="mlp", high_net=gru)
     if cfg.algo == "fix-frequency":
         fixed = cfg.hppo.fix_interval if cfg.hppo.fix_interval is not None else len(cfg.env.intervals) // 2
         return dataclasses.replace(cfg.hppo, fix_interval=fixed)
