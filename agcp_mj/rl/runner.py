@@ -22,6 +22,7 @@ from tensordict import TensorDict
 
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.rl.config import AttentionCfg, HighLevelCfg, PPOCfg, high_level_train_cfg, low_level_train_cfg
+from agcp_mj.rl.distributed import DistInfo, all_agree
 
 
 def semi_mdp_gae(
@@ -77,21 +78,27 @@ class HppoTrainCfg:
 
 class HierarchicalRunner:
     """Trains both levels on an ``AgcpVecEnv`` (its ``num_envs`` envs, ``cfg.low.rollout_fragment_length``
-    low-level decisions per env per iteration)."""
+    low-level decisions per env per iteration). With ``dist`` (under torchrun, ``agcp_mj.rl.distributed``)
+    each process trains on its own env and the gradients are averaged."""
 
-    def __init__(self, env: AgcpVecEnv, cfg: HppoTrainCfg, device: str = "cpu"):
+    def __init__(self, env: AgcpVecEnv, cfg: HppoTrainCfg, device: str = "cpu", dist: DistInfo | None = None):
         self.env, self.cfg, self.device = env, cfg, device
+        self.dist = dist or DistInfo()
         obs = env.get_observations()
         N, C, K = env.num_envs, env.num_candidates, len(env.cfg.intervals)
         self.steps = cfg.low.rollout_fragment_length
         if cfg.fix_interval is not None and not 0 <= cfg.fix_interval < K:
             raise ValueError(f"fix_interval must index EnvCfg.intervals (0..{K - 1}), got {cfg.fix_interval}")
-        low_cfg = {**low_level_train_cfg(cfg.low, cfg.attention, cfg.low_model), "multi_gpu": None}
-        high_cfg = {**high_level_train_cfg(cfg.high, cfg.high_net, K), "multi_gpu": None}
+        multi = self.dist.rsl_rl_cfg()
+        low_cfg = {**low_level_train_cfg(cfg.low, cfg.attention, cfg.low_model), "multi_gpu": multi}
+        high_cfg = {**high_level_train_cfg(cfg.high, cfg.high_net, K), "multi_gpu": multi}
         low_cfg["num_steps_per_env"] = self.steps
         self.low = PPO.construct_algorithm(obs, types.SimpleNamespace(num_envs=N, num_actions=C), low_cfg, device)
         self.high = PPO.construct_algorithm(obs, types.SimpleNamespace(num_envs=N, num_actions=1), high_cfg, device)
         self.high_batches = high_cfg["algorithm"]["num_mini_batches"]
+        if self.dist.enabled:  # every process starts from rank 0's weights
+            self.low.broadcast_parameters()
+            self.high.broadcast_parameters()
         self.iteration = 0
         self.history: list[dict[str, float]] = []
 
@@ -185,11 +192,10 @@ class HierarchicalRunner:
         return losses
 
     def _update_high(self, high: dict, done_high: dict) -> dict[str, float] | None:
-        if not done_high["index"]:
+        enough = bool(done_high["index"]) and sum(len(i) for i in done_high["index"]) >= self.high_batches
+        if not all_agree(enough, self.dist, self.device):  # all processes update together, or none does
             return None
         index = torch.cat(done_high["index"])
-        if len(index) < self.high_batches:
-            return None
         obs = torch.cat(high["obs"])[index]
         action = torch.cat(high["action"])[index]
         log_prob = torch.cat(high["log_prob"])[index]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -22,7 +23,11 @@ from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.paths import asset_path
+from agcp_mj.rl import distributed
 from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
+
+RANK_SEED = 7919
+"""Process r of a torchrun run seeds its envs and sampling with seed + RANK_SEED * r."""
 
 ALGOS = ("hppo-at", "hppo", "hppo-gru", "fix-frequency")
 """HPPO-AT; HPPO (MLP low level, no attention); HPPO-GRU (GRU high level, MLP low level); Fix-Frequency
@@ -69,40 +74,53 @@ def algo_cfg(cfg: TrainCfg) -> HppoTrainCfg:
 
 
 def train_hierarchical(cfg: TrainCfg) -> list[dict]:
-    """Trains (or resumes) and returns the per-iteration metrics of this run."""
+    """Trains (or resumes) and returns the per-iteration metrics of this run. Under torchrun every process
+    trains on its own envs (seeds offset by rank) and rank 0 logs the means over processes and checkpoints
+    (``agcp_mj.rl.distributed``)."""
     from torch.utils.tensorboard import SummaryWriter
 
+    info = distributed.from_environment()
+    device = distributed.setup(info, cfg.device)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    torch.manual_seed(cfg.seed)
-    cfg.out.mkdir(parents=True, exist_ok=True)
-    (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
-    traces = load_trace_set(cfg.traces, cfg.device)
-    env = AgcpVecEnv.from_traces(traces, cfg.env, num_envs=cfg.hppo.low.num_envs, seed=cfg.seed)
-    runner = HierarchicalRunner(env, algo_cfg(cfg), device=cfg.device)
+    torch.manual_seed(cfg.seed + RANK_SEED * info.rank)
+    if info.is_main:
+        cfg.out.mkdir(parents=True, exist_ok=True)
+        (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
+    traces = load_trace_set(cfg.traces, device)
+    env_seed = cfg.seed + RANK_SEED * info.rank
+    env = AgcpVecEnv.from_traces(traces, cfg.env, num_envs=cfg.hppo.low.num_envs, seed=env_seed)
+    runner = HierarchicalRunner(env, algo_cfg(cfg), device=device, dist=info)
     last = cfg.out / "last.pt"
     if last.exists():
         runner.load(last)
         # fresh episode draws for the remaining iterations (a resumed run is not bit-identical to an
         # uninterrupted one: the env's generators are not checkpointed)
-        env.source.reseed(cfg.seed + 1_000_003 * runner.iteration)
+        env.source.reseed(env_seed + 1_000_003 * runner.iteration)
         env.core.reset(torch.arange(env.num_envs, device=env.device))
-    writer = SummaryWriter(str(cfg.out / "tb"))
     todo = max(cfg.iterations - runner.iteration, 0)
     rows = []
-    with (cfg.out / "metrics.jsonl").open("a") as log, tqdm(total=todo, desc=cfg.algo, disable=not cfg.progress) as bar:
+    writer = SummaryWriter(str(cfg.out / "tb")) if info.is_main else None
+    log = (cfg.out / "metrics.jsonl").open("a") if info.is_main else None
+    with tqdm(total=todo, desc=cfg.algo, disable=not (cfg.progress and info.is_main)) as bar:
         for _ in range(todo):
+            t0 = time.perf_counter()
             row = runner.learn(1, log_every=0)[-1]
+            row = {**distributed.mean_across(row, info, device), "time_s": time.perf_counter() - t0}
             rows.append(row)
+            bar.set_postfix(T=f"{row['tchebycheff']:.3f}", AP=f"{row['ap']:.3f}")
+            bar.update(1)
+            if not info.is_main:
+                continue
             log.write(json.dumps(row) + "\n")
             log.flush()
             for key, value in row.items():
                 if key != "iteration":
                     writer.add_scalar(key if "/" in key else f"Train/{key}", value, row["iteration"])
-            bar.set_postfix(T=f"{row['tchebycheff']:.3f}", AP=f"{row['ap']:.3f}")
-            bar.update(1)
             if runner.iteration % cfg.checkpoint_every == 0:
                 runner.save(last)
-    runner.save(last)
-    writer.close()
+    if info.is_main:
+        runner.save(last)
+        writer.close()
+        log.close()
     return rows
