@@ -42,6 +42,9 @@ class EnvCfg:
     """H: the ``high_hist`` observation group holds the high-level state at this episode's last H - 1
     high-level decision points and the current one (zeros before the first; the HPPO-GRU high level reads
     it)."""
+    partners: tuple[str, ...] = ("cav", "rsu", "uav")
+    """Candidate types the ego may cooperate with (the paper's collaborator types, Table IV: ``cav``;
+    ``cav rsu``; ``cav uav``; ``cav rsu uav``): the others are never available."""
     ap_bounds: str = "subsets"
     """Per-slot AP_max / AP_min of d_AP: ``subsets`` = over every subset of the available candidates
     (exact; trace mode, or live mode at 2^C fusions per slot); ``anchors`` = over the ego alone and all
@@ -67,6 +70,12 @@ class EnvCfg:
         _check(0.0 <= self.mask_ratio <= 1.0, self, "mask_ratio", f"must be in [0, 1], got {self.mask_ratio}")
         check_min(self, ("conf_min", "b_min_mhz"), 0.0)
         check_min(self, ("l_max_s",), 0.0, strict=True)
+        _check(
+            len(self.partners) > 0 and set(self.partners) <= {"cav", "rsu", "uav"},
+            self,
+            "partners",
+            f"must name some of cav, rsu, uav, got {self.partners}",
+        )
         _check(self.ap_bounds in AP_BOUNDS, self, "ap_bounds", f"must be one of {AP_BOUNDS}, got {self.ap_bounds!r}")
 
     @property

@@ -147,3 +147,28 @@ def test_reruns_with_one_seed_are_identical(tmp_path):
 
     assert run(1) == run(1)
     assert run(1) != run(2)
+
+
+def test_partner_types_outside_the_configured_ones_are_never_available(tmp_path):
+    import dataclasses
+
+    from agcp_mj.comm.rate import TYPE_NAMES
+    from agcp_mj.env import AgcpVecEnv, load_trace_set, save_trace
+    from agcp_mj.env.trace import synthetic_trace
+
+    save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=100, candidates=7, taus=3))
+    traces = load_trace_set(tmp_path)
+    base = AgcpVecEnv.from_traces(traces, EnvCfg(), num_envs=16, seed=0)
+    types = [TYPE_NAMES[t] for t in base.source.link_type.tolist()]
+    assert {"cav", "rsu", "uav"} <= set(types)
+    open_all = base.get_observations()["available"]
+    for partners in (("cav",), ("cav", "uav"), ("cav", "rsu")):
+        env = AgcpVecEnv.from_traces(traces, dataclasses.replace(EnvCfg(), partners=partners), num_envs=16, seed=0)
+        avail = env.get_observations()["available"]
+        for c, name in enumerate(types):
+            if name in partners:
+                assert torch.equal(avail[:, c], open_all[:, c])  # the others' rules are unchanged
+            else:
+                assert not avail[:, c].any()
+    with pytest.raises(ValueError, match="partners"):
+        EnvCfg(partners=("bus",))
