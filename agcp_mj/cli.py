@@ -22,6 +22,7 @@ from agcp_mj.perception.pipeline import PipelineCfg
 from agcp_mj.perception.training import PerceptionTrainCfg
 from agcp_mj.rl.evaluate import EvalCfg
 from agcp_mj.rl.export import ExportCfg
+from agcp_mj.rl.reproduce import ReproduceCfg
 from agcp_mj.rl.train import TrainCfg
 
 NoPrefix = tyro.conf.arg(name="")
@@ -169,6 +170,14 @@ def export(cfg: Annotated[ExportCfg, NoPrefix]) -> None:
     export_policies(cfg)
 
 
+def reproduce(cfg: Annotated[ReproduceCfg, NoPrefix]) -> None:
+    """Regenerate the paper's Tables III-V and Figs. 4 and 6-9: train every learned row on the training
+    traces, evaluate every row on held-out traces, write docs/RESULTS.md (resumable)."""
+    from agcp_mj.rl.reproduce import run_reproduce
+
+    run_reproduce(cfg)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``agcp`` console script."""
     tyro.extras.subcommand_cli_from_dict(
@@ -184,6 +193,7 @@ def main(argv: list[str] | None = None) -> None:
             "train": train,
             "eval": eval_,
             "export": export,
+            "reproduce": reproduce,
         },
         args=argv,
         description="agcp-mj: air-ground cooperative perception testbed in MuJoCo.",

@@ -2,13 +2,14 @@
 same replays of a trace set: ``envs`` envs x one episode, radio and compute parameters drawn from ``seed``;
 per-slot means of AP, end-to-end latency and Tchebycheff distance. Table + JSON.
 
-(The paper's full evaluation — at least 5 seeds on held-out traces, Tables III-V with confidence intervals
-— is ``agcp reproduce``, not built yet.)
+(The paper's full evaluation — several seeds on held-out traces, Tables III-V with confidence intervals —
+is ``agcp reproduce``, ``agcp_mj.rl.reproduce``.)
 """
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -40,21 +41,57 @@ class EvalCfg:
     """JSON file for the results."""
 
 
-def _episode_means(env: AgcpVecEnv, act) -> dict[str, float]:
-    n = env.num_envs
-    sums = {k: torch.zeros(n, dtype=torch.float64) for k in ("ap", "latency_s", "tchebycheff", "partners", "slots")}
+STEPWISE = ("ap", "latency_s", "tchebycheff", "partners", "k")
+"""Per-slot quantities ``run_episodes`` returns."""
+
+
+def run_episodes(env: AgcpVecEnv, act: Callable) -> dict[str, torch.Tensor]:
+    """One episode in every env of ``env`` (a fresh one) under ``act(obs) -> (interval index [N], mask [N, C])``:
+    ``STEPWISE`` quantities per slot, [N, slots] float64 (latency in s, k the interval in effect)."""
+    n, slots = env.num_envs, env.cfg.episode_slots
+    per_slot = {k: torch.full((n, slots), float("nan"), dtype=torch.float64) for k in STEPWISE}
     finished = torch.zeros(n, dtype=torch.bool)
-    while not finished.all():
-        k, x = act(env.get_observations())
-        _, _, done, _ = env.step(torch.cat([k[:, None].float(), x.float()], dim=1))
-        info = env.last_info
-        live = (~finished).double()
-        for key in ("ap", "latency_s", "tchebycheff", "partners"):
-            sums[key] += info[key].cpu() * live
-        sums["slots"] += info["slots"].cpu().double() * live
-        finished |= done.cpu()
-    slots = float(sums["slots"].sum())
-    return {key: float(sums[key].sum()) / slots for key in ("ap", "latency_s", "tchebycheff", "partners")}
+    env.core.slot_log = log = []
+    try:
+        while not finished.all():
+            k, x = act(env.get_observations())
+            _, _, done, _ = env.step(torch.cat([k[:, None].float(), x.float()], dim=1))
+            for entry in log:
+                live = entry["active"].cpu() & ~finished
+                rows = torch.nonzero(live).flatten()
+                t = entry["t"].cpu()[rows]
+                for key in STEPWISE:
+                    per_slot[key][rows, t] = entry[key].cpu().double()[rows]
+            log.clear()
+            finished |= done.cpu()
+    finally:
+        env.core.slot_log = None
+    return per_slot
+
+
+def episode_means(per_slot: dict[str, torch.Tensor]) -> dict[str, float]:
+    """Per-slot means over every slot of every episode (all episodes have the same length)."""
+    return {key: float(per_slot[key].mean()) for key in ("ap", "latency_s", "tchebycheff", "partners")}
+
+
+def learned_policy(checkpoint: Path, env: AgcpVecEnv) -> tuple[str, Callable]:
+    """(learner name, act) of an ``agcp train`` checkpoint, deterministic."""
+    from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
+
+    saved = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    runner = HierarchicalRunner(env, saved.get("cfg", HppoTrainCfg()))  # the networks it was trained with
+    runner.load(checkpoint)
+
+    def act(obs):
+        a = runner.act(obs)
+        return a[:, 0].round().long(), a[:, 1:] > 0.5
+
+    return runner.cfg.learner, act
+
+
+def rule_policy(name: str, env: AgcpVecEnv, seed: int) -> Callable:
+    policy = FixedRulePolicy(name, env.cfg, env.num_candidates, seed=seed)
+    return lambda obs: policy({"available": obs["available"] > 0.5})
 
 
 def evaluate_policies(cfg: EvalCfg) -> dict[str, dict[str, float]]:
@@ -65,21 +102,11 @@ def evaluate_policies(cfg: EvalCfg) -> dict[str, dict[str, float]]:
         return AgcpVecEnv.from_traces(traces, cfg.env, num_envs=cfg.envs, seed=cfg.seed)
 
     if cfg.checkpoint is not None:
-        from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
-
-        saved = torch.load(cfg.checkpoint, map_location="cpu", weights_only=False)
-        runner = HierarchicalRunner(fresh_env(), saved.get("cfg", HppoTrainCfg()))  # the networks it was trained with
-        runner.load(cfg.checkpoint)
-
-        def learned(obs):
-            a = runner.act(obs)
-            return a[:, 0].round().long(), a[:, 1:] > 0.5
-
-        results[runner.cfg.learner] = _episode_means(fresh_env(), learned)
+        name, act = learned_policy(cfg.checkpoint, fresh_env())
+        results[name] = episode_means(run_episodes(fresh_env(), act))
     for name in cfg.policies:
         env = fresh_env()
-        policy = FixedRulePolicy(name, cfg.env, env.num_candidates, seed=cfg.seed)
-        results[name] = _episode_means(env, lambda obs, p=policy: p({"available": obs["available"] > 0.5}))
+        results[name] = episode_means(run_episodes(env, rule_policy(name, env, cfg.seed)))
     rows = [
         {"policy": name, "AP": f"{r['ap']:.4f}", "latency ms": f"{1e3 * r['latency_s']:.2f}",
          "Tchebycheff": f"{r['tchebycheff']:.4f}", "partners": f"{r['partners']:.2f}"}
