@@ -13,6 +13,7 @@ from agcp_mj.bench.env import EnvBenchCfg
 from agcp_mj.bench.lidar import LidarBenchCfg
 from agcp_mj.bench.perception import PerceptionBenchCfg
 from agcp_mj.bench.physics import PhysicsBenchCfg
+from agcp_mj.bench.train import TrainBenchCfg
 from agcp_mj.config import WorldCfg
 from agcp_mj.demo import DemoCfg
 from agcp_mj.env.record import TraceGenCfg
@@ -78,17 +79,22 @@ def bench(
         Annotated[PhysicsBenchCfg, tyro.conf.subcommand("physics")]
         | Annotated[LidarBenchCfg, tyro.conf.subcommand("lidar")]
         | Annotated[PerceptionBenchCfg, tyro.conf.subcommand("perception")]
-        | Annotated[EnvBenchCfg, tyro.conf.subcommand("env")],
+        | Annotated[EnvBenchCfg, tyro.conf.subcommand("env")]
+        | Annotated[TrainBenchCfg, tyro.conf.subcommand("train")],
         NoPrefix,
     ],
 ) -> None:
     """Benchmarks (table + JSON): ``physics`` (default world, steps/s), ``lidar`` (rays/s against
-    mj_multiRay and mujoco_warp), ``perception`` (encode / fuse time of the detector) or ``env`` (decision-env
-    slot-steps/s in trace and live mode)."""
+    mj_multiRay and mujoco_warp), ``perception`` (encode / fuse time of the detector), ``env`` (decision-env
+    slot-steps/s in trace and live mode) or ``train`` (HPPO-AT's time to converge in trace mode)."""
     if isinstance(cfg, PhysicsBenchCfg):
         from agcp_mj.bench.physics import run_physics_bench
 
         run_physics_bench(cfg)
+    elif isinstance(cfg, TrainBenchCfg):
+        from agcp_mj.bench.train import run_train_bench
+
+        run_train_bench(cfg)
     elif isinstance(cfg, EnvBenchCfg):
         from agcp_mj.bench.env import run_env_bench
 

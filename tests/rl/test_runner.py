@@ -114,3 +114,15 @@ def test_the_ablation_learners_train(tmp_path, algo):
     else:
         assert algo_cfg(cfg).low_model == "mlp" and algo_cfg(cfg).learner == algo
         assert any(k.startswith("high/") for k in rows[0])
+
+
+def test_time_to_converge_finds_where_the_curve_settles():
+    from agcp_mj.bench.train import time_to_converge
+
+    t = [1.0, 0.8, 0.6, 0.5] + [0.4] * 12  # settles at 0.4 from iteration 4 on
+    rows = [{"tchebycheff": v, "time_s": 10.0} for v in t]
+    r = time_to_converge(rows, tolerance=0.02, window=3)
+    # smoothed over 3: iteration 5 averages (0.5, 0.4, 0.4) = 0.433, 8 % off; iteration 6 is the first inside
+    assert r["iteration"] == 6 and r["seconds"] == 70.0 and r["final_tchebycheff"] == pytest.approx(0.4)
+    with pytest.raises(ValueError, match="at least"):
+        time_to_converge(rows[:4], 0.02, 3)
