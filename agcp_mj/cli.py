@@ -25,6 +25,7 @@ from agcp_mj.rl.evaluate import EvalCfg
 from agcp_mj.rl.export import ExportCfg
 from agcp_mj.rl.reproduce import ReproduceCfg
 from agcp_mj.rl.train import TrainCfg
+from agcp_mj.viz.recorder import ViewCfg
 
 NoPrefix = tyro.conf.arg(name="")
 
@@ -184,6 +185,14 @@ def reproduce(cfg: Annotated[ReproduceCfg, NoPrefix]) -> None:
     run_reproduce(cfg)
 
 
+def view(cfg: Annotated[ViewCfg, NoPrefix]) -> None:
+    """Record a live episode for the rerun viewer (.rrd; --connect streams to a running viewer too): scene,
+    agents, point clouds, GT and fused detections, confidence maps and masks, links, metrics, decisions."""
+    from agcp_mj.viz.recorder import record_episode
+
+    print(f"wrote {record_episode(cfg)} (open it with: rerun {cfg.out})")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``agcp`` console script."""
     tyro.extras.subcommand_cli_from_dict(
@@ -200,6 +209,7 @@ def main(argv: list[str] | None = None) -> None:
             "eval": eval_,
             "export": export,
             "reproduce": reproduce,
+            "view": view,
         },
         args=argv,
         description="agcp-mj: air-ground cooperative perception testbed in MuJoCo.",

@@ -9,6 +9,7 @@ is set and ``info["high_reward"]`` holds R^h, the sum over the period's slots.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol
 
 import torch
@@ -79,6 +80,8 @@ class DecisionCore:
         self._cache = None
         self.slot_log: list[dict[str, torch.Tensor]] | None = None
         """Set to a list to collect every slot's details (evaluation, tests, visualisation)."""
+        self.on_slot: Callable[[dict[str, torch.Tensor]], None] | None = None
+        """Called with each slot's details (those of ``slot_log``) before the source advances past it."""
         self._reset_state(torch.arange(E, device=dev))
 
     # ------------------------------------------------------------------ episodes
@@ -188,14 +191,18 @@ class DecisionCore:
                 values[key] = getattr(out, key).sum(-1).double()
             for key, v in values.items():
                 sums[key] += w * v
-            if self.slot_log is not None:
-                self.slot_log.append(
+            if self.slot_log is not None or self.on_slot is not None:
+                entry = (
                     {"t": self.t.clone(), "active": active, "selection": selection, "fused": out.fused,
                      "configured": out.configured, "ap_max": ap_max, "ap_min": ap_min,
                      "latency_min_s": out.latency_min_s, "switch_s": out.switch_s, "data_ready_s": out.data_ready_s,
                      "postproc_s": out.postproc_s, "rate_bps": out.rate_bps, "available": avail.available,
                      "k": self.k.clone(), "reward": r, **values}
                 )  # fmt: skip
+                if self.slot_log is not None:
+                    self.slot_log.append(entry)
+                if self.on_slot is not None:
+                    self.on_slot(entry)
             self.previous = torch.where(active[:, None], out.configured, self.previous)
             src.advance(active)
             self.t += active.long()

@@ -68,6 +68,9 @@ class LiveSlot:
     yaw_roll: torch.Tensor  # [A, 2]
     speed: torch.Tensor  # [A]
     ap_cache: dict[tuple[int, int], float]
+    view: dict | None = None
+    """With ``LiveSource.keep_views``: the raw frame (``record_frame``'s arrays: sensor-frame points, world
+    poses and boxes) and every agent's confidence map [A, H, W] (visualisation)."""
 
 
 def perception_flops(model: CoopDetector, frame: Frame) -> dict[str, torch.Tensor]:
@@ -103,7 +106,8 @@ class LiveSource:
     """``num_envs`` live worlds (seeds ``seed``, ``seed + 1``, ...; each reset moves an env to a new seed).
 
     ``taus`` maps mask ratios (operating points) to thresholds; the env's ``EnvCfg.mask_ratio`` must be
-    one of them. Messages are made at every operating point (a recording needs them all)."""
+    one of them. Messages are made at every operating point (a recording needs them all). ``keep_views``
+    keeps each slot's raw frame and confidence maps for visualisation."""
 
     def __init__(
         self,
@@ -115,6 +119,7 @@ class LiveSource:
         world: WorldCfg | None = None,
         lidar: LidarCfg | None = None,
         chunk: int = 16,
+        keep_views: bool = False,
     ):
         self.cfg, self.model = cfg, model.eval()
         self.mask_ratios, self.taus = list(taus), list(taus.values())
@@ -135,6 +140,8 @@ class LiveSource:
         self.episode_seed = [0] * num_envs
         self.flops: dict[str, torch.Tensor] | None = None
         self.params_of: list[dict[str, torch.Tensor] | None] = [None] * num_envs
+        self.keep_views = keep_views
+        """Keep each slot's raw frame and confidence maps in ``LiveSlot.view`` (``agcp view``)."""
         self.reset(torch.arange(num_envs))
         agents = self.worlds[0].agents()
         self.agent_names = [a.name for a in agents]
@@ -190,6 +197,7 @@ class LiveSource:
             yaw_roll=self._yaw_roll(agents),
             speed=torch.as_tensor(self._speeds(world, agents), dtype=torch.float32),
             ap_cache={},
+            view={"raw": raw, "confidence": enc.confidence.float().cpu()} if self.keep_views else None,
         )
 
     @staticmethod

@@ -1,0 +1,296 @@
+"""Recording a live episode to a rerun ``.rrd`` file (``agcp view``): the scene, every agent and point cloud,
+ground truth and the ego's fused detections, each partner's confidence map and transmission mask, the chosen
+links, the metrics of every slot and a text log of the decisions, with a default blueprint.
+
+Entities (world frame, Z up, metres; timelines ``slot`` (sequence) and ``sim_time`` (duration)):
+
+- ``/world/scene`` (static): the scene's fixed boxes (road, buildings, poles);
+- ``/world/vehicles``: every vehicle's box (ego green, CAVs blue, background grey); ``/world/uavs``;
+  ``/world/rsus``;
+- ``/world/points/<agent>``: each agent's LiDAR returns (every ``decimate``-th), coloured by agent type;
+- ``/world/gt``: the cooperative ground truth (white); ``/world/detections``: the ego's fused detections at
+  score >= ``score_min``, true positives (IoU >= 0.5 with a GT box) green, false positives red;
+- ``/world/links``: a line from each fused partner to the ego, UAV-CAV orange, CAV-CAV blue, RSU-CAV red
+  (the paper's Fig. 1), labelled with rate and payload;
+- ``/bev/<agent>/confidence`` and ``/bev/<agent>/mask`` (each partner's confidence map and the cells it
+  sends at the env's tau), ``/bev/fused`` (the fused confidence of the chosen set), as images (rows = y);
+- ``/metrics/...``: AP, Tchebycheff distance, k, partners fused and the latency components (ms);
+- ``/log``: one line per low-level decision.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import torch
+
+from agcp_mj.config import LidarCfg, WorldCfg, check_min
+from agcp_mj.env.config import EnvCfg
+from agcp_mj.paths import asset_path
+from agcp_mj.perception.ap import match_frame
+from agcp_mj.perception.detector import decode
+from agcp_mj.perception.subsets import SubsetFuser
+from agcp_mj.scene.world import quat_to_mat
+
+TYPE_COLORS = {"cav": (40, 110, 255), "uav": (255, 150, 0), "rsu": (230, 40, 40)}
+"""Agent-type colours of point clouds and links (the paper's Fig. 1: UAV orange, CAV blue, RSU red)."""
+ROLE_COLORS = {"ego": (40, 200, 80), "cav": (40, 110, 255), "background": (150, 150, 150)}
+
+
+@dataclass(frozen=True, kw_only=True)
+class ViewCfg:
+    """``agcp view``: one live episode recorded for the rerun viewer."""
+
+    out: Path = Path("outputs/view/episode.rrd")
+    """The ``.rrd`` file (open it with ``rerun FILE``)."""
+    connect: str | None = None
+    """Also stream to a running viewer at this gRPC URL (e.g. ``rerun+http://127.0.0.1:9876/proxy``)."""
+    slots: int = 100
+    policy: str = "full-coop"
+    """A non-learning policy (``agcp_mj.env.policies.POLICIES``), unless ``checkpoint`` is given."""
+    checkpoint: Path | None = None
+    """An ``agcp train`` run's ``last.pt``: its learner decides (deterministic)."""
+    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
+    device: str = "cpu"
+    """Torch device of the detector."""
+    seed: int = 0
+    decimate: int = 4
+    """Log every n-th LiDAR return."""
+    score_min: float = 0.3
+    """Detections below this score are not drawn."""
+    env: EnvCfg = field(default_factory=lambda: EnvCfg(ap_bounds="anchors"))
+    world: WorldCfg = field(default_factory=WorldCfg)
+    lidar: LidarCfg = field(default_factory=LidarCfg)
+
+    def __post_init__(self) -> None:
+        check_min(self, ("slots", "decimate"), 1)
+
+
+def _quat_xyzw_of_yaw(yaw: np.ndarray) -> np.ndarray:
+    return np.stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], axis=-1)
+
+
+def _level_to_world(boxes: np.ndarray, ego_pose: np.ndarray) -> np.ndarray:
+    """Boxes [K, 7] in the ego's level frame (x, y, z, l, w, h, yaw) to the world frame; ``ego_pose`` [7]."""
+    rot = quat_to_mat(ego_pose[None, 3:])[0]
+    yaw = np.arctan2(rot[1, 0], rot[0, 0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    x, y = boxes[:, 0], boxes[:, 1]
+    out = boxes.copy()
+    out[:, 0] = c * x - s * y + ego_pose[0]
+    out[:, 1] = s * x + c * y + ego_pose[1]
+    out[:, 2] = boxes[:, 2] + ego_pose[2]
+    out[:, 6] = boxes[:, 6] + yaw
+    return out
+
+
+def _boxes(rr, boxes: np.ndarray, colors, labels=None):
+    return rr.Boxes3D(centers=boxes[:, :3], half_sizes=boxes[:, 3:6] / 2, quaternions=_quat_xyzw_of_yaw(boxes[:, 6]),
+                      colors=colors, labels=labels)  # fmt: skip
+
+
+def _image(a: torch.Tensor) -> np.ndarray:
+    """A [H, W] map in [0, 1] as an 8-bit greyscale image, rows = y (the grid's [y, x] layout, y up)."""
+    return (np.clip(a.float().numpy(), 0, 1) * 255).astype(np.uint8)[::-1].copy()
+
+
+def blueprint(partners: list[str]):
+    """The default layout: the 3D scene; tabs of the partners' confidence maps, their masks and the fused
+    confidence; the metrics; the decision log."""
+    import rerun.blueprint as rrb
+
+    def grid(kind: str):
+        views = [rrb.Spatial2DView(origin=f"/bev/{n}/{kind}", name=n) for n in partners]
+        return rrb.Grid(*views, name=kind)
+
+    bev = rrb.Tabs(grid("confidence"), grid("mask"), rrb.Spatial2DView(origin="/bev/fused", name="fused"))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(origin="/world", name="scene"),
+            rrb.Vertical(
+                bev,
+                rrb.TimeSeriesView(origin="/metrics", name="metrics"),
+                rrb.TextLogView(origin="/log", name="decisions"),
+                row_shares=[2, 2, 1],
+            ),
+            column_shares=[3, 2],
+        ),
+        rrb.TimePanel(state="collapsed"),
+    )
+
+
+class EpisodeRecorder:
+    """Logs the slots of env 0 of a live ``DecisionCore`` (its source with ``keep_views``) to ``rec``."""
+
+    def __init__(self, rec, core, cfg: ViewCfg):
+        import rerun as rr
+
+        self.rr, self.rec, self.core, self.cfg = rr, rec, core, cfg
+        self.source = core.source
+        self.world = self.source.worlds[0]
+        self.model = self.source.model
+        self.agents = self.source.lidars[0].agents
+        self.slot = 0
+        rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._log_scene()
+
+    def _log_scene(self) -> None:
+        m, d = self.world.model, self.world.data
+        centers, halves, quats = [], [], []
+        for g in range(m.ngeom):
+            if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX or m.body_weldid[m.geom_bodyid[g]] != 0:
+                continue
+            centers.append(d.geom_xpos[g].copy())
+            halves.append(m.geom_size[g].copy())
+            q = np.zeros(4)
+            mujoco.mju_mat2Quat(q, d.geom_xmat[g])
+            quats.append(q[[1, 2, 3, 0]])
+        if centers:
+            self.rec.log("/world/scene", self.rr.Boxes3D(centers=centers, half_sizes=halves, quaternions=quats,
+                                                         colors=(110, 110, 120)), static=True)  # fmt: skip
+
+    def __call__(self, entry: dict) -> None:
+        """``DecisionCore.on_slot``: logs the current slot of env 0."""
+        rr, rec = self.rr, self.rec
+        if not bool(entry["active"][0]):
+            return
+        live = self.source.slots[0]
+        raw = live.view["raw"]
+        rec.set_time("slot", sequence=self.slot)
+        rec.set_time("sim_time", duration=float(raw["time_s"]))
+        world = self.world
+        roles = [v.role for v in world.plan.vehicles]
+        rec.log("/world/vehicles", _boxes(rr, raw["boxes"], [ROLE_COLORS[r] for r in roles], list(world.vehicle_names)))
+        for kind, size in (("uav", (0.8, 0.8, 0.25)), ("rsu", (0.6, 0.6, 0.6))):
+            sel = [a for a in self.agents if a.type == kind]
+            if sel:
+                b = np.array([[*a.pos, *size, 0.0] for a in sel])
+                rec.log(f"/world/{kind}s", _boxes(rr, b, TYPE_COLORS[kind], [a.name for a in sel]))
+        poses = raw["poses"]
+        for i, a in enumerate(self.agents):
+            p = raw["points"][i][:: self.cfg.decimate].astype(np.float64) / 100.0  # sensor frame, cm -> m
+            w = p @ quat_to_mat(poses[i][None, 3:])[0].T + poses[i][:3]
+            rec.log(f"/world/points/{a.name}", rr.Points3D(w, colors=TYPE_COLORS[a.type], radii=0.05))
+        self._log_perception(entry, live, raw)
+        self._log_links(entry, live)
+        self._log_metrics(entry)
+        self.slot += 1
+
+    def _log_perception(self, entry: dict, live, raw) -> None:
+        rr, rec, model = self.rr, self.rec, self.model
+        msgs = live.messages[self.source.tau]
+        fused = entry["fused"][0].to(msgs.sent.device)
+        with torch.no_grad():
+            head = SubsetFuser(model, msgs).heads(fused[None]).float().cpu()
+        det = decode(head, model.cfg.grid, model.stride)[0]
+        keep = det.scores >= self.cfg.score_min
+        boxes, scores = det.boxes[keep], det.scores[keep]
+        gt = live.gt.cpu()
+        tp = match_frame(boxes, scores, gt, 0.5)
+        ego = raw["poses"][0]
+        rec.log("/world/gt", _boxes(rr, _level_to_world(gt.double().numpy(), ego), (255, 255, 255)))
+        colors = [(60, 220, 60) if t else (230, 30, 30) for t in tp.tolist()]
+        rec.log("/world/detections", _boxes(rr, _level_to_world(boxes.double().numpy(), ego), colors,
+                                            [f"{s:.2f}" for s in scores.tolist()]))  # fmt: skip
+        rec.log("/metrics/detections/true_positives", rr.Scalars(float(tp.sum())))
+        rec.log("/metrics/detections/false_positives", rr.Scalars(float((~tp).sum())))
+        conf = live.view["confidence"]
+        sent = msgs.sent.cpu()
+        for c, a in enumerate(self.agents[1:]):
+            rec.log(f"/bev/{a.name}/confidence", rr.Image(_image(conf[c + 1]), color_model="L"))
+            rec.log(f"/bev/{a.name}/mask", rr.Image(_image(sent[c].float()), color_model="L"))
+        rec.log("/bev/fused", rr.Image(_image(torch.sigmoid(head[0, 0])), color_model="L"))
+
+    def _log_links(self, entry: dict, live) -> None:
+        rr = self.rr
+        fused = entry["fused"][0].cpu()
+        ego = self.agents[0].pos
+        bits = live.messages[self.source.tau].bits.cpu()
+        rate = entry["rate_bps"][0].cpu()
+        strips, colors, labels = [], [], []
+        for c, a in enumerate(self.agents[1:]):
+            if fused[c]:
+                strips.append(np.stack([a.pos, ego]))
+                colors.append(TYPE_COLORS[a.type])
+                labels.append(f"{a.name}: {rate[c] / 1e6:.1f} Mbit/s, {bits[c] / 1e6:.3f} Mbit")
+        self.rec.log("/world/links", rr.LineStrips3D(strips, colors=colors, labels=labels, radii=0.15))
+
+    def _log_metrics(self, entry: dict) -> None:
+        rr, rec = self.rr, self.rec
+        scalars = {
+            "ap": entry["ap"][0],
+            "tchebycheff": entry["tchebycheff"][0],
+            "k": entry["k"][0],
+            "partners": entry["partners"][0],
+            "latency_ms/total": 1e3 * entry["latency_s"][0],
+            "latency_ms/data_ready": 1e3 * entry["data_ready_s"][0],
+            "latency_ms/switch": 1e3 * entry["switch_s"][0],
+            "latency_ms/postproc": 1e3 * entry["postproc_s"][0],
+            "latency_ms/comm": 1e3 * entry["comm_s"][0],
+        }
+        for name, v in scalars.items():
+            rec.log(f"/metrics/{name}", rr.Scalars(float(v)))
+
+    def decision(self, k: int, selection: torch.Tensor, available: torch.Tensor) -> None:
+        """Logs one low-level decision (before its slots)."""
+        names = [a.name for a in self.agents[1:]]
+        chosen = [n for n, s in zip(names, selection.tolist(), strict=True) if s]
+        picked = zip(names, selection.tolist(), available.tolist(), strict=True)
+        unavailable = [n for n, s, ok in picked if s and not ok]
+        text = f"slot {self.slot}: k = {k}, partners {', '.join(chosen) or 'none'}"
+        if unavailable:
+            text += f" (unavailable, dropped: {', '.join(unavailable)})"
+        self.rec.set_time("slot", sequence=self.slot)
+        self.rec.set_time("sim_time", duration=float(self.world.time_s))
+        self.rec.log("/log", self.rr.TextLog(text, level="INFO"))
+
+
+def record_episode(cfg: ViewCfg, slot_log: list | None = None) -> Path:
+    """Runs one live episode of ``cfg.slots`` slots and writes it to ``cfg.out``; returns the path. With
+    ``slot_log`` (a list), the env's per-slot details are appended to it (``DecisionCore.slot_log``)."""
+    import rerun as rr
+
+    from agcp_mj.env.live import LiveSource, load_model_and_taus
+    from agcp_mj.env.policies import FixedRulePolicy
+    from agcp_mj.env.vec_env import AgcpVecEnv
+
+    env_cfg = dataclasses.replace(cfg.env, episode_slots=cfg.slots)
+    model, taus = load_model_and_taus(cfg.model, (env_cfg.mask_ratio,), cfg.device)
+    source = LiveSource(env_cfg, model, taus, seed=cfg.seed, world=cfg.world, lidar=cfg.lidar, chunk=1,
+                        keep_views=True)  # fmt: skip
+    env = AgcpVecEnv(env_cfg, source)
+    if cfg.checkpoint is not None:
+        from agcp_mj.rl.evaluate import learned_policy
+
+        _, act = learned_policy(cfg.checkpoint, env)
+    else:
+        rule = FixedRulePolicy(cfg.policy, env_cfg, source.num_candidates, seed=cfg.seed)
+
+        def act(obs):
+            return rule({"available": obs["available"] > 0.5})
+
+    cfg.out.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream("agcp-mj", recording_id=str(uuid.UUID(int=cfg.seed)), send_properties=False)
+    sinks = [rr.FileSink(str(cfg.out))] + ([rr.GrpcSink(cfg.connect)] if cfg.connect else [])
+    rec.set_sinks(*sinks, default_blueprint=blueprint(source.agent_names[1:]))
+    rec.set_log_time_enabled(False)
+    recorder = EpisodeRecorder(rec, env.core, cfg)
+    env.core.on_slot = recorder
+    env.core.slot_log = slot_log
+    for _ in range(cfg.slots):  # at most one decision per slot
+        obs = env.get_observations()
+        k, x = act(obs)
+        turn = bool(obs["high_turn"][0, 0] > 0.5)
+        recorder.decision(int(env_cfg.intervals[int(k[0])]) if turn else int(env.core.k[0]), x[0].cpu(),
+                          obs["available"][0].cpu() > 0.5)  # fmt: skip
+        _, _, done, _ = env.step(torch.cat([k[:, None].float(), x.float()], 1))
+        if bool(done[0]):
+            break
+    rec.flush()
+    rec.disconnect()
+    return cfg.out

@@ -1,0 +1,65 @@
+"""agcp view: a short live episode recorded to .rrd and read back with rerun.chunk.RrdReader."""
+
+import numpy as np
+import pytest
+import rerun as rr
+
+from agcp_mj.viz.recorder import ViewCfg, record_episode
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    out = tmp_path_factory.mktemp("view") / "episode.rrd"
+    log: list = []
+    record_episode(ViewCfg(out=out, slots=3, decimate=8), slot_log=log)
+    return out, log
+
+
+def _rows(store, entity: str, component: str) -> list:
+    """The values of one component of one entity, in slot order."""
+    rows = []
+    for c in store.stream().filter(content=entity).to_chunks():
+        batch = c.to_record_batch()
+        if c.entity_path == entity and component in batch.schema.names:
+            slots = batch.column("slot").to_pylist() if "slot" in batch.schema.names else [0] * batch.num_rows
+            rows += zip(slots, batch.column(component).to_pylist(), strict=True)
+    return [v for _, v in sorted(rows, key=lambda r: r[0])]
+
+
+def test_the_recording_holds_every_view_per_slot(recording):
+    from agcp_mj.config import WorldCfg
+    from agcp_mj.scene import World
+
+    path, _ = recording
+    reader = rr.chunk.RrdReader(str(path))
+    assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1  # the default layout is stored
+    store = reader.stream().collect()
+    summary = store.summary()
+    world = World.build(WorldCfg())
+    agents = [a.name for a in world.agents()]
+    assert "/world/scene rows=1 static=True" in summary  # the fixed boxes, once
+    for a in agents:
+        assert f"/world/points/{a} rows=3" in summary
+    for a in agents[1:]:  # every partner's confidence map and mask
+        assert f"/bev/{a}/confidence rows=3" in summary and f"/bev/{a}/mask rows=3" in summary
+    for name in ("/world/vehicles", "/world/gt", "/world/detections", "/world/links", "/bev/fused", "/metrics/ap"):
+        assert f"{name} rows=3" in summary, name
+    assert len(_rows(store, "/log", "TextLog:text")) >= 1
+    # a box per vehicle per slot, pure-yaw unit quaternions (xyzw)
+    centers = _rows(store, "/world/vehicles", "Boxes3D:centers")
+    assert [len(c) for c in centers] == [len(world.plan.vehicles)] * 3
+    q = np.array(_rows(store, "/world/vehicles", "Boxes3D:quaternions")[0])
+    assert np.allclose(np.linalg.norm(q, axis=1), 1.0) and np.allclose(q[:, :2], 0.0)
+
+
+def test_logged_metrics_equal_the_envs(recording):
+    path, log = recording
+    store = rr.chunk.RrdReader(str(path)).stream().collect()
+    env_latency = [1e3 * float(e["latency_s"][0]) for e in log]
+    env_ap = [float(e["ap"][0]) for e in log]
+    logged = [v[0] for v in _rows(store, "/metrics/latency_ms/total", "Scalars:scalars")]
+    assert logged == pytest.approx(env_latency) and len(logged) == 3
+    assert [v[0] for v in _rows(store, "/metrics/ap", "Scalars:scalars")] == pytest.approx(env_ap)
+    # one line per fused partner
+    links = _rows(store, "/world/links", "LineStrips3D:strips")
+    assert [len(x) for x in links] == [int(e["fused"][0].sum()) for e in log]
