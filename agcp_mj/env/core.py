@@ -197,7 +197,7 @@ class DecisionCore:
                      "configured": out.configured, "ap_max": ap_max, "ap_min": ap_min,
                      "latency_min_s": out.latency_min_s, "switch_s": out.switch_s, "data_ready_s": out.data_ready_s,
                      "postproc_s": out.postproc_s, "rate_bps": out.rate_bps, "available": avail.available,
-                     "k": self.k.clone(), "reward": r, **values}
+                     "k": self.k.clone(), "payload_bits": inp.payload_bits, "reward": r, **values}
                 )  # fmt: skip
                 if self.slot_log is not None:
                     self.slot_log.append(entry)

@@ -50,6 +50,10 @@ class ViewCfg:
     """The ``.rrd`` file (open it with ``rerun FILE``)."""
     connect: str | None = None
     """Also stream to a running viewer at this gRPC URL (e.g. ``rerun+http://127.0.0.1:9876/proxy``)."""
+    traces: Path | None = None
+    """Replay a trace episode (a folder of ``agcp gen-traces``) instead of simulating live: agents, links,
+    metrics and decisions (a trace holds no point clouds, detections or BEV maps); ``world.scene`` must be
+    the trace's scene."""
     slots: int = 100
     policy: str = "full-coop"
     """A non-learning policy (``agcp_mj.env.policies.POLICIES``), unless ``checkpoint`` is given."""
@@ -99,7 +103,7 @@ def _image(a: torch.Tensor) -> np.ndarray:
     return (np.clip(a.float().numpy(), 0, 1) * 255).astype(np.uint8)[::-1].copy()
 
 
-def blueprint(partners: list[str]):
+def blueprint(partners: list[str], live: bool = True):
     """The default layout: the 3D scene; tabs of the partners' confidence maps, their masks and the fused
     confidence; the metrics; the decision log."""
     import rerun.blueprint as rrb
@@ -108,16 +112,13 @@ def blueprint(partners: list[str]):
         views = [rrb.Spatial2DView(origin=f"/bev/{n}/{kind}", name=n) for n in partners]
         return rrb.Grid(*views, name=kind)
 
-    bev = rrb.Tabs(grid("confidence"), grid("mask"), rrb.Spatial2DView(origin="/bev/fused", name="fused"))
+    side = [rrb.TimeSeriesView(origin="/metrics", name="metrics"), rrb.TextLogView(origin="/log", name="decisions")]
+    if live:
+        side.insert(0, rrb.Tabs(grid("confidence"), grid("mask"), rrb.Spatial2DView(origin="/bev/fused", name="fused")))
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Spatial3DView(origin="/world", name="scene"),
-            rrb.Vertical(
-                bev,
-                rrb.TimeSeriesView(origin="/metrics", name="metrics"),
-                rrb.TextLogView(origin="/log", name="decisions"),
-                row_shares=[2, 2, 1],
-            ),
+            rrb.Vertical(*side, row_shares=[2, 2, 1][-len(side) :]),
             column_shares=[3, 2],
         ),
         rrb.TimePanel(state="collapsed"),
@@ -127,17 +128,18 @@ def blueprint(partners: list[str]):
 class EpisodeRecorder:
     """Logs the slots of env 0 of a live ``DecisionCore`` (its source with ``keep_views``) to ``rec``."""
 
-    def __init__(self, rec, core, cfg: ViewCfg):
+    def __init__(self, rec, core, cfg: ViewCfg, names: list[str], types: list[str], world=None):
         import rerun as rr
 
         self.rr, self.rec, self.core, self.cfg = rr, rec, core, cfg
         self.source = core.source
-        self.world = self.source.worlds[0]
-        self.model = self.source.model
-        self.agents = self.source.lidars[0].agents
+        self.names, self.types = names, types
+        self.live = hasattr(self.source, "worlds")
+        self.world = self.source.worlds[0] if self.live else world
         self.slot = 0
         rec.log("/world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        self._log_scene()
+        if self.world is not None:
+            self._log_scene()
 
     def _log_scene(self) -> None:
         m, d = self.world.model, self.world.data
@@ -156,33 +158,46 @@ class EpisodeRecorder:
 
     def __call__(self, entry: dict) -> None:
         """``DecisionCore.on_slot``: logs the current slot of env 0."""
-        rr, rec = self.rr, self.rec
         if not bool(entry["active"][0]):
             return
-        live = self.source.slots[0]
-        raw = live.view["raw"]
+        rr, rec = self.rr, self.rec
         rec.set_time("slot", sequence=self.slot)
-        rec.set_time("sim_time", duration=float(raw["time_s"]))
-        world = self.world
-        roles = [v.role for v in world.plan.vehicles]
-        rec.log("/world/vehicles", _boxes(rr, raw["boxes"], [ROLE_COLORS[r] for r in roles], list(world.vehicle_names)))
+        pos, yaw_roll, _ = self.source.kinematics()
+        pos, yaw = pos[0].double().numpy(), yaw_roll[0, :, 0].double().numpy()
+        if self.live:
+            live = self.source.slots[0]
+            raw = live.view["raw"]
+            rec.set_time("sim_time", duration=float(raw["time_s"]))
+            roles = [v.role for v in self.world.plan.vehicles]
+            boxes = _boxes(rr, raw["boxes"], [ROLE_COLORS[r] for r in roles], list(self.world.vehicle_names))
+            rec.log("/world/vehicles", boxes)
+            self._log_points(raw)
+            self._log_perception(entry, live, raw)
+        else:
+            rec.set_time("sim_time", duration=self.slot * self.core.cfg.compute.slot_s)
+            sel = [i for i, t in enumerate(self.types) if t == "cav"]
+            # a CAV box under its antenna (the LiDAR site on the roof)
+            b = np.array([[pos[i, 0], pos[i, 1], pos[i, 2] - 1.0, 4.6, 1.9, 1.5, yaw[i]] for i in sel])
+            colors = [ROLE_COLORS["ego" if i == 0 else "cav"] for i in sel]
+            rec.log("/world/vehicles", _boxes(rr, b, colors, [self.names[i] for i in sel]))
         for kind, size in (("uav", (0.8, 0.8, 0.25)), ("rsu", (0.6, 0.6, 0.6))):
-            sel = [a for a in self.agents if a.type == kind]
+            sel = [i for i, t in enumerate(self.types) if t == kind]
             if sel:
-                b = np.array([[*a.pos, *size, 0.0] for a in sel])
-                rec.log(f"/world/{kind}s", _boxes(rr, b, TYPE_COLORS[kind], [a.name for a in sel]))
-        poses = raw["poses"]
-        for i, a in enumerate(self.agents):
-            p = raw["points"][i][:: self.cfg.decimate].astype(np.float64) / 100.0  # sensor frame, cm -> m
-            w = p @ quat_to_mat(poses[i][None, 3:])[0].T + poses[i][:3]
-            rec.log(f"/world/points/{a.name}", rr.Points3D(w, colors=TYPE_COLORS[a.type], radii=0.05))
-        self._log_perception(entry, live, raw)
-        self._log_links(entry, live)
+                b = np.array([[*pos[i], *size, yaw[i]] for i in sel])
+                rec.log(f"/world/{kind}s", _boxes(rr, b, TYPE_COLORS[kind], [self.names[i] for i in sel]))
+        self._log_links(entry, pos)
         self._log_metrics(entry)
         self.slot += 1
 
+    def _log_points(self, raw) -> None:
+        poses = raw["poses"]
+        for i, name in enumerate(self.names):
+            p = raw["points"][i][:: self.cfg.decimate].astype(np.float64) / 100.0  # sensor frame, cm -> m
+            w = p @ quat_to_mat(poses[i][None, 3:])[0].T + poses[i][:3]
+            self.rec.log(f"/world/points/{name}", self.rr.Points3D(w, colors=TYPE_COLORS[self.types[i]], radii=0.05))
+
     def _log_perception(self, entry: dict, live, raw) -> None:
-        rr, rec, model = self.rr, self.rec, self.model
+        rr, rec, model = self.rr, self.rec, self.source.model
         msgs = live.messages[self.source.tau]
         fused = entry["fused"][0].to(msgs.sent.device)
         with torch.no_grad():
@@ -201,23 +216,22 @@ class EpisodeRecorder:
         rec.log("/metrics/detections/false_positives", rr.Scalars(float((~tp).sum())))
         conf = live.view["confidence"]
         sent = msgs.sent.cpu()
-        for c, a in enumerate(self.agents[1:]):
-            rec.log(f"/bev/{a.name}/confidence", rr.Image(_image(conf[c + 1]), color_model="L"))
-            rec.log(f"/bev/{a.name}/mask", rr.Image(_image(sent[c].float()), color_model="L"))
+        for c, name in enumerate(self.names[1:]):
+            rec.log(f"/bev/{name}/confidence", rr.Image(_image(conf[c + 1]), color_model="L"))
+            rec.log(f"/bev/{name}/mask", rr.Image(_image(sent[c].float()), color_model="L"))
         rec.log("/bev/fused", rr.Image(_image(torch.sigmoid(head[0, 0])), color_model="L"))
 
-    def _log_links(self, entry: dict, live) -> None:
+    def _log_links(self, entry: dict, pos: np.ndarray) -> None:
         rr = self.rr
         fused = entry["fused"][0].cpu()
-        ego = self.agents[0].pos
-        bits = live.messages[self.source.tau].bits.cpu()
+        bits = entry["payload_bits"][0].cpu()
         rate = entry["rate_bps"][0].cpu()
         strips, colors, labels = [], [], []
-        for c, a in enumerate(self.agents[1:]):
+        for c, name in enumerate(self.names[1:]):
             if fused[c]:
-                strips.append(np.stack([a.pos, ego]))
-                colors.append(TYPE_COLORS[a.type])
-                labels.append(f"{a.name}: {rate[c] / 1e6:.1f} Mbit/s, {bits[c] / 1e6:.3f} Mbit")
+                strips.append(np.stack([pos[c + 1], pos[0]]))
+                colors.append(TYPE_COLORS[self.types[c + 1]])
+                labels.append(f"{name}: {rate[c] / 1e6:.1f} Mbit/s, {bits[c] / 1e6:.3f} Mbit")
         self.rec.log("/world/links", rr.LineStrips3D(strips, colors=colors, labels=labels, radii=0.15))
 
     def _log_metrics(self, entry: dict) -> None:
@@ -238,7 +252,7 @@ class EpisodeRecorder:
 
     def decision(self, k: int, selection: torch.Tensor, available: torch.Tensor) -> None:
         """Logs one low-level decision (before its slots)."""
-        names = [a.name for a in self.agents[1:]]
+        names = self.names[1:]
         chosen = [n for n, s in zip(names, selection.tolist(), strict=True) if s]
         picked = zip(names, selection.tolist(), available.tolist(), strict=True)
         unavailable = [n for n, s, ok in picked if s and not ok]
@@ -246,30 +260,56 @@ class EpisodeRecorder:
         if unavailable:
             text += f" (unavailable, dropped: {', '.join(unavailable)})"
         self.rec.set_time("slot", sequence=self.slot)
-        self.rec.set_time("sim_time", duration=float(self.world.time_s))
+        sim = float(self.world.time_s) if self.live else self.slot * self.core.cfg.compute.slot_s
+        self.rec.set_time("sim_time", duration=sim)
         self.rec.log("/log", self.rr.TextLog(text, level="INFO"))
 
 
+def _trace_names(types: list[str]) -> list[str]:
+    """Agent names of a trace (it stores types only): ego, then cav_1.., uav_0.., rsu_0.. as the scene names
+    them."""
+    count = {"cav": 1, "uav": 0, "rsu": 0}
+    names = ["ego"]
+    for t in types[1:]:
+        names.append(f"{t}_{count[t]}")
+        count[t] += 1
+    return names
+
+
 def record_episode(cfg: ViewCfg, slot_log: list | None = None) -> Path:
-    """Runs one live episode of ``cfg.slots`` slots and writes it to ``cfg.out``; returns the path. With
-    ``slot_log`` (a list), the env's per-slot details are appended to it (``DecisionCore.slot_log``)."""
+    """Records one episode of ``cfg.slots`` slots, live or replayed from ``cfg.traces``, to ``cfg.out``;
+    returns the path. With ``slot_log`` (a list), the env's per-slot details are appended to it
+    (``DecisionCore.slot_log``)."""
     import rerun as rr
 
-    from agcp_mj.env.live import LiveSource, load_model_and_taus
+    from agcp_mj.comm.rate import TYPE_NAMES
     from agcp_mj.env.policies import FixedRulePolicy
     from agcp_mj.env.vec_env import AgcpVecEnv
 
     env_cfg = dataclasses.replace(cfg.env, episode_slots=cfg.slots)
-    model, taus = load_model_and_taus(cfg.model, (env_cfg.mask_ratio,), cfg.device)
-    source = LiveSource(env_cfg, model, taus, seed=cfg.seed, world=cfg.world, lidar=cfg.lidar, chunk=1,
-                        keep_views=True)  # fmt: skip
-    env = AgcpVecEnv(env_cfg, source)
+    scene_world = None
+    if cfg.traces is not None:
+        from agcp_mj.env.trace import load_trace_set
+        from agcp_mj.scene import World
+
+        env = AgcpVecEnv.from_traces(load_trace_set(cfg.traces), env_cfg, num_envs=1, seed=cfg.seed)
+        types = [TYPE_NAMES[int(t)] for t in env.source.traces.agent_types]
+        names = _trace_names(types)
+        scene_world = World.build(cfg.world)
+    else:
+        from agcp_mj.env.live import LiveSource, load_model_and_taus
+
+        model, taus = load_model_and_taus(cfg.model, (env_cfg.mask_ratio,), cfg.device)
+        source = LiveSource(env_cfg, model, taus, seed=cfg.seed, world=cfg.world, lidar=cfg.lidar, chunk=1,
+                            keep_views=True)  # fmt: skip
+        env = AgcpVecEnv(env_cfg, source)
+        names, types = source.agent_names, [a.type for a in source.lidars[0].agents]
     if cfg.checkpoint is not None:
         from agcp_mj.rl.evaluate import learned_policy
 
         _, act = learned_policy(cfg.checkpoint, env)
     else:
-        rule = FixedRulePolicy(cfg.policy, env_cfg, source.num_candidates, seed=cfg.seed)
+        rule = FixedRulePolicy(cfg.policy, env_cfg, env.num_candidates, seed=cfg.seed)
 
         def act(obs):
             return rule({"available": obs["available"] > 0.5})
@@ -277,9 +317,9 @@ def record_episode(cfg: ViewCfg, slot_log: list | None = None) -> Path:
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream("agcp-mj", recording_id=str(uuid.UUID(int=cfg.seed)), send_properties=False)
     sinks = [rr.FileSink(str(cfg.out))] + ([rr.GrpcSink(cfg.connect)] if cfg.connect else [])
-    rec.set_sinks(*sinks, default_blueprint=blueprint(source.agent_names[1:]))
+    rec.set_sinks(*sinks, default_blueprint=blueprint(names[1:], live=cfg.traces is None))
     rec.set_log_time_enabled(False)
-    recorder = EpisodeRecorder(rec, env.core, cfg)
+    recorder = EpisodeRecorder(rec, env.core, cfg, names, types, scene_world)
     env.core.on_slot = recorder
     env.core.slot_log = slot_log
     for _ in range(cfg.slots):  # at most one decision per slot

@@ -63,3 +63,18 @@ def test_logged_metrics_equal_the_envs(recording):
     # one line per fused partner
     links = _rows(store, "/world/links", "LineStrips3D:strips")
     assert [len(x) for x in links] == [int(e["fused"][0].sum()) for e in log]
+
+
+def test_a_trace_replay_records_agents_links_and_metrics(tmp_path):
+    from agcp_mj.paths import asset_path
+
+    log: list = []
+    out = record_episode(ViewCfg(out=tmp_path / "trace.rrd", traces=asset_path("traces/attention"), slots=5),
+                         slot_log=log)  # fmt: skip
+    store = rr.chunk.RrdReader(str(out)).stream().collect()
+    summary = store.summary()
+    assert "/world/points" not in summary and "/bev" not in summary  # a trace holds no clouds or maps
+    assert [len(c) for c in _rows(store, "/world/vehicles", "Boxes3D:centers")] == [5] * 5  # the 5 CAVs
+    assert [len(c) for c in _rows(store, "/world/uavs", "Boxes3D:centers")] == [2] * 5
+    logged = [v[0] for v in _rows(store, "/metrics/tchebycheff", "Scalars:scalars")]
+    assert logged == pytest.approx([float(e["tchebycheff"][0]) for e in log]) and len(logged) == 5
