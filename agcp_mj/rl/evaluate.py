@@ -76,10 +76,11 @@ def episode_means(per_slot: dict[str, torch.Tensor]) -> dict[str, float]:
 
 def learned_policy(checkpoint: Path, env: AgcpVecEnv) -> tuple[str, Callable]:
     """(learner name, act) of an ``agcp train`` checkpoint, deterministic."""
-    from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
+    from agcp_mj.rl.runner import HppoTrainCfg
+    from agcp_mj.rl.train import build_runner
 
     saved = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    runner = HierarchicalRunner(env, saved.get("cfg", HppoTrainCfg()))  # the networks it was trained with
+    runner = build_runner(env, saved.get("cfg", HppoTrainCfg()))  # the networks it was trained with
     runner.load(checkpoint)
 
     def act(obs):

@@ -75,6 +75,8 @@ def export_policies(cfg: ExportCfg) -> dict[str, Path]:
     saved = torch.load(cfg.checkpoint, map_location="cpu", weights_only=False)
     env_cfg = saved.get("env_cfg", EnvCfg())
     env = AgcpVecEnv.from_traces(load_trace_set(traces), env_cfg, num_envs=2)
+    if not hasattr(saved["cfg"], "low_model"):
+        raise ValueError(f"{cfg.checkpoint}: export covers the PPO family (hppo-at, hppo, hppo-gru, fix-frequency)")
     runner = HierarchicalRunner(env, saved["cfg"])
     runner.load(cfg.checkpoint)
     runner.low.eval_mode()

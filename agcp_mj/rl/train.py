@@ -24,14 +24,15 @@ from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.paths import asset_path
 from agcp_mj.rl import distributed
+from agcp_mj.rl.offpolicy import OFF_POLICY_ALGOS, OffPolicyCfg, OffPolicyRunner
 from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
 
 RANK_SEED = 7919
 """Process r of a torchrun run seeds its envs and sampling with seed + RANK_SEED * r."""
 
-ALGOS = ("hppo-at", "hppo", "hppo-gru", "fix-frequency")
+ALGOS = ("hppo-at", "hppo", "hppo-gru", "fix-frequency", *OFF_POLICY_ALGOS)
 """HPPO-AT; HPPO (MLP low level, no attention); HPPO-GRU (GRU high level, MLP low level); Fix-Frequency
-(HPPO-AT's low level, a fixed interval)."""
+(HPPO-AT's low level, a fixed interval); the off-policy learners of ``agcp_mj.rl.offpolicy`` (HDQN)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,6 +52,8 @@ class TrainCfg:
     checkpoint_every: int = 10
     env: EnvCfg = field(default_factory=EnvCfg)
     hppo: HppoTrainCfg = field(default_factory=HppoTrainCfg)
+    offpolicy: OffPolicyCfg = field(default_factory=OffPolicyCfg)
+    """The off-policy learners' settings (their ``algo`` is set from ``algo``)."""
     progress: bool = True
 
     def __post_init__(self) -> None:
@@ -60,8 +63,10 @@ class TrainCfg:
         check_min(self, ("seed", "threads"), 0)
 
 
-def algo_cfg(cfg: TrainCfg) -> HppoTrainCfg:
+def algo_cfg(cfg: TrainCfg) -> HppoTrainCfg | OffPolicyCfg:
     """The runner config of ``cfg.algo``: Fix-Frequency holds the middle interval of K."""
+    if cfg.algo in OFF_POLICY_ALGOS:
+        return dataclasses.replace(cfg.offpolicy, algo=cfg.algo)
     if cfg.algo == "hppo":
         return dataclasses.replace(cfg.hppo, low_model="mlp")
     if cfg.algo == "hppo-gru":
@@ -71,6 +76,13 @@ def algo_cfg(cfg: TrainCfg) -> HppoTrainCfg:
         fixed = cfg.hppo.fix_interval if cfg.hppo.fix_interval is not None else len(cfg.env.intervals) // 2
         return dataclasses.replace(cfg.hppo, fix_interval=fixed)
     return cfg.hppo
+
+
+def build_runner(env: AgcpVecEnv, runner_cfg, device: str = "cpu", dist=None, seed: int = 0):
+    """The runner of a learner config (``HppoTrainCfg``: the PPO family; ``OffPolicyCfg``)."""
+    if isinstance(runner_cfg, OffPolicyCfg):
+        return OffPolicyRunner(env, runner_cfg, device=device, dist=dist, seed=seed)
+    return HierarchicalRunner(env, runner_cfg, device=device, dist=dist)
 
 
 def train_hierarchical(cfg: TrainCfg) -> list[dict]:
@@ -89,8 +101,10 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
         (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
     traces = load_trace_set(cfg.traces, device)
     env_seed = cfg.seed + RANK_SEED * info.rank
-    env = AgcpVecEnv.from_traces(traces, cfg.env, num_envs=cfg.hppo.low.num_envs, seed=env_seed)
-    runner = HierarchicalRunner(env, algo_cfg(cfg), device=device, dist=info)
+    runner_cfg = algo_cfg(cfg)
+    num_envs = runner_cfg.num_envs if isinstance(runner_cfg, OffPolicyCfg) else runner_cfg.low.num_envs
+    env = AgcpVecEnv.from_traces(traces, cfg.env, num_envs=num_envs, seed=env_seed)
+    runner = build_runner(env, runner_cfg, device=device, dist=info, seed=cfg.seed)
     last = cfg.out / "last.pt"
     if last.exists():
         runner.load(last)
