@@ -68,7 +68,7 @@ def test_agcp_train_writes_its_run_and_resumes(tmp_path):
     assert len(lines) == 3 and (tmp_path / "run" / "config.json").exists() and any((tmp_path / "run" / "tb").iterdir())
     assert torch.load(tmp_path / "run" / "last.pt", weights_only=False)["iteration"] == 3
     with pytest.raises(ValueError, match="unknown learner"):
-        TrainCfg(algo="hdqn")
+        TrainCfg(algo="not-a-learner")
 
 
 def test_agcp_eval_compares_a_checkpoint_with_the_rules(tmp_path):
