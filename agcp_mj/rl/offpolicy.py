@@ -3,6 +3,8 @@ at both levels, the env interface, masking and metrics of the PPO runner.
 
 - HDQN: a DQN high level over K and a factorized DQN low level (one pair of Q values per candidate,
   Q(s, x) = mean_c Q_c(s, x_c)), double-DQN targets, Huber loss, hard target updates, epsilon-greedy.
+- HSAC, HDDPG, HTD3: Gumbel-Softmax actor-critics at both levels (``agcp_mj.rl.gumbel``); SAC explores by
+  sampling its policy, DDPG and TD3 epsilon-greedily.
 
 Transitions are decisions: a low-level one covers k slots (reward R^l, discount gamma^k), a high-level one
 its period (R^h, gamma^slots). An episode's end is terminal (episodes are a fixed 100 slots: the objective is
@@ -23,7 +25,7 @@ from agcp_mj.config import check_min
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.rl.distributions import MASK_LOGIT
 
-OFF_POLICY_ALGOS = ("hdqn",)
+OFF_POLICY_ALGOS = ("hdqn", "hsac", "hddpg", "htd3")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -44,7 +46,7 @@ class OffPolicyCfg:
     """Gradient steps per level after each env step (once ``warmup`` transitions are stored)."""
     warmup: int = 1_000
     target_update: int = 500
-    """Gradient steps between hard target-network updates."""
+    """HDQN: gradient steps between hard target-network updates (the actor-critics average theirs)."""
     eps_start: float = 1.0
     eps_end: float = 0.05
     eps_decay: int = 50_000
@@ -128,6 +130,9 @@ class DQNLevel(nn.Module):
             a = torch.where(explore, rand, a)
         return a
 
+    def optimizers(self) -> list[torch.optim.Optimizer]:
+        return [self.optimizer]
+
     def update(self, b: dict[str, torch.Tensor], gamma: float, target_update: int) -> float:
         q = self.values(self.q, b["s"], b.get("mask"))
         q_sa = q.gather(-1, b["a"][..., None])[..., 0].mean(-1)
@@ -157,8 +162,8 @@ class OffPolicyRunner:
         obs = env.get_observations()
         C, K = env.num_candidates, len(env.cfg.intervals)
         self.C, self.K = C, K
-        self.low = DQNLevel(obs["low"][0].numel(), C, 2, cfg.hidden, cfg.learning_rate).to(device)
-        self.high = DQNLevel(obs["high"].shape[-1], 1, K, cfg.hidden, cfg.learning_rate).to(device)
+        self.low = self._level(obs["low"][0].numel(), C, 2).to(device)
+        self.high = self._level(obs["high"].shape[-1], 1, K).to(device)
         self.low_buffer = ReplayBuffer(cfg.buffer_size, device)
         self.high_buffer = ReplayBuffer(cfg.high_buffer_size, device)
         self.generator = torch.Generator().manual_seed(seed)
@@ -173,6 +178,19 @@ class OffPolicyRunner:
         self._open = torch.zeros(N, dtype=torch.bool, device=device)
         self._acc = torch.zeros(N, device=device)
         self._slots = torch.zeros(N, device=device)
+
+    def _level(self, in_dim: int, heads: int, choices: int) -> nn.Module:
+        c = self.cfg
+        if c.algo == "hdqn":
+            return DQNLevel(in_dim, heads, choices, c.hidden, c.learning_rate)
+        from agcp_mj.rl.gumbel import GumbelActorCritic
+
+        return GumbelActorCritic(c.algo[1:], in_dim, heads, choices, c.hidden, c.learning_rate)
+
+    @property
+    def explore(self) -> float:
+        """Exploration of the next decisions: epsilon, or 1 for HSAC (it samples its policy)."""
+        return 1.0 if self.cfg.algo == "hsac" else self.epsilon
 
     @property
     def epsilon(self) -> float:
@@ -191,7 +209,7 @@ class OffPolicyRunner:
             high_count = 0
             obs = self._obs
             for _ in range(cfg.steps):
-                eps = self.epsilon
+                eps = self.explore
                 turn = (obs["high_turn"][:, 0] > 0.5).to(self.device)
                 s_high = obs["high"].to(self.device)
                 k = self.high.act(s_high, None, eps, self.generator)[:, 0]
@@ -248,7 +266,7 @@ class OffPolicyRunner:
         return self.history
 
     def save(self, path: str | Path) -> None:
-        optimizers = [self.low.optimizer.state_dict(), self.high.optimizer.state_dict()]
+        optimizers = [o.state_dict() for level in (self.low, self.high) for o in level.optimizers()]
         torch.save({"low": self.low.state_dict(), "high": self.high.state_dict(), "iteration": self.iteration,
                     "decisions": self.decisions, "cfg": self.cfg, "env_cfg": self.env.cfg,
                     "optimizers": optimizers}, path)  # fmt: skip
@@ -257,8 +275,9 @@ class OffPolicyRunner:
         ckpt = torch.load(path, map_location=self.device, weights_only=False)
         self.low.load_state_dict(ckpt["low"])
         self.high.load_state_dict(ckpt["high"])
-        self.low.optimizer.load_state_dict(ckpt["optimizers"][0])
-        self.high.optimizer.load_state_dict(ckpt["optimizers"][1])
+        optimizers = [o for level in (self.low, self.high) for o in level.optimizers()]
+        for o, state in zip(optimizers, ckpt["optimizers"], strict=True):
+            o.load_state_dict(state)
         self.iteration, self.decisions = int(ckpt["iteration"]), int(ckpt["decisions"])
 
     @torch.no_grad()

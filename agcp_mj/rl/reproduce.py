@@ -31,6 +31,7 @@ from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.jobs import run_jobs
 from agcp_mj.paths import asset_path
 from agcp_mj.rl.evaluate import learned_policy, rule_policy, run_episodes
+from agcp_mj.rl.offpolicy import OffPolicyCfg
 from agcp_mj.rl.runner import HppoTrainCfg
 from agcp_mj.rl.train import ALGOS, TrainCfg, train_hierarchical
 
@@ -97,7 +98,7 @@ class ReproduceCfg:
     tables: tuple[str, ...] = ("III", "IV", "V")
     mask_ratios: tuple[float, ...] = (0.98, 0.78)
     """Operating points of Tables III and V (the paper's high and medium compression)."""
-    learners: tuple[str, ...] = ("hppo-at", "hppo-gru", "hppo")
+    learners: tuple[str, ...] = ("hppo-at", "hppo-gru", "hppo", "hdqn", "hsac", "hddpg", "htd3")
     """Learned rows of Table III."""
     iterations: int = 40
     """Training iterations per run (4,096 low-level decisions each)."""
@@ -112,6 +113,8 @@ class ReproduceCfg:
     device: str = "cpu"
     env: EnvCfg = field(default_factory=EnvCfg)
     hppo: HppoTrainCfg = field(default_factory=HppoTrainCfg)
+    offpolicy: OffPolicyCfg = field(default_factory=OffPolicyCfg)
+    """Settings of the off-policy learners (HDQN, HSAC, HDDPG, HTD3)."""
     progress: bool = True
 
     def __post_init__(self) -> None:
@@ -222,7 +225,7 @@ def run_reproduce(cfg: ReproduceCfg) -> dict[str, dict]:
             one = cfg.progress and cfg.workers == 1
             jobs.append(TrainCfg(algo=c.algo, traces=cfg.folder(c.fusion, test=False), out=out,
                                  iterations=cfg.iterations, seed=seed, device=cfg.device, threads=cfg.threads,
-                                 env=c.env(cfg.env), hppo=cfg.hppo, progress=one))  # fmt: skip
+                                 env=c.env(cfg.env), hppo=cfg.hppo, offpolicy=cfg.offpolicy, progress=one))  # fmt: skip
     with tqdm(total=len(jobs), desc="trainings", disable=not cfg.progress) as bar:
         run_jobs(_train_job, jobs, cfg.workers, bar)
     train_s = time.monotonic() - t0

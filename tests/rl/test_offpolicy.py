@@ -1,5 +1,6 @@
 """The off-policy learners: replay buffer, target updates, a known optimum on a tiny env, checkpoints."""
 
+import pytest
 import torch
 
 from agcp_mj.env import AgcpVecEnv, EnvCfg, load_trace_set, save_trace
@@ -38,13 +39,34 @@ def test_dqn_learns_a_bandit_and_updates_its_target():
     assert bool((level.act(s, mask, 1.0, gen)[:, 0] == 0).all())  # never an unavailable candidate
 
 
-def test_hdqn_trains_checkpoints_and_acts_within_availability(tmp_path):
+@pytest.mark.parametrize("variant", ["sac", "ddpg", "td3"])
+def test_gumbel_actor_critics_learn_a_bandit(variant):
+    from agcp_mj.rl.gumbel import GumbelActorCritic
+
+    torch.manual_seed(0)
+    level = GumbelActorCritic(variant, in_dim=2, heads=2, choices=2, hidden=(32,), lr=3e-3, polyak=0.05)
+    gen = torch.Generator().manual_seed(0)
+    s = torch.randn(64, 2, generator=gen)
+    start = [p.clone() for p in level.critic_targets.parameters()]
+    for _ in range(400):
+        a = torch.randint(2, (64, 2), generator=gen)
+        r = ((a[:, 0] == 1).float() + (a[:, 1] == 0).float()) / 2
+        level.update({"s": s, "a": a, "r": r, "s2": s, "done": torch.ones(64), "d": torch.ones(64)}, gamma=0.99)
+    greedy = level.act(s, None, 0.0, gen)
+    assert (greedy[:, 0] == 1).float().mean() > 0.9 and (greedy[:, 1] == 0).float().mean() > 0.9
+    assert not all(torch.equal(a, b) for a, b in zip(start, level.critic_targets.parameters(), strict=True))
+    mask = torch.tensor([[False, True]]).expand(64, 2)
+    assert bool((level.act(s, mask, 1.0, gen)[:, 0] == 0).all())  # never an unavailable candidate
+
+
+@pytest.mark.parametrize("algo", ["hdqn", "hsac", "hddpg", "htd3"])
+def test_each_off_policy_learner_trains_checkpoints_and_respects_availability(tmp_path, algo):
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
     env = AgcpVecEnv.from_traces(load_trace_set(tmp_path), EnvCfg(episode_slots=20), num_envs=4, seed=0)
-    cfg = OffPolicyCfg(num_envs=4, steps=16, warmup=32, batch_size=16, hidden=(32,), eps_decay=100)
+    cfg = OffPolicyCfg(algo=algo, num_envs=4, steps=16, warmup=32, batch_size=16, hidden=(32,), eps_decay=100)
     runner = OffPolicyRunner(env, cfg, seed=0)
     rows = runner.learn(2)
-    assert len(rows) == 2 and "low/q_loss" in rows[-1] and rows[-1]["epsilon"] < 1.0
+    assert len(rows) == 2 and "low/q_loss" in rows[-1] and "high/q_loss" in rows[-1] and rows[-1]["epsilon"] < 1.0
     assert runner.low_buffer.size == 2 * 16 * 4 and runner.high_buffer.size > 0
     runner.save(tmp_path / "ckpt.pt")
     other = OffPolicyRunner(env, cfg, seed=1)
