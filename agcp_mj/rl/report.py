@@ -12,7 +12,7 @@ from pathlib import Path
 from agcp_mj.rl import paper
 from agcp_mj.rl.reproduce import Cell, ReproduceCfg, summarize
 
-NAMES = {"hdqn": "HDQN", "hsac": "HSAC", "hddpg": "HDDPG", "htd3": "HTD3",
+NAMES = {"hdqn": "HDQN", "himpala": "HIMPALA", "hsac": "HSAC", "hddpg": "HDDPG", "htd3": "HTD3",
          "hppo-at": "HPPO-AT", "hppo-gru": "HPPO-GRU", "hppo": "HPPO", "fix-frequency": "Fix-Frequency",
          "nofusion-at": "NoFusionAT", "fix-all": "Fix-All", "frequent-random": "Frequent-Random",
          "infrequent-random": "Infrequent-Random", "full-coop": "Full-Coop", "no-coop": "No-Coop",

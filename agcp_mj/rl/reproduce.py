@@ -98,8 +98,8 @@ class ReproduceCfg:
     tables: tuple[str, ...] = ("III", "IV", "V")
     mask_ratios: tuple[float, ...] = (0.98, 0.78)
     """Operating points of Tables III and V (the paper's high and medium compression)."""
-    learners: tuple[str, ...] = ("hppo-at", "hppo-gru", "hppo", "hdqn", "hsac", "hddpg", "htd3")
-    """Learned rows of Table III."""
+    learners: tuple[str, ...] = ("hdqn", "himpala", "hsac", "hddpg", "htd3", "hppo-at", "hppo-gru", "hppo")
+    """Learned rows of Table III (the paper's order)."""
     iterations: int = 40
     """Training iterations per run (4,096 low-level decisions each)."""
     train_seeds: tuple[int, ...] = (0,)

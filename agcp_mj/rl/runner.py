@@ -62,13 +62,23 @@ class HppoTrainCfg:
     high_net: HighLevelCfg = field(default_factory=HighLevelCfg)
     low_model: str = "attention"
     """``attention`` (HPPO-AT) or ``mlp`` (the HPPO baseline)."""
+    objective: str = "ppo"
+    """``ppo`` (clipped surrogate) or ``vtrace`` (IMPALA's V-trace actor-critic: HIMPALA)."""
     fix_interval: int | None = None
     """An index into ``EnvCfg.intervals``: the high level is not learned and always picks it (the paper's
     Fix-Frequency ablation: a learned low level under a fixed update interval)."""
 
+    def __post_init__(self) -> None:
+        if self.objective not in ("ppo", "vtrace"):
+            raise ValueError(f"HppoTrainCfg.objective: must be 'ppo' or 'vtrace', got {self.objective!r}")
+        if self.low_model not in ("attention", "mlp"):
+            raise ValueError(f"HppoTrainCfg.low_model: must be 'attention' or 'mlp', got {self.low_model!r}")
+
     @property
     def learner(self) -> str:
         """The method's name (``agcp train --algo``)."""
+        if self.objective == "vtrace":
+            return "himpala"
         if self.fix_interval is not None:
             return "fix-frequency"
         if self.high_net.kind == "gru":

@@ -30,9 +30,10 @@ from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
 RANK_SEED = 7919
 """Process r of a torchrun run seeds its envs and sampling with seed + RANK_SEED * r."""
 
-ALGOS = ("hppo-at", "hppo", "hppo-gru", "fix-frequency", *OFF_POLICY_ALGOS)
+ALGOS = ("hppo-at", "hppo", "hppo-gru", "fix-frequency", "himpala", *OFF_POLICY_ALGOS)
 """HPPO-AT; HPPO (MLP low level, no attention); HPPO-GRU (GRU high level, MLP low level); Fix-Frequency
-(HPPO-AT's low level, a fixed interval); the off-policy learners of ``agcp_mj.rl.offpolicy`` (HDQN)."""
+(HPPO-AT's low level, a fixed interval); HIMPALA (MLPs at both levels, V-trace, ``agcp_mj.rl.impala``);
+the off-policy learners of ``agcp_mj.rl.offpolicy`` (HDQN, HSAC, HDDPG, HTD3)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -40,7 +41,8 @@ class TrainCfg:
     """One training run of a hierarchical learner on traces."""
 
     algo: str = "hppo-at"
-    """Learner: ``hppo-at``, ``hppo``, ``hppo-gru`` or ``fix-frequency`` (``ALGOS``)."""
+    """Learner (``ALGOS``): ``hppo-at``, ``hppo``, ``hppo-gru``, ``fix-frequency``, ``himpala``, ``hdqn``,
+    ``hsac``, ``hddpg`` or ``htd3``."""
     traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
     """Folder of trace episodes (``agcp gen-traces``)."""
     out: Path = Path("outputs/train/hppo-at")
@@ -69,6 +71,8 @@ def algo_cfg(cfg: TrainCfg) -> HppoTrainCfg | OffPolicyCfg:
         return dataclasses.replace(cfg.offpolicy, algo=cfg.algo)
     if cfg.algo == "hppo":
         return dataclasses.replace(cfg.hppo, low_model="mlp")
+    if cfg.algo == "himpala":
+        return dataclasses.replace(cfg.hppo, low_model="mlp", objective="vtrace")
     if cfg.algo == "hppo-gru":
         gru = dataclasses.replace(cfg.hppo.high_net, kind="gru")
         return dataclasses.replace(cfg.hppo, low_model="mlp", high_net=gru)
@@ -82,6 +86,10 @@ def build_runner(env: AgcpVecEnv, runner_cfg, device: str = "cpu", dist=None, se
     """The runner of a learner config (``HppoTrainCfg``: the PPO family; ``OffPolicyCfg``)."""
     if isinstance(runner_cfg, OffPolicyCfg):
         return OffPolicyRunner(env, runner_cfg, device=device, dist=dist, seed=seed)
+    if getattr(runner_cfg, "objective", "ppo") == "vtrace":
+        from agcp_mj.rl.impala import ImpalaRunner
+
+        return ImpalaRunner(env, runner_cfg, device=device, dist=dist)
     return HierarchicalRunner(env, runner_cfg, device=device, dist=dist)
 
 

@@ -91,7 +91,7 @@ def test_agcp_eval_compares_a_checkpoint_with_the_rules(tmp_path):
     assert out["no-coop"]["partners"] == 0.0 and out["full-coop"]["partners"] > 0.0
 
 
-@pytest.mark.parametrize("algo", ["hppo", "hppo-gru", "fix-frequency"])
+@pytest.mark.parametrize("algo", ["hppo", "hppo-gru", "himpala", "fix-frequency"])
 def test_the_ablation_learners_train(tmp_path, algo):
     from agcp_mj.rl.train import TrainCfg, algo_cfg, train_hierarchical
 
@@ -126,3 +126,23 @@ def test_time_to_converge_finds_where_the_curve_settles():
     assert r["iteration"] == 6 and r["seconds"] == 70.0 and r["final_tchebycheff"] == pytest.approx(0.4)
     with pytest.raises(ValueError, match="at least"):
         time_to_converge(rows[:4], 0.02, 3)
+
+
+def test_vtrace_on_policy_is_the_discounted_return_and_clips_off_policy():
+    from agcp_mj.rl.impala import vtrace
+
+    r = torch.tensor([[1.0], [2.0], [0.5]])
+    v = torch.tensor([[0.5], [1.0], [0.2]])
+    nv = torch.tensor([[1.0], [0.2], [0.4]])  # V(s_{t+1}); the last is the bootstrap
+    d = torch.tensor([[2.0], [1.0], [3.0]])
+    end = torch.zeros(3, 1, dtype=torch.bool)
+    g = 0.9
+    target, adv = vtrace(torch.zeros(3, 1), r, v, nv, d, end, g)
+    v2 = 0.5 + g**3 * 0.4
+    v1 = 2.0 + g * v2
+    v0 = 1.0 + g**2 * v1
+    assert target[:, 0].tolist() == pytest.approx([v0, v1, v2])  # on-policy: the n-step discounted return
+    assert adv[:, 0].tolist() == pytest.approx([1.0 + g**2 * v1 - 0.5, 2.0 + g * v2 - 1.0, v2 - 0.2])
+    # an episode end cuts the recursion; a large ratio is clipped at rho_bar = 1
+    t2, _ = vtrace(torch.tensor([[3.0], [0.0], [0.0]]), r, v, nv, d, torch.tensor([[True], [False], [False]]), g)
+    assert float(t2[0, 0]) == pytest.approx(0.5 + (1.0 - 0.5))  # rho clipped to 1, no bootstrap
