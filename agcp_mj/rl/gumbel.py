@@ -9,7 +9,9 @@ action as concatenated one-hots. The actor's gradient flows through straight-thr
 (``hard=True``: the critic sees one-hot actions, the gradient is the relaxed one's).
 
 - ``ddpg``: one critic and its target; actor and critic targets by Polyak averaging; the target action is
-  the target actor's Gumbel sample.
+  the target actor's Gumbel sample; a small L2 penalty on the actor's logits (``logit_reg``, as MADDPG's
+  discrete actors have) keeps the softmax from saturating, where the straight-through gradient vanishes
+  (also for ``td3``).
 - ``td3``: twin critics (the minimum in the target), target-policy smoothing (a Gumbel sample at a higher
   temperature ``td3_noise_tau``), actor and target updates every ``policy_delay`` critic updates.
 - ``sac``: twin critics, an entropy bonus alpha (tuned towards a target entropy of ``entropy_frac`` x the
@@ -43,12 +45,13 @@ class GumbelActorCritic(nn.Module):
 
     def __init__(self, variant: str, in_dim: int, heads: int, choices: int, hidden: tuple[int, ...], lr: float,
                  polyak: float = 0.005, policy_delay: int = 2, td3_noise_tau: float = 2.0,
-                 entropy_frac: float = 0.3):  # fmt: skip
+                 entropy_frac: float = 0.3, logit_reg: float = 1e-3):  # fmt: skip
         super().__init__()
         if variant not in VARIANTS:
             raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
         self.variant, self.heads, self.choices = variant, heads, choices
         self.polyak, self.policy_delay, self.td3_noise_tau = polyak, policy_delay, td3_noise_tau
+        self.logit_reg = logit_reg
         self.actor = _mlp([in_dim, *hidden, heads * choices])
         n_critics = 1 if variant == "ddpg" else 2
         self.critics = nn.ModuleList([_mlp([in_dim + heads * choices, *hidden, 1]) for _ in range(n_critics)])
@@ -113,7 +116,10 @@ class GumbelActorCritic(nn.Module):
             qs = torch.stack([self.q(c, s, relaxed) for c in self.critics])
             q = qs.min(0).values if self.variant == "sac" else qs[0]
             logp = (torch.log_softmax(logits, -1) * relaxed).sum((-1, -2))
-            actor_loss = (alpha * logp - q).mean() if self.variant == "sac" else -q.mean()
+            if self.variant == "sac":
+                actor_loss = (alpha * logp - q).mean()
+            else:  # a small penalty on the logits keeps the softmax from saturating (MADDPG's remedy)
+                actor_loss = -q.mean() + self.logit_reg * (self.actor(s) ** 2).mean()
             self.actor_opt.zero_grad()
             actor_loss.backward()
             nn.utils.clip_grad_norm_(self.actor.parameters(), 10.0)
