@@ -4,8 +4,9 @@ to come within ``tolerance`` of its final Tchebycheff distance.
 The curve is the training rollouts' per-slot Tchebycheff distance (stochastic policy), smoothed over
 ``window`` iterations; "final" is the mean of the last ``window`` iterations; the time to converge is the
 cumulative wall time (rollouts + updates) at the first iteration from which the smoothed curve stays within
-``tolerance`` x final of it. Target (issue 7): <= 15 minutes on the 2-core development machine. The anchor of
-the same run is the whole training's wall time.
+``tolerance`` x final of it. A curve that enters that band only in its last two windows has not levelled
+off: the run is reported as not converged. Target (issue 7): <= 15 minutes on the 2-core development
+machine. The anchor of the same run is the whole training's wall time.
 """
 
 from __future__ import annotations
@@ -45,8 +46,11 @@ def time_to_converge(rows: list[dict], tolerance: float, window: int) -> dict:
     while first > 0 and bool(inside[first - 1 :].all()):
         first -= 1
     wall = torch.tensor([r["time_s"] for r in rows], dtype=torch.float64).cumsum(0)
+    # entering the band only inside the last two windows (the one "final" averages, and the one before)
+    # shows no plateau: the run was too short to say when it converges
+    converged = first <= len(t) - 2 * window
     return {"iteration": int(first), "seconds": float(wall[first]), "final_tchebycheff": final,
-            "total_seconds": float(wall[-1]), "iterations": len(t)}  # fmt: skip
+            "total_seconds": float(wall[-1]), "iterations": len(t), "converged": bool(converged)}  # fmt: skip
 
 
 def run_train_bench(cfg: TrainBenchCfg) -> dict:
@@ -61,7 +65,9 @@ def run_train_bench(cfg: TrainBenchCfg) -> dict:
         tol: result["iteration"],
         "time to converge": f"{result['seconds'] / 60:.1f} min",
         "whole run": f"{result['total_seconds'] / 60:.1f} min",
-        "target <= 15 min": "met" if result["seconds"] <= 900 else "missed",
+        "target <= 15 min": ("met" if result["seconds"] <= 900 else "missed")
+        if result["converged"]
+        else f"not converged in {result['iterations']} iterations",
     }
     print_table([row], list(row))
     curve = [{"iteration": r["iteration"], "tchebycheff": r["tchebycheff"], "time_s": r["time_s"]} for r in rows]

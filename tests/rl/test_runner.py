@@ -124,6 +124,9 @@ def test_time_to_converge_finds_where_the_curve_settles():
     r = time_to_converge(rows, tolerance=0.02, window=3)
     # smoothed over 3: iteration 5 averages (0.5, 0.4, 0.4) = 0.433, 8 % off; iteration 6 is the first inside
     assert r["iteration"] == 6 and r["seconds"] == 70.0 and r["final_tchebycheff"] == pytest.approx(0.4)
+    assert r["converged"]
+    falling = [{"tchebycheff": 1.0 - 0.01 * i, "time_s": 1.0} for i in range(20)]  # still falling at the end
+    assert not time_to_converge(falling, tolerance=0.02, window=3)["converged"]
     with pytest.raises(ValueError, match="at least"):
         time_to_converge(rows[:4], 0.02, 3)
 
