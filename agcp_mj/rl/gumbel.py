@@ -27,17 +27,9 @@ import torch
 from torch import nn
 
 from agcp_mj.rl.distributions import MASK_LOGIT
+from agcp_mj.rl.models import mlp
 
 VARIANTS = ("sac", "ddpg", "td3")
-
-
-def _mlp(dims: list[int]) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for i in range(len(dims) - 1):
-        layers.append(nn.Linear(dims[i], dims[i + 1]))
-        if i < len(dims) - 2:
-            layers.append(nn.ReLU())
-    return nn.Sequential(*layers)
 
 
 class GumbelActorCritic(nn.Module):
@@ -52,9 +44,9 @@ class GumbelActorCritic(nn.Module):
         self.variant, self.heads, self.choices = variant, heads, choices
         self.polyak, self.policy_delay, self.td3_noise_tau = polyak, policy_delay, td3_noise_tau
         self.logit_reg = logit_reg
-        self.actor = _mlp([in_dim, *hidden, heads * choices])
+        self.actor = mlp([in_dim, *hidden, heads * choices])
         n_critics = 1 if variant == "ddpg" else 2
-        self.critics = nn.ModuleList([_mlp([in_dim + heads * choices, *hidden, 1]) for _ in range(n_critics)])
+        self.critics = nn.ModuleList([mlp([in_dim + heads * choices, *hidden, 1]) for _ in range(n_critics)])
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_targets = copy.deepcopy(self.critics).requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.tensor(math.log(0.1)), requires_grad=variant == "sac")

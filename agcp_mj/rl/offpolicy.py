@@ -24,6 +24,7 @@ from torch import nn
 from agcp_mj.config import check_min
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.rl.distributions import MASK_LOGIT
+from agcp_mj.rl.models import mlp
 
 OFF_POLICY_ALGOS = ("hdqn", "hsac", "hddpg", "htd3")
 
@@ -87,15 +88,6 @@ class ReplayBuffer:
     def sample(self, n: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
         idx = torch.randint(self.size, (n,), generator=generator).to(self.device)
         return {k: v[idx] for k, v in self.data.items()}
-
-
-def mlp(dims: list[int]) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for i in range(len(dims) - 1):
-        layers.append(nn.Linear(dims[i], dims[i + 1]))
-        if i < len(dims) - 2:
-            layers.append(nn.ReLU())
-    return nn.Sequential(*layers)
 
 
 class DQNLevel(nn.Module):
