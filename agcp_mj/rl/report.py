@@ -72,6 +72,19 @@ def _episodes(folder: Path) -> str:
     return f"`{folder}` ({len(files)} episodes)"
 
 
+def _traces_line(cfg: ReproduceCfg) -> str:
+    train, test = cfg.folder("attention", False), cfg.folder("attention", True)
+    if train.resolve() == test.resolve():
+        return (
+            f"- Training and test traces: {_episodes(train)}, the same episodes: **not a held-out evaluation** "
+            "(only the radio and compute parameters and the windows differ between training and test)."
+        )
+    return (
+        f"- Training traces: {_episodes(train)}; held-out test traces: {_episodes(test)} (other world seeds "
+        "than training)."
+    )
+
+
 def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[Cell], evals: dict, meta: dict) -> Path:
     figs = cfg.results.parent / "results"
     lines = ["# Results: the paper's Tables III-V regenerated on agcp-mj", ""]
@@ -82,8 +95,7 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[Cell], evals
         f"({m.get('cores', '?')} cores; device `{cfg.device}`), {time.strftime('%Y-%m-%d')}: "
         f"{meta['train_s']:.0f} s of training, {meta['total_s']:.0f} s in all.",
         "",
-        f"- Training traces: {_episodes(cfg.folder('attention', False))}; held-out test traces: "
-        f"{_episodes(cfg.folder('attention', True))} (other world seeds than training).",
+        _traces_line(cfg),
         f"- Each learned row: {cfg.iterations} iterations of {cfg.hppo.low.train_batch_size:,} low-level decisions "
         f"(Table II PPO settings), training seeds {list(cfg.train_seeds)}.",
         f"- Each row is evaluated on {cfg.eval_seeds} evaluation seeds x {cfg.envs} test episodes of "
