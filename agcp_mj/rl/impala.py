@@ -73,7 +73,11 @@ class ImpalaRunner(HierarchicalRunner):
         nn.utils.clip_grad_norm_(ppo.actor.parameters(), ppo.max_grad_norm)
         nn.utils.clip_grad_norm_(ppo.critic.parameters(), ppo.max_grad_norm)
         ppo.optimizer.step()
-        return {"surrogate": float(policy_loss), "value_function": float(value_loss), "entropy": float(entropy.mean())}
+        return {
+            "surrogate": float(policy_loss.detach()),
+            "value_function": float(value_loss.detach()),
+            "entropy": float(entropy.mean().detach()),
+        }
 
     def _update_low(self, durations: torch.Tensor) -> dict[str, float]:
         st, cfg = self.low.storage, self.cfg.low
@@ -128,5 +132,5 @@ class ImpalaRunner(HierarchicalRunner):
             nn.utils.clip_grad_norm_(self.high.actor.parameters(), self.high.max_grad_norm)
             nn.utils.clip_grad_norm_(self.high.critic.parameters(), self.high.max_grad_norm)
             self.high.optimizer.step()
-            out = {"surrogate": float(policy_loss), "value_function": float(value_loss)}
+            out = {"surrogate": float(policy_loss.detach()), "value_function": float(value_loss.detach())}
         return out
