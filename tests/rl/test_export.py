@@ -10,7 +10,7 @@ from agcp_mj.rl.config import AttentionCfg, PPOCfg
 from agcp_mj.rl.runner import HppoTrainCfg
 
 
-@pytest.mark.parametrize("algo", ["hppo-at", "hppo-gru", "fix-frequency"])
+@pytest.mark.parametrize("algo", ["hppo-at", "hppo-gru", "himpala", "fix-frequency"])
 def test_exported_policies_act_like_the_runner(tmp_path, algo):
     from onnx.reference import ReferenceEvaluator
 
