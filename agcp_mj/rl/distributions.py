@@ -14,18 +14,15 @@ MASK_LOGIT = -1.0e4
 """Logit offset of a masked choice: probability ~ e^-10000, exactly 0 in float32."""
 
 
-class BernoulliDistribution(Distribution):
-    """Independent Bernoulli per action entry (the multi-binary partner mask): ``output_dim`` logits in,
-    0./1. samples out; log-probabilities and entropies summed over the entries."""
+class LogitDistribution(Distribution):
+    """What both distributions share: the logits of the last ``update`` as their parameters, and a head that
+    starts near the uniform policy (the last linear layer's weights shrunk to ``init_logit_scale``, its bias
+    zero)."""
 
     def __init__(self, output_dim: int, init_logit_scale: float = 0.01) -> None:
         super().__init__(output_dim)
         self.init_logit_scale = init_logit_scale
         self._logits: torch.Tensor | None = None
-
-    @property
-    def input_dim(self) -> int:
-        return self.output_dim
 
     @property
     def logits(self) -> torch.Tensor:
@@ -34,6 +31,24 @@ class BernoulliDistribution(Distribution):
         if self._logits is None:
             raise AttributeError("no distribution yet: call update() first")
         return self._logits
+
+    @property
+    def params(self) -> tuple[torch.Tensor, ...]:
+        return (self.logits,)
+
+    def init_mlp_weights(self, mlp: nn.Module) -> None:
+        last = [m for m in mlp.modules() if isinstance(m, nn.Linear)][-1]
+        nn.init.uniform_(last.weight, -self.init_logit_scale, self.init_logit_scale)
+        nn.init.zeros_(last.bias)
+
+
+class BernoulliDistribution(LogitDistribution):
+    """Independent Bernoulli per action entry (the multi-binary partner mask): ``output_dim`` logits in,
+    0./1. samples out; log-probabilities and entropies summed over the entries."""
+
+    @property
+    def input_dim(self) -> int:
+        return self.output_dim
 
     def update(self, mlp_output: torch.Tensor) -> None:
         self._logits = mlp_output
@@ -67,10 +82,6 @@ class BernoulliDistribution(Distribution):
         # H = softplus(l) - p l, stable for large |l|
         return (nn.functional.softplus(logits) - p * logits).sum(-1)
 
-    @property
-    def params(self) -> tuple[torch.Tensor, ...]:
-        return (self.logits,)
-
     def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
         return -nn.functional.binary_cross_entropy_with_logits(
             self.logits, outputs.to(self.logits.dtype), reduction="none"
@@ -84,36 +95,20 @@ class BernoulliDistribution(Distribution):
         log_q, log_1q = nn.functional.logsigmoid(new), nn.functional.logsigmoid(-new)
         return (p * (log_p - log_q) + (1 - p) * (log_1p - log_1q)).sum(-1)
 
-    def init_mlp_weights(self, mlp: nn.Module) -> None:
-        """Starts near p = 1/2 for every entry: the last linear layer's weights shrunk, bias zero."""
-        last = [m for m in mlp.modules() if isinstance(m, nn.Linear)][-1]
-        nn.init.uniform_(last.weight, -self.init_logit_scale, self.init_logit_scale)
-        nn.init.zeros_(last.bias)
 
-
-class CategoricalDistribution(Distribution):
+class CategoricalDistribution(LogitDistribution):
     """A Categorical over ``num_categories`` choices per head (``output_dim`` heads, the interval has one):
     logits [..., H, K] in, float indices [..., H] out (rsl-rl stores actions as floats)."""
 
     def __init__(self, output_dim: int, num_categories: int, init_logit_scale: float = 0.01) -> None:
-        super().__init__(output_dim)
+        super().__init__(output_dim, init_logit_scale)
         if num_categories < 2:
             raise ValueError(f"a Categorical needs at least 2 categories, got {num_categories}")
         self.num_categories = num_categories
-        self.init_logit_scale = init_logit_scale
-        self._logits: torch.Tensor | None = None
 
     @property
     def input_dim(self) -> list[int]:
         return [self.output_dim, self.num_categories]
-
-    @property
-    def logits(self) -> torch.Tensor:
-        """The logits of the last ``update`` (AttributeError before it, so that ``hasattr`` on a model's
-        distribution properties is False, as ``torch.jit.trace`` probes them)."""
-        if self._logits is None:
-            raise AttributeError("no distribution yet: call update() first")
-        return self._logits
 
     def update(self, mlp_output: torch.Tensor) -> None:
         self._logits = torch.log_softmax(mlp_output, dim=-1)
@@ -149,10 +144,6 @@ class CategoricalDistribution(Distribution):
     def entropy(self) -> torch.Tensor:
         return -(self.probs * self.logits).sum(-1).sum(-1)
 
-    @property
-    def params(self) -> tuple[torch.Tensor, ...]:
-        return (self.logits,)
-
     def log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
         idx = outputs.long().clamp(0, self.num_categories - 1)
         return torch.gather(self.logits, -1, idx[..., None])[..., 0].sum(-1)
@@ -160,12 +151,6 @@ class CategoricalDistribution(Distribution):
     def kl_divergence(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> torch.Tensor:
         old, new = old_params[0], new_params[0]
         return (old.exp() * (old - new)).sum(-1).sum(-1)
-
-    def init_mlp_weights(self, mlp: nn.Module) -> None:
-        """Starts near uniform over the categories."""
-        last = [m for m in mlp.modules() if isinstance(m, nn.Linear)][-1]
-        nn.init.uniform_(last.weight, -self.init_logit_scale, self.init_logit_scale)
-        nn.init.zeros_(last.bias)
 
 
 class _Threshold(nn.Module):

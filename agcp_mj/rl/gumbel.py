@@ -26,8 +26,8 @@ import math
 import torch
 from torch import nn
 
-from agcp_mj.rl.distributions import MASK_LOGIT
 from agcp_mj.rl.models import mlp
+from agcp_mj.rl.offpolicy import epsilon_greedy, mask_selection
 
 VARIANTS = ("sac", "ddpg", "td3")
 
@@ -57,10 +57,7 @@ class GumbelActorCritic(nn.Module):
         self.updates = 0
 
     def logits(self, net: nn.Module, s: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-        out = net(s).view(len(s), self.heads, self.choices)
-        if mask is not None:
-            out = torch.cat([out[..., :1], out[..., 1:] + (~mask[..., None]).float() * MASK_LOGIT], dim=-1)
-        return out
+        return mask_selection(net(s).view(len(s), self.heads, self.choices), mask)
 
     def q(self, critic: nn.Module, s: torch.Tensor, onehot: torch.Tensor) -> torch.Tensor:
         return critic(torch.cat([s, onehot.flatten(1)], dim=1))[:, 0]
@@ -76,10 +73,7 @@ class GumbelActorCritic(nn.Module):
         if self.variant == "sac":
             flat = torch.softmax(logits, -1).reshape(-1, self.choices).cpu()
             return torch.multinomial(flat, 1, generator=gen).view(a.shape).to(a.device)
-        rand = torch.randint(self.choices, a.shape, generator=gen).to(a.device)
-        if mask is not None:
-            rand = rand * mask.long()
-        return torch.where((torch.rand(a.shape, generator=gen) < explore).to(a.device), rand, a)
+        return epsilon_greedy(a, mask, explore, self.choices, gen)
 
     def update(self, b: dict[str, torch.Tensor], gamma: float, target_update: int = 0) -> float:
         s, s2, mask, mask2 = b["s"], b["s2"], b.get("mask"), b.get("mask2")

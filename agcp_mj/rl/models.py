@@ -76,10 +76,21 @@ def mlp(dims: list[int]) -> nn.Sequential:
 
 class ModelContract(nn.Module):
     """The parts of rsl-rl's model contract that a feed-forward actor (``self.distribution`` set) or critic
-    (``self.distribution`` None) without an observation normalizer shares. Subclasses set
-    ``self.distribution`` in their constructor (an ``nn.Module``: a class attribute would shadow it)."""
+    (``self.distribution`` None) without an observation normalizer shares. Subclasses call
+    ``set_distribution`` in their constructor (``self.distribution`` is an ``nn.Module``: a class attribute
+    would shadow it), and ``distribution.init_mlp_weights`` on their head."""
 
     is_recurrent = False
+
+    def set_distribution(self, distribution_cfg: dict | None, output_dim: int):
+        """Builds ``self.distribution`` from rsl-rl's ``distribution_cfg`` (None for a critic); returns the
+        size of the network's output: the distribution's ``input_dim``, or ``output_dim`` for a critic."""
+        self.distribution = None
+        if distribution_cfg is None:
+            return output_dim
+        dist_class, dist_cfg = resolve_class(distribution_cfg)
+        self.distribution = dist_class(output_dim, **dist_cfg)
+        return self.distribution.input_dim
 
     def output(self, out: torch.Tensor, stochastic_output: bool) -> torch.Tensor:
         """A critic's values, or the actor's sampled (``stochastic_output``) / deterministic action."""
@@ -160,14 +171,9 @@ class AttentionModel(ModelContract):
         self.head_kind = head if distribution_cfg is not None else "critic"
         if head not in ("flat", "per_candidate"):
             raise ValueError(f"head must be 'flat' or 'per_candidate', got {head!r}")
-        self.distribution = None
-        out = output_dim
-        if distribution_cfg is not None:
-            dist_class, dist_cfg = resolve_class(distribution_cfg)
-            self.distribution = dist_class(output_dim, **dist_cfg)
-            if self.distribution.input_dim != C:
-                raise ValueError(f"the actor needs one logit per candidate ({C}), its distribution wants "
-                                 f"{self.distribution.input_dim}")  # fmt: skip
+        out = self.set_distribution(distribution_cfg, output_dim)
+        if self.distribution is not None and out != C:
+            raise ValueError(f"the actor needs one logit per candidate ({C}), its distribution wants {out}")
         in_dim = {"flat": C * hidden, "per_candidate": hidden, "critic": 2 * hidden}[self.head_kind]
         out = 1 if self.head_kind == "per_candidate" else out
         self.head = mlp([in_dim, *head_hidden, out])
@@ -211,12 +217,8 @@ class HistoryGRUModel(ModelContract):
             raise ValueError(f"HistoryGRUModel reads one history group ([N, H, D]), got {groups}")
         self.group = groups[0]
         self.gru = nn.GRU(obs[self.group].shape[-1], hidden, batch_first=True)
-        self.distribution = None
-        if distribution_cfg is not None:
-            dist_class, dist_cfg = resolve_class(distribution_cfg)
-            self.distribution = dist_class(output_dim, **dist_cfg)
-            output_dim = self.distribution.input_dim
-        self.head = MLP(hidden, output_dim, list(head_hidden), "relu")  # output_dim may be a shape ([1, K])
+        out = self.set_distribution(distribution_cfg, output_dim)
+        self.head = MLP(hidden, out, list(head_hidden), "relu")  # out may be a shape ([1, K])
         if self.distribution is not None:
             self.distribution.init_mlp_weights(self.head)
 

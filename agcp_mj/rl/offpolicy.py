@@ -90,6 +90,27 @@ class ReplayBuffer:
         return {k: v[idx] for k, v in self.data.items()}
 
 
+def mask_selection(out: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """Scores [N, heads, choices] with choice 1 (select) of the heads not in ``mask`` [N, heads] pushed down
+    by ``MASK_LOGIT`` (no mask: unchanged)."""
+    if mask is None:
+        return out
+    return torch.cat([out[..., :1], out[..., 1:] + (~mask[..., None]).float() * MASK_LOGIT], dim=-1)
+
+
+def epsilon_greedy(
+    a: torch.Tensor, mask: torch.Tensor | None, eps: float, choices: int, gen: torch.Generator
+) -> torch.Tensor:
+    """Greedy choices [N, heads] replaced, each with probability ``eps``, by a random one (0 where the mask
+    forbids selecting)."""
+    if eps <= 0:
+        return a
+    rand = torch.randint(choices, a.shape, generator=gen).to(a.device)
+    if mask is not None:
+        rand = rand * mask.long()
+    return torch.where((torch.rand(a.shape, generator=gen) < eps).to(a.device), rand, a)
+
+
 class DQNLevel(nn.Module):
     """One level's Q network: ``heads`` x ``choices`` Q values; a factorized DQN averages its heads' values.
 
@@ -105,22 +126,12 @@ class DQNLevel(nn.Module):
         self.updates = 0
 
     def values(self, net: nn.Module, s: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-        q = net(s).view(len(s), self.heads, self.choices)
-        if mask is not None:  # mask [N, heads]: choice 1 (select) only where allowed
-            q = torch.cat([q[..., :1], q[..., 1:] + (~mask[..., None]).float() * MASK_LOGIT], dim=-1)
-        return q
+        return mask_selection(net(s).view(len(s), self.heads, self.choices), mask)
 
     @torch.no_grad()
     def act(self, s: torch.Tensor, mask: torch.Tensor | None, eps: float, gen: torch.Generator) -> torch.Tensor:
         """Choices [N, heads] (long), epsilon-greedy per head (random choices respect the mask)."""
-        a = self.values(self.q, s, mask).argmax(-1)
-        if eps > 0:
-            rand = torch.randint(self.choices, a.shape, generator=gen).to(a.device)
-            if mask is not None:
-                rand = rand * mask.long()
-            explore = (torch.rand(a.shape, generator=gen) < eps).to(a.device)
-            a = torch.where(explore, rand, a)
-        return a
+        return epsilon_greedy(self.values(self.q, s, mask).argmax(-1), mask, eps, self.choices, gen)
 
     def optimizers(self) -> list[torch.optim.Optimizer]:
         return [self.optimizer]
