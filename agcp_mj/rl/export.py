@@ -85,7 +85,8 @@ def export_policies(cfg: ExportCfg) -> dict[str, Path]:
     out = cfg.out or cfg.checkpoint.parent / "export"
     out.mkdir(parents=True, exist_ok=True)
     written = {}
-    for name, (module, inputs, output) in policies(runner).items():
+    levels = policies(runner)
+    for name, (module, inputs, output) in levels.items():
         example = tuple(obs[g].float() for g in inputs)
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore", DeprecationWarning)  # torch.jit.trace: still the TorchScript route
@@ -108,7 +109,7 @@ def export_policies(cfg: ExportCfg) -> dict[str, Path]:
             written[f"{name}.onnx"] = out / f"{name}.onnx"
     (out / "policies.json").write_text(
         json.dumps(
-            {name: {"inputs": inputs, "output": output} for name, (_, inputs, output) in policies(runner).items()}
+            {name: {"inputs": inputs, "output": output} for name, (_, inputs, output) in levels.items()}
             | {"learner": runner.cfg.learner, "intervals": list(env_cfg.intervals), "checkpoint": str(cfg.checkpoint)},
             indent=2,
         )

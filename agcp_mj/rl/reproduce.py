@@ -205,9 +205,11 @@ def run_reproduce(cfg: ReproduceCfg) -> dict[str, dict]:
     """Trains what is missing, evaluates every row and writes the report; returns the evaluations by key."""
     t0 = time.monotonic()
     rows = cells(cfg)
-    missing = {f"{f} {'test' if t else 'training'}": p for (f, t), p in
-               {(f, t): cfg.folder(f, t) for f in ("attention", "max") for t in (False, True)}.items()
-               if not p.exists()}  # fmt: skip
+    missing = {}
+    for fusion in ("attention", "max"):
+        for test in (False, True):
+            if not cfg.folder(fusion, test).exists():
+                missing[f"{fusion} {'test' if test else 'training'}"] = cfg.folder(fusion, test)
     if any(k.startswith("attention") for k in missing):
         raise FileNotFoundError(f"agcp reproduce needs attention traces: missing {missing}")
     skipped = [c for c in rows if c.fusion == "max" and missing]

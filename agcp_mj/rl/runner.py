@@ -75,6 +75,11 @@ class HppoTrainCfg:
             raise ValueError(f"HppoTrainCfg.low_model: must be 'attention' or 'mlp', got {self.low_model!r}")
 
     @property
+    def num_envs(self) -> int:
+        """Envs of one rollout (the low level's Table II batch)."""
+        return self.low.num_envs
+
+    @property
     def learner(self) -> str:
         """The method's name (``agcp train --algo``)."""
         if self.objective == "vtrace":

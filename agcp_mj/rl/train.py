@@ -110,8 +110,7 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
     traces = load_trace_set(cfg.traces, device)
     env_seed = cfg.seed + RANK_SEED * info.rank
     runner_cfg = algo_cfg(cfg)
-    num_envs = runner_cfg.num_envs if isinstance(runner_cfg, OffPolicyCfg) else runner_cfg.low.num_envs
-    env = AgcpVecEnv.from_traces(traces, cfg.env, num_envs=num_envs, seed=env_seed)
+    env = AgcpVecEnv.from_traces(traces, cfg.env, num_envs=runner_cfg.num_envs, seed=env_seed)
     runner = build_runner(env, runner_cfg, device=device, dist=info, seed=cfg.seed)
     last = cfg.out / "last.pt"
     if last.exists():

@@ -10,14 +10,7 @@ import torch.multiprocessing as mp
 
 from agcp_mj.env import AgcpVecEnv, EnvCfg, load_trace_set, save_trace
 from agcp_mj.env.trace import synthetic_trace
-from agcp_mj.rl.config import AttentionCfg, PPOCfg
-from agcp_mj.rl.runner import HppoTrainCfg
-
-SMALL = HppoTrainCfg(
-    low=PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16),
-    high=PPOCfg(train_batch_size=16, minibatch_size=4, rollout_fragment_length=4),
-    attention=AttentionCfg(hidden=16, heads=2, layers=1),
-)
+from tests.rl.tiny import TINY
 
 
 def free_port() -> int:
@@ -38,7 +31,7 @@ def _worker(rank: int, port: int, folder: str) -> None:
     device = setup(info, "cpu")
     torch.manual_seed(rank)  # different initial weights: the broadcast must make them equal
     env = AgcpVecEnv.from_traces(load_trace_set(folder), EnvCfg(episode_slots=20), num_envs=4, seed=100 * rank)
-    runner = HierarchicalRunner(env, SMALL, device=device, dist=info)
+    runner = HierarchicalRunner(env, TINY, device=device, dist=info)
     start = {k: v.clone() for k, v in runner.low.actor.state_dict().items()}
     runner.learn(2, log_every=0)
     torch.save({"start": start, "low": runner.low.actor.state_dict(), "high": runner.high.actor.state_dict()},

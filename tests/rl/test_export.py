@@ -6,8 +6,7 @@ import torch
 
 from agcp_mj.env import AgcpVecEnv, EnvCfg, load_trace_set, save_trace
 from agcp_mj.env.trace import synthetic_trace
-from agcp_mj.rl.config import AttentionCfg, PPOCfg
-from agcp_mj.rl.runner import HppoTrainCfg
+from tests.rl.tiny import TINY
 
 
 @pytest.mark.parametrize("algo", ["hppo-at", "hppo-gru", "himpala", "fix-frequency"])
@@ -19,12 +18,7 @@ def test_exported_policies_act_like_the_runner(tmp_path, algo):
     from agcp_mj.rl.train import TrainCfg, algo_cfg, train_hierarchical
 
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
-    small = HppoTrainCfg(
-        low=PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16),
-        high=PPOCfg(train_batch_size=16, minibatch_size=4, rollout_fragment_length=4),
-        attention=AttentionCfg(hidden=16, heads=2, layers=1),
-    )
-    cfg = TrainCfg(algo=algo, traces=tmp_path, out=tmp_path / "run", iterations=1, hppo=small,
+    cfg = TrainCfg(algo=algo, traces=tmp_path, out=tmp_path / "run", iterations=1, hppo=TINY,
                    env=EnvCfg(episode_slots=20), progress=False)  # fmt: skip
     train_hierarchical(cfg)
     files = export_policies(ExportCfg(checkpoint=tmp_path / "run" / "last.pt"))

@@ -39,8 +39,7 @@ def test_the_learner_fuses_exactly_the_useful_candidate(traces, algo):
     off = OffPolicyCfg(num_envs=8, steps=16, warmup=64, batch_size=32, hidden=(64,), eps_decay=600, learning_rate=1e-3)
     env_cfg = EnvCfg(episode_slots=20)
     runner_cfg = algo_cfg(TrainCfg(algo=algo, env=env_cfg, hppo=hppo, offpolicy=off))
-    num_envs = runner_cfg.num_envs if isinstance(runner_cfg, OffPolicyCfg) else runner_cfg.low.num_envs
-    env = AgcpVecEnv.from_traces(traces, env_cfg, num_envs=num_envs, seed=0)
+    env = AgcpVecEnv.from_traces(traces, env_cfg, num_envs=runner_cfg.num_envs, seed=0)
     runner = build_runner(env, runner_cfg, seed=0)
     start = runner.act(env.get_observations())[:, 1:]
     runner.learn(16)

@@ -6,8 +6,7 @@ import pytest
 
 from agcp_mj.env import EnvCfg, save_trace
 from agcp_mj.env.trace import synthetic_trace
-from agcp_mj.rl.config import AttentionCfg, PPOCfg
-from agcp_mj.rl.runner import HppoTrainCfg
+from tests.rl.tiny import TINY
 
 
 def test_t_quantiles_and_intervals():
@@ -23,14 +22,9 @@ def test_reproduce_writes_tables_with_intervals_and_skips_missing_max_traces(tmp
 
     for name, seed in (("attention", 0), ("attention_test", 50)):
         save_trace(tmp_path / name / "episode_000000.npz", synthetic_trace(seed, slots=30, candidates=7, taus=3))
-    small = HppoTrainCfg(
-        low=PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16),
-        high=PPOCfg(train_batch_size=16, minibatch_size=4, rollout_fragment_length=4),
-        attention=AttentionCfg(hidden=16, heads=2, layers=1),
-    )
     cfg = ReproduceCfg(traces=tmp_path / "attention", out=tmp_path / "out", results=tmp_path / "docs" / "RESULTS.md",
                        tables=("III", "V"), mask_ratios=(0.98,), learners=("hppo-at",), iterations=1,
-                       eval_seeds=2, envs=2, env=EnvCfg(episode_slots=20), hppo=small, progress=False)  # fmt: skip
+                       eval_seeds=2, envs=2, env=EnvCfg(episode_slots=20), hppo=TINY, progress=False)  # fmt: skip
     evals = run_reproduce(cfg)
     runs = sorted(p.name for p in (tmp_path / "out" / "runs").iterdir())
     assert len(runs) == 3 and any(r.startswith("fix-frequency") for r in runs)  # hppo-at shared by III and V

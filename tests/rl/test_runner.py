@@ -7,6 +7,7 @@ from agcp_mj.env import AgcpVecEnv, EnvCfg, load_trace_set, save_trace
 from agcp_mj.env.trace import synthetic_trace
 from agcp_mj.rl.config import AttentionCfg, PPOCfg
 from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg, semi_mdp_gae
+from tests.rl.tiny import TINY
 
 
 def test_semi_mdp_gae_by_hand():
@@ -54,12 +55,7 @@ def test_agcp_train_writes_its_run_and_resumes(tmp_path):
 
     for s in range(2):
         save_trace(tmp_path / f"episode_{s:06d}.npz", synthetic_trace(s, slots=40, candidates=7, taus=3))
-    small = HppoTrainCfg(
-        low=PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16),
-        high=PPOCfg(train_batch_size=16, minibatch_size=4, rollout_fragment_length=4),
-        attention=AttentionCfg(hidden=16, heads=2, layers=1),
-    )
-    cfg = TrainCfg(traces=tmp_path, out=tmp_path / "run", iterations=2, hppo=small, env=EnvCfg(episode_slots=30),
+    cfg = TrainCfg(traces=tmp_path, out=tmp_path / "run", iterations=2, hppo=TINY, env=EnvCfg(episode_slots=30),
                    progress=False, checkpoint_every=1)  # fmt: skip
     assert len(train_hierarchical(cfg)) == 2
     rows = train_hierarchical(TrainCfg(**{**cfg.__dict__, "iterations": 3}))  # resumes at iteration 2
@@ -76,14 +72,9 @@ def test_agcp_eval_compares_a_checkpoint_with_the_rules(tmp_path):
     from agcp_mj.rl.train import TrainCfg, train_hierarchical
 
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
-    small = HppoTrainCfg(
-        low=PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16),
-        high=PPOCfg(train_batch_size=16, minibatch_size=4, rollout_fragment_length=4),
-        attention=AttentionCfg(hidden=16, heads=2, layers=1),
-    )
     env = EnvCfg(episode_slots=20)
     train_hierarchical(
-        TrainCfg(traces=tmp_path, out=tmp_path / "run", iterations=1, hppo=small, env=env, progress=False)
+        TrainCfg(traces=tmp_path, out=tmp_path / "run", iterations=1, hppo=TINY, env=env, progress=False)
     )
     out = evaluate_policies(EvalCfg(traces=tmp_path, checkpoint=tmp_path / "run" / "last.pt", envs=3, env=env,
                                     policies=("no-coop", "full-coop"), out=tmp_path / "eval.json"))  # fmt: skip
@@ -96,12 +87,7 @@ def test_the_ablation_learners_train(tmp_path, algo):
     from agcp_mj.rl.train import TrainCfg, algo_cfg, train_hierarchical
 
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
-    small = HppoTrainCfg(
-        low=PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16),
-        high=PPOCfg(train_batch_size=16, minibatch_size=4, rollout_fragment_length=4),
-        attention=AttentionCfg(hidden=16, heads=2, layers=1),
-    )
-    cfg = TrainCfg(algo=algo, traces=tmp_path, out=tmp_path / "run", iterations=1, hppo=small,
+    cfg = TrainCfg(algo=algo, traces=tmp_path, out=tmp_path / "run", iterations=1, hppo=TINY,
                    env=EnvCfg(episode_slots=20), progress=False)  # fmt: skip
     rows = train_hierarchical(cfg)
     assert len(rows) == 1
