@@ -202,34 +202,31 @@ def _figures(cfg: ReproduceCfg, rows: list[Cell], evals: dict, folder: Path) -> 
             ax.set(title=f"Fig. 4: training, mask ratio {mr:g}", xlabel="iteration", ylabel="reward per 100 slots")
             ax.legend()
         save(fig, "fig4_training.png")
+    panels = {"ap": ("AP", 1.0), "tchebycheff": ("Tchebycheff distance", 1.0), "latency_s": ("latency (ms)", 1e3)}
+
+    def stepwise(sel: list[Cell], keys: tuple[str, ...], label, title: str, name: str) -> None:
+        """One panel per quantity of ``keys``, one line of 10-slot means per row of ``sel``."""
+        fig, axes = plt.subplots(1, len(keys), figsize=(5 * len(keys), 4))
+        for c in sel:
+            s = evals[c.eval_key()]["stepwise_10"]
+            x = [10 * i + 5 for i in range(len(s["ap"]))]
+            for ax, key in zip(axes, keys, strict=True):
+                ax.plot(x, [v * panels[key][1] for v in s[key]], marker="o", label=label(c))
+        for ax, key in zip(axes, keys, strict=True):
+            ax.set(xlabel="slot (10-slot means)", ylabel=panels[key][0])
+        axes[0].legend(fontsize=7)
+        fig.suptitle(title)
+        save(fig, name)
+
     # Fig. 6: step-wise AP, Tchebycheff and latency of Table III's rows
     for mr in cfg.mask_ratios:
         sel = [c for c in rows if c.table == "III" and c.mask_ratio == mr]
         if sel:
-            fig, axes = plt.subplots(1, 3, figsize=(15, 4))
-            for c in sel:
-                s = evals[c.eval_key()]["stepwise_10"]
-                x = [10 * i + 5 for i in range(len(s["ap"]))]
-                for ax, key, scale in zip(axes, ("ap", "tchebycheff", "latency_s"), (1, 1, 1e3), strict=True):
-                    ax.plot(x, [v * scale for v in s[key]], marker="o", label=NAMES[c.method])
-            for ax, name in zip(axes, ("AP", "Tchebycheff distance", "latency (ms)"), strict=True):
-                ax.set(xlabel="slot (10-slot means)", ylabel=name)
-            axes[0].legend(fontsize=7)
-            fig.suptitle(f"Fig. 6: step-wise performance, mask ratio {mr:g}")
-            save(fig, f"fig6_stepwise_mr{mr:g}.png")
+            stepwise(sel, ("ap", "tchebycheff", "latency_s"), lambda c: NAMES[c.method],
+                     f"Fig. 6: step-wise performance, mask ratio {mr:g}", f"fig6_stepwise_mr{mr:g}.png")  # fmt: skip
     # Figs. 7-9: HPPO-AT under weights, partner types, compression points
     for prefix, name in (("weights", "fig7_weights"), ("partners", "fig8_partners"), ("mask ratio", "fig9_tau")):
         sel = [c for c in rows if c.table == "IV" and c.label.startswith(prefix)]
         if sel:
-            fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-            for c in sel:
-                s = evals[c.eval_key()]["stepwise_10"]
-                x = [10 * i + 5 for i in range(len(s["ap"]))]
-                axes[0].plot(x, s["ap"], marker="o", label=c.label)
-                axes[1].plot(x, [1e3 * v for v in s["latency_s"]], marker="o", label=c.label)
-            axes[0].set(xlabel="slot (10-slot means)", ylabel="AP")
-            axes[1].set(xlabel="slot (10-slot means)", ylabel="latency (ms)")
-            axes[0].legend(fontsize=7)
-            fig.suptitle(f"HPPO-AT, {prefix}")
-            save(fig, f"{name}.png")
+            stepwise(sel, ("ap", "latency_s"), lambda c: c.label, f"HPPO-AT, {prefix}", f"{name}.png")
     return written
