@@ -13,7 +13,7 @@ from rsl_rl.algorithms import PPO
 from tensordict import TensorDict
 from torch import nn
 
-from agcp_mj.rl.runner import HierarchicalRunner
+from agcp_mj.rl.runner import HierarchicalRunner, completed_decisions, env_sequences
 
 
 def vtrace(
@@ -92,19 +92,13 @@ class ImpalaRunner(HierarchicalRunner):
     def _update_high(self, high: dict, done_high: dict) -> dict[str, float] | None:
         if not done_high["index"]:
             return None
-        index = torch.cat(done_high["index"])
-        obs = torch.cat(high["obs"])[index]
-        action = torch.cat(high["action"])[index]
-        log_prob = torch.cat(high["log_prob"])[index]
-        env_of, t_of = torch.cat(high["env"])[index], torch.cat(high["t"])[index]
-        reward, slots = torch.cat(done_high["reward"]), torch.cat(done_high["slots"])
-        end, next_value = torch.cat(done_high["end"]), torch.cat(done_high["next_value"])
+        d = completed_decisions(high, done_high)
+        obs, action, log_prob = d["obs"], d["action"], d["log_prob"]
+        reward, slots, end, next_value = d["reward"], d["slots"], d["end"], d["next_value"]
         # one column per env, its completed decisions in time order, padded at the end (as episode ends)
-        envs = torch.unique(env_of).tolist()
-        rows = [torch.nonzero(env_of == e).flatten() for e in envs]
-        rows = [r[torch.argsort(t_of[r])] for r in rows]
+        rows = env_sequences(d["env"], d["t"])
         T = max(len(r) for r in rows)
-        pad = torch.full((T, len(envs)), -1, dtype=torch.long, device=index.device)
+        pad = torch.full((T, len(rows)), -1, dtype=torch.long, device=reward.device)
         for j, r in enumerate(rows):
             pad[: len(r), j] = r
         valid = pad >= 0

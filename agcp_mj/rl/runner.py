@@ -51,6 +51,25 @@ def semi_mdp_gae(
     return adv, adv + values
 
 
+def completed_decisions(high: dict, done_high: dict) -> dict:
+    """The high-level decisions of a rollout whose periods completed, [M, ...] each: ``obs``, ``action``,
+    ``log_prob``, ``value``, ``params`` (the distribution's), ``env`` and ``t`` (where and when each was
+    taken) from ``high``; ``reward`` (R^h), ``slots``, ``end`` and ``next_value`` from ``done_high``."""
+    index = torch.cat(done_high["index"])
+    out = {k: torch.cat(high[k])[index] for k in ("obs", "action", "log_prob", "value", "env", "t")}
+    out["params"] = tuple(torch.cat([p[i] for p in high["params"]])[index] for i in range(len(high["params"][0])))
+    return out | {k: torch.cat(done_high[k]) for k in ("reward", "slots", "end", "next_value")}
+
+
+def env_sequences(env_of: torch.Tensor, t_of: torch.Tensor) -> list[torch.Tensor]:
+    """Row indices of each env's decisions, in time order."""
+    seqs = []
+    for e in torch.unique(env_of).tolist():
+        rows = torch.nonzero(env_of == e).flatten()
+        seqs.append(rows[torch.argsort(t_of[rows])])
+    return seqs
+
+
 @dataclass(frozen=True, kw_only=True)
 class HppoTrainCfg:
     """Both levels of HPPO-AT (Table II defaults for each)."""
@@ -210,35 +229,23 @@ class HierarchicalRunner:
         enough = bool(done_high["index"]) and sum(len(i) for i in done_high["index"]) >= self.high_batches
         if not all_agree(enough, self.dist, self.device):  # all processes update together, or none does
             return None
-        index = torch.cat(done_high["index"])
-        obs = torch.cat(high["obs"])[index]
-        action = torch.cat(high["action"])[index]
-        log_prob = torch.cat(high["log_prob"])[index]
-        value = torch.cat(high["value"])[index][:, 0]
-        params = tuple(torch.cat([p[i] for p in high["params"]])[index] for i in range(len(high["params"][0])))
-        env_of = torch.cat(high["env"])[index]
-        t_of = torch.cat(high["t"])[index]
-        reward = torch.cat(done_high["reward"])
-        slots = torch.cat(done_high["slots"])
-        end = torch.cat(done_high["end"])
-        next_value = torch.cat(done_high["next_value"])
+        d = completed_decisions(high, done_high)
+        obs, value, slots, end = d["obs"], d["value"][:, 0], d["slots"], d["end"]
         cfg = self.cfg.high
-        reward = reward + (cfg.gamma**slots) * value * end.float()  # time-out bootstrap
+        reward = d["reward"] + (cfg.gamma**slots) * value * end.float()  # time-out bootstrap
         # each env's completed decisions in time order: the next decision's value is its bootstrap
-        M = len(index)
+        M = len(value)
         adv = torch.zeros(M, device=self.device)
-        for e in torch.unique(env_of).tolist():
-            rows = torch.nonzero(env_of == e).flatten()
-            rows = rows[torch.argsort(t_of[rows])]
+        for rows in env_sequences(d["env"], d["t"]):
             a, _ = semi_mdp_gae(reward[rows][:, None], value[rows][:, None], slots[rows][:, None],
-                                end[rows][:, None], next_value[rows][:, None], cfg.gamma, cfg.lam)  # fmt: skip
+                                end[rows][:, None], d["next_value"][rows][:, None], cfg.gamma, cfg.lam)  # fmt: skip
             adv[rows] = a[:, 0]
         st = RolloutStorage("rl", M, 1, obs, [1], self.device)
         st.observations[0] = obs
-        st.actions[0] = action
+        st.actions[0] = d["action"]
         st.values[0, :, 0] = value
-        st.actions_log_prob[0, :, 0] = log_prob
-        st.distribution_params = tuple(p[None] for p in params)
+        st.actions_log_prob[0, :, 0] = d["log_prob"]
+        st.distribution_params = tuple(p[None] for p in d["params"])
         st.returns[0, :, 0] = adv + value
         st.advantages[0, :, 0] = (adv - adv.mean()) / (adv.std() + 1e-8)
         st.step = 1
