@@ -65,11 +65,15 @@ class SubsetFuser:
     def fused(self, include: torch.Tensor) -> torch.Tensor:
         """Fused features [D, H, W] of the subset ``include`` [K] (bool)."""
         D, H, W = self.shape
+        return self._fused_cells(include)[0].view(H, W, D).permute(2, 0, 1)
+
+    def _fused_cells(self, include: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Fused features [H * W, D] of a subset and the cells [n] where they differ from the ego alone."""
         present = self.sent_rows & include.to(self.sent_rows.device)[None]  # [R, K]
         changed = torch.nonzero(present.any(1)).flatten()
         out = self.base.clone()
+        rows = self.rows[changed]
         if len(changed):
-            rows = self.rows[changed]
             with_ego = torch.cat([torch.ones_like(present[changed, :1]), present[changed]], dim=1)  # [n, A]
             fusion = self.model.fusion
             if isinstance(fusion, AttentionFusion):
@@ -77,11 +81,52 @@ class SubsetFuser:
                 out[rows] = fusion.finish(self.ego[rows], mixed).to(out.dtype)
             else:  # the same fusion on the changed cells, as one-cell maps
                 out[rows] = fusion(self.tokens[changed][..., None, None], with_ego[..., None, None])[..., 0, 0]
-        return out.view(H, W, D).permute(2, 0, 1)
+        return out, rows
 
     def heads(self, include: torch.Tensor) -> torch.Tensor:
-        """Head outputs [B, 9, H, W] of the subsets ``include`` [B, K]."""
-        return self.model.head(torch.stack([self.fused(row) for row in include]))
+        """Head outputs [B, 9, H, W] of the subsets ``include`` [B, K].
+
+        The head (a 3 x 3 convolution, ReLU, 1 x 1 convolution) of a subset differs from the ego-alone head
+        only on cells within one cell of a changed one: there it runs on the gathered 3 x 3 neighbourhoods,
+        elsewhere the ego-alone output is kept (equal to the dense head up to float rounding, tested); a
+        subset that changes more than ``DENSE_FRACTION`` of those cells runs the dense head."""
+        return torch.stack([self._head(row) for row in include])
+
+    DENSE_FRACTION = 0.5
+
+    def _head(self, include: torch.Tensor) -> torch.Tensor:
+        D, H, W = self.shape
+        fused, rows = self._fused_cells(include)
+        net = getattr(self.model.head, "net", None)
+        sparse = isinstance(net, torch.nn.Sequential) and len(net) == 3 and net[0].kernel_size == (3, 3)
+        touched = None
+        if sparse and len(rows):
+            mask = torch.zeros(H * W, dtype=fused.dtype, device=fused.device)
+            mask[rows] = 1
+            near = torch.nn.functional.max_pool2d(mask.view(1, 1, H, W), 3, 1, 1).flatten()
+            touched = torch.nonzero(near > 0).flatten()
+        if touched is None or len(touched) > self.DENSE_FRACTION * H * W:
+            if len(rows) == 0 and sparse:
+                return self.base_head.view(-1, H, W)
+            return self.model.head(fused.view(H, W, D).permute(2, 0, 1)[None])[0]
+        conv, _, last = net
+        padded = torch.nn.functional.pad(fused.view(H, W, D), (0, 0, 1, 1, 1, 1))  # [H + 2, W + 2, D]
+        ty, tx = touched // W, touched % W
+        patches = torch.stack([padded[ty + dy, tx + dx] for dy in range(3) for dx in range(3)], dim=1)  # [n, 9, D]
+        w1 = conv.weight.permute(0, 2, 3, 1).reshape(conv.out_channels, 9 * D)
+        hidden = torch.relu(torch.addmm(conv.bias, patches.reshape(len(touched), 9 * D).to(w1.dtype), w1.T))
+        values = torch.addmm(last.bias, hidden, last.weight.flatten(1).T)  # [n, 9]
+        out = self.base_head.clone()
+        out[:, touched] = values.T.to(out.dtype)
+        return out.view(-1, H, W)
+
+    @property
+    def base_head(self) -> torch.Tensor:
+        """The ego-alone head output [9, H * W]."""
+        if getattr(self, "_base_head", None) is None:
+            D, H, W = self.shape
+            self._base_head = self.model.head(self.base.view(H, W, D).permute(2, 0, 1)[None])[0].flatten(1)
+        return self._base_head
 
 
 @torch.no_grad()

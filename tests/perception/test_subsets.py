@@ -10,14 +10,15 @@ from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets
 GRID = BevGridCfg(x_range_m=(-8.0, 8.0), y_range_m=(-4.0, 4.0), pillar_m=0.5)
 
 
+@pytest.mark.parametrize("density", [0.3, 0.01])  # dense head / head on the changed neighbourhoods only
 @pytest.mark.parametrize("fusion", ["attention", "max"])
-def test_subset_fuser_equals_the_fusion_of_each_subset(fusion):
+def test_subset_fuser_equals_the_fusion_of_each_subset(fusion, density):
     torch.manual_seed(0)
     sizes = {"channels": 8, "widths": (8, 16), "depth": 1, "up_channels": 8, "features": 8, "heads": 2}
     cfg = PerceptionCfg(grid=GRID, fusion=fusion, **sizes)
     model = CoopDetector(cfg).eval()
     K, D, H, W = 3, 8, GRID.ny, GRID.nx
-    sent = torch.rand(K, H, W) < 0.3
+    sent = torch.rand(K, H, W) < density
     warped = torch.randn(K, D, H, W) * sent[:, None]
     msgs = PartnerMessages(torch.randn(D, H, W), warped, sent, torch.zeros(K))
     include = all_subsets(K)
