@@ -180,7 +180,9 @@ def summarize(per_episode: list[float]) -> tuple[float, float]:
     return float(x.mean()), t95(len(x)) * float(x.std()) / math.sqrt(len(x))
 
 
-def _evaluate(cell: Cell, cfg: ReproduceCfg, runs: list[Path]) -> dict:
+def evaluate_cell(cell: Cell, cfg: ReproduceCfg, runs: list[Path]) -> dict:
+    """Every row of a table is scored this way: ``cfg.eval_seeds`` x ``cfg.envs`` held-out test episodes of
+    the cell's setting, under the rule or each of ``runs`` (deterministic); per-episode and 10-slot means."""
     traces = load_trace_set(cfg.folder(cell.fusion, test=True), cfg.device)
     env_cfg = cell.env(cfg.env)
     per_slot: dict[str, list[torch.Tensor]] = {}
@@ -242,7 +244,7 @@ def run_reproduce(cfg: ReproduceCfg) -> dict[str, dict]:
                 evals[key] = json.loads(path.read_text())
             else:
                 runs = [cfg.out / "runs" / c.run_key(s) for s in cfg.train_seeds] if c.algo else []
-                evals[key] = _evaluate(c, cfg, runs)
+                evals[key] = evaluate_cell(c, cfg, runs)
                 path.write_text(json.dumps(evals[key]))
     from agcp_mj.rl.report import write_report
 
