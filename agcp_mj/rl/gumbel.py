@@ -117,7 +117,7 @@ class GumbelActorCritic(nn.Module):
                 alpha_loss.backward()
                 self.alpha_opt.step()
             self._soft_update()
-        return float(critic_loss)
+        return float(critic_loss.detach())
 
     @torch.no_grad()
     def _soft_update(self) -> None:

@@ -151,7 +151,7 @@ class DQNLevel(nn.Module):
         self.updates += 1
         if target_update and self.updates % target_update == 0:
             self.target.load_state_dict(self.q.state_dict())
-        return float(loss)
+        return float(loss.detach())
 
 
 class OffPolicyRunner:
