@@ -46,6 +46,7 @@ class SubsetFuser:
 
     def __init__(self, model: CoopDetector, msgs: PartnerMessages):
         self.model, self.msgs = model, msgs
+        self._base_head: torch.Tensor | None = None
         D, H, W = msgs.ego.shape
         self.shape = (D, H, W)
         fusion = model.fusion
@@ -123,7 +124,7 @@ class SubsetFuser:
     @property
     def base_head(self) -> torch.Tensor:
         """The ego-alone head output [9, H * W]."""
-        if getattr(self, "_base_head", None) is None:
+        if self._base_head is None:
             D, H, W = self.shape
             self._base_head = self.model.head(self.base.view(H, W, D).permute(2, 0, 1)[None])[0].flatten(1)
         return self._base_head
