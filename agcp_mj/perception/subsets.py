@@ -47,6 +47,8 @@ class SubsetFuser:
     def __init__(self, model: CoopDetector, msgs: PartnerMessages):
         self.model, self.msgs = model, msgs
         self._base_head: torch.Tensor | None = None
+        net = getattr(model.head, "net", None)  # CenterHead: 3 x 3 conv, ReLU, 1 x 1 conv
+        self._sparse_head = isinstance(net, torch.nn.Sequential) and len(net) == 3 and net[0].kernel_size == (3, 3)
         D, H, W = msgs.ego.shape
         self.shape = (D, H, W)
         fusion = model.fusion
@@ -98,19 +100,17 @@ class SubsetFuser:
     def _head(self, include: torch.Tensor) -> torch.Tensor:
         D, H, W = self.shape
         fused, rows = self._fused_cells(include)
-        net = getattr(self.model.head, "net", None)
-        sparse = isinstance(net, torch.nn.Sequential) and len(net) == 3 and net[0].kernel_size == (3, 3)
-        touched = None
-        if sparse and len(rows):
-            mask = torch.zeros(H * W, dtype=fused.dtype, device=fused.device)
-            mask[rows] = 1
-            near = torch.nn.functional.max_pool2d(mask.view(1, 1, H, W), 3, 1, 1).flatten()
-            touched = torch.nonzero(near > 0).flatten()
-        if touched is None or len(touched) > self.DENSE_FRACTION * H * W:
-            if len(rows) == 0 and sparse:
-                return self.base_head.view(-1, H, W)
+        if not self._sparse_head:
             return self.model.head(fused.view(H, W, D).permute(2, 0, 1)[None])[0]
-        conv, _, last = net
+        if not len(rows):
+            return self.base_head.view(-1, H, W)
+        mask = torch.zeros(H * W, dtype=fused.dtype, device=fused.device)
+        mask[rows] = 1
+        near = torch.nn.functional.max_pool2d(mask.view(1, 1, H, W), 3, 1, 1).flatten()
+        touched = torch.nonzero(near > 0).flatten()
+        if len(touched) > self.DENSE_FRACTION * H * W:
+            return self.model.head(fused.view(H, W, D).permute(2, 0, 1)[None])[0]
+        conv, _, last = self.model.head.net
         padded = torch.nn.functional.pad(fused.view(H, W, D), (0, 0, 1, 1, 1, 1))  # [H + 2, W + 2, D]
         ty, tx = touched // W, touched % W
         patches = torch.stack([padded[ty + dy, tx + dx] for dy in range(3) for dx in range(3)], dim=1)  # [n, 9, D]

@@ -75,7 +75,7 @@ def _rel(path: Path) -> str:
 
 
 def _episodes(folder: Path) -> str:
-    n = len(sorted(folder.glob("episode_*.npz")))
+    n = len(list(folder.glob("episode_*.npz")))
     return f"`{_rel(folder)}` ({n} episode{'s' if n != 1 else ''})"
 
 
