@@ -8,7 +8,7 @@ One ``World`` per env; the ego is the world's ego CAV (agent 0), the candidates 
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
@@ -29,7 +29,7 @@ from agcp_mj.perception.message import confidence_map
 from agcp_mj.perception.model import CoopDetector
 from agcp_mj.perception.pillars import crop
 from agcp_mj.perception.samples import Frame, episode_frames, relative_poses
-from agcp_mj.perception.subsets import PartnerMessages, all_subsets, partner_messages, subset_aps
+from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets, partner_messages, subset_aps
 from agcp_mj.perception.training import model_from_checkpoint
 from agcp_mj.scene import World
 
@@ -68,6 +68,8 @@ class LiveSlot:
     yaw_roll: torch.Tensor  # [A, 2]
     speed: torch.Tensor  # [A]
     ap_cache: dict[tuple[int, int], float]
+    fusers: dict[int, SubsetFuser] = field(default_factory=dict)
+    """The slot's subset fusers by tau index, built when an AP is first asked for."""
     view: dict | None = None
     """With ``LiveSource.keep_views``: the raw frame (``record_frame``'s arrays: sensor-frame points, world
     poses and boxes) and every agent's confidence map [A, H, W] (visualisation)."""
@@ -251,15 +253,17 @@ class LiveSource:
         return torch.stack([s.conf_feat for s in self.slots])
 
     def subset_ap(self, env: int, codes: list[int], tau: int | None = None) -> list[float]:
-        """AP of the subsets ``codes`` at env ``env``'s current slot (cached per slot). Subsets are fused in
-        the aligned batches of ``chunk`` consecutive codes that a recording with the same chunk uses, so
-        that live mode and a trace agree exactly on one device (batch shapes change float rounding)."""
+        """AP of the subsets ``codes`` at env ``env``'s current slot (cached per slot, as is the slot's
+        ``SubsetFuser`` per tau). A subset's AP does not depend on which others are asked for with it, so live
+        mode and a trace of the same world agree exactly on one device."""
         slot, tau = self.slots[env], self.tau if tau is None else tau
-        subsets = all_subsets(self.num_candidates).to(self.model_device)
-        for start in sorted({c // self.chunk * self.chunk for c in codes if (tau, c) not in slot.ap_cache}):
-            block = list(range(start, min(start + self.chunk, len(subsets))))
-            aps = subset_aps(self.model, slot.messages[tau], subsets[block], slot.gt, self.chunk).tolist()
-            slot.ap_cache.update({(tau, c): ap for c, ap in zip(block, aps, strict=True)})
+        todo = sorted({c for c in codes if (tau, c) not in slot.ap_cache})
+        if todo:
+            if tau not in slot.fusers:
+                slot.fusers[tau] = SubsetFuser(self.model, slot.messages[tau])
+            subsets = all_subsets(self.num_candidates).to(self.model_device)[todo]
+            aps = subset_aps(slot.fusers[tau], subsets, slot.gt, self.chunk).tolist()
+            slot.ap_cache.update({(tau, c): ap for c, ap in zip(todo, aps, strict=True)})
         return [slot.ap_cache[(tau, c)] for c in codes]
 
     def ap(self, codes: torch.Tensor) -> torch.Tensor:

@@ -23,7 +23,7 @@ from agcp_mj.env.trace import TRACE_VERSION, file_sha256, save_trace
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import WorldLidar
 from agcp_mj.paths import asset_path
-from agcp_mj.perception.subsets import all_subsets, subset_aps
+from agcp_mj.perception.subsets import SubsetFuser, all_subsets, subset_aps
 from agcp_mj.perception.training import resolve_device
 from agcp_mj.scene import World
 
@@ -46,8 +46,7 @@ class TraceGenCfg:
     device: str = "auto"
     """Torch device of the perception model."""
     chunk: int = 16
-    """Subsets fused per batch (live mode with the same chunk on the same device reproduces the trace
-    exactly)."""
+    """Subsets decoded per batch (bounds memory; the APs do not depend on it)."""
     workers: int = 1
     """Episodes recorded in parallel processes (they share the GPU)."""
     threads: int = 1
@@ -65,8 +64,7 @@ class TraceGenCfg:
 
 def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.ndarray]:
     """Steps env 0 of a live source for ``slots`` slots and returns its trace arrays (``agcp_mj.env.trace``)."""
-    C, T = source.num_candidates, len(source.taus)
-    include = all_subsets(C).to(source.model_device)
+    include = all_subsets(source.num_candidates).to(source.model_device)
     rec: dict[str, list] = {
         k: []
         for k in ("pos", "yaw_roll", "speed", "cav_state", "conf_feat", "conf_peak", "payload_bits", "ap", "num_gt")
@@ -81,9 +79,9 @@ def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.n
         rec["conf_peak"].append(s.conf_peak.numpy())
         rec["payload_bits"].append(np.stack([m.bits.cpu().numpy() for m in s.messages]))
         rec["ap"].append(
-            np.stack([subset_aps(source.model, s.messages[t], include, s.gt, chunk).numpy() for t in range(T)]).astype(
-                np.float32
-            )
+            np.stack(
+                [subset_aps(SubsetFuser(source.model, m), include, s.gt, chunk).numpy() for m in s.messages]
+            ).astype(np.float32)
         )
         rec["num_gt"].append(len(s.gt))
         if n + 1 < slots:

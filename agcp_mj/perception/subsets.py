@@ -38,113 +38,155 @@ def partner_messages(
 
 
 class SubsetFuser:
-    """Fuses the ego with many subsets of the same partners' messages (one slot, one tau), sharing what the
-    subsets share: the per-agent attention keys, values and scores are computed once, on the cells some
-    partner sent; each subset then recombines them only on the cells its own partners sent, and every other
-    cell keeps the ego-alone fused feature. Equal to ``model.fusion`` on each subset up to float rounding
-    (tested), and much cheaper for the 2^C subsets of a trace slot."""
+    """Fuses the ego with many subsets of the same partners' messages (one slot, one tau) by tabulating what
+    the subsets share. A cell's fused feature depends only on which of the subset's partners sent that cell,
+    a submask of the cell's senders; the head output at a cell (3 x 3 convolution, ReLU, 1 x 1 convolution)
+    only on which of them sent a cell of its 3 x 3 neighbourhood. So the fuser computes every (cell, submask)
+    once, at most 2^m per cell with m senders (with sparse messages one or two), instead of once per subset,
+    and a subset's fused map or head output is a gather from those tables. Equal to ``model.fusion`` and
+    ``model.head`` on each subset up to float rounding (tested). The tables are built in one fixed order and
+    batching, so a subset's result does not depend on which other subsets are asked for, or in what batches
+    (a trace and a live run agree bit for bit)."""
+
+    BLOCK = 32768
+    """Table entries computed per batch (bounds the memory of one batch)."""
+    MAX_PARTNERS = 10
+    """The tables index every cell by a submask of the K partners: [cells, 2^K] entries."""
 
     def __init__(self, model: CoopDetector, msgs: PartnerMessages):
         self.model, self.msgs = model, msgs
-        self._base_head: torch.Tensor | None = None
-        net = getattr(model.head, "net", None)  # CenterHead: 3 x 3 conv, ReLU, 1 x 1 conv
-        self._sparse_head = isinstance(net, torch.nn.Sequential) and len(net) == 3 and net[0].kernel_size == (3, 3)
-        D, H, W = msgs.ego.shape
-        self.shape = (D, H, W)
+        K, H, W = msgs.sent.shape
+        if K > self.MAX_PARTNERS:
+            raise ValueError(f"SubsetFuser tabulates 2^K partner submasks per cell; K = {K} > {self.MAX_PARTNERS}")
+        D = msgs.ego.shape[0]
+        self.shape, self.num_partners = (D, H, W), K
+        dev = msgs.sent.device
+        bits = 1 << torch.arange(K, device=dev)
+        self.codes = (msgs.sent.reshape(K, H * W).long() * bits[:, None]).sum(0)  # [N] which partners sent a cell
+        self.senders = int((msgs.sent.reshape(K, -1).any(1).long() * bits).sum())  # partners that sent anything
+        self.ego = msgs.ego.permute(1, 2, 0).reshape(H * W, D)
         fusion = model.fusion
-        ego = msgs.ego.permute(1, 2, 0).reshape(H * W, D)
-        self.ego = ego
-        sent = msgs.sent.reshape(len(msgs.sent), H * W)  # [K, N]
-        self.rows = torch.nonzero(sent.any(0)).flatten()  # cells some partner sent
-        self.sent_rows = sent[:, self.rows].T  # [R, K]
-        tokens = torch.cat([ego[None], msgs.warped.permute(0, 2, 3, 1).reshape(-1, H * W, D)])[:, self.rows]
+        rows = torch.nonzero(self.codes).flatten()  # cells some partner sent
+        self._row_of = torch.full((H * W,), -1, dtype=torch.long, device=dev)
+        self._row_of[rows] = torch.arange(len(rows), device=dev)
+        tokens = torch.cat([self.ego[None], msgs.warped.permute(0, 2, 3, 1).reshape(K, H * W, D)])[:, rows]
         self.tokens = tokens.permute(1, 0, 2)  # [R, A, D]
         if isinstance(fusion, AttentionFusion):
-            self.base = fusion.finish(ego, fusion.ego_only(ego))  # every cell of the ego-alone fusion
+            self.base = fusion.finish(self.ego, fusion.ego_only(self.ego))  # every cell of the ego-alone fusion
             self.scores, self.values = fusion.scores_values(self.tokens)
         else:
-            self.base = ego
+            self.base = self.ego
+        self.table, self.index = self._fused_table(rows)
+        net = getattr(model.head, "net", None)  # CenterHead: 3 x 3 conv, ReLU, 1 x 1 conv
+        self._tabulated_head = isinstance(net, torch.nn.Sequential) and len(net) == 3 and net[0].kernel_size == (3, 3)
+        self._head_table: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+
+    def _submask_pairs(self, codes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every (cell, nonzero submask of ``codes[cell]``), submask-major, cells ascending."""
+        cells, masks = [], []
+        for p in range(1, 1 << self.num_partners):
+            c = torch.nonzero((codes & p) == p).flatten()
+            cells.append(c)
+            masks.append(torch.full_like(c, p))
+        return torch.cat(cells), torch.cat(masks)
+
+    def _present(self, masks: torch.Tensor) -> torch.Tensor:
+        """[n, A] bool: the ego and the partners of each submask."""
+        bits = (masks[:, None] >> torch.arange(self.num_partners, device=masks.device)) & 1
+        return torch.cat([torch.ones_like(bits[:, :1]), bits], dim=1).bool()
+
+    def _fused_table(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """table [N + E, D] (the ego-alone features of the N cells, then one entry per (cell, submask)) and
+        index [N, 2^K] (int32): the table row of a cell fused with a submask of its senders."""
+        N = self.codes.numel()
+        cells, masks = self._submask_pairs(self.codes)
+        index = torch.arange(N, dtype=torch.int32, device=cells.device)[:, None].repeat(1, 1 << self.num_partners)
+        index[cells, masks] = N + torch.arange(len(cells), dtype=torch.int32, device=cells.device)
+        fusion, parts = self.model.fusion, [self.base]
+        for i in range(0, len(cells), self.BLOCK):
+            c, j = cells[i : i + self.BLOCK], self._row_of[cells[i : i + self.BLOCK]]
+            with_ego = self._present(masks[i : i + self.BLOCK])
+            if isinstance(fusion, AttentionFusion):
+                mixed = fusion.mix(self.scores[j], self.values[j], ~with_ego)
+                parts.append(fusion.finish(self.ego[c], mixed).to(self.base.dtype))
+            else:  # the same fusion on the cells, as one-cell maps
+                parts.append(fusion(self.tokens[j][..., None, None], with_ego[..., None, None])[..., 0, 0])
+        return torch.cat(parts), index
+
+    def _codes_of(self, include: torch.Tensor) -> torch.Tensor:
+        bits = 1 << torch.arange(self.num_partners, device=self.codes.device)
+        return (include.to(self.codes.device).long() * bits).sum(-1)
 
     def fused(self, include: torch.Tensor) -> torch.Tensor:
         """Fused features [D, H, W] of the subset ``include`` [K] (bool)."""
         D, H, W = self.shape
-        return self._fused_cells(include)[0].view(H, W, D).permute(2, 0, 1)
-
-    def _fused_cells(self, include: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Fused features [H * W, D] of a subset and the cells [n] where they differ from the ego alone."""
-        present = self.sent_rows & include.to(self.sent_rows.device)[None]  # [R, K]
-        changed = torch.nonzero(present.any(1)).flatten()
-        out = self.base.clone()
-        rows = self.rows[changed]
-        if len(changed):
-            with_ego = torch.cat([torch.ones_like(present[changed, :1]), present[changed]], dim=1)  # [n, A]
-            fusion = self.model.fusion
-            if isinstance(fusion, AttentionFusion):
-                mixed = fusion.mix(self.scores[changed], self.values[changed], ~with_ego)
-                out[rows] = fusion.finish(self.ego[rows], mixed).to(out.dtype)
-            else:  # the same fusion on the changed cells, as one-cell maps
-                out[rows] = fusion(self.tokens[changed][..., None, None], with_ego[..., None, None])[..., 0, 0]
-        return out, rows
+        p = self.codes & self._codes_of(include)
+        rows = self.index.gather(1, p[:, None].to(torch.long))[:, 0].long()
+        return self.table[rows].view(H, W, D).permute(2, 0, 1)
 
     def heads(self, include: torch.Tensor) -> torch.Tensor:
-        """Head outputs [B, 9, H, W] of the subsets ``include`` [B, K].
+        """Head outputs [B, 9, H, W] of the subsets ``include`` [B, K] (bool)."""
+        _, H, W = self.shape
+        if not self._tabulated_head:
+            return self.model.head(torch.stack([self.fused(row) for row in include]))
+        table, index, reach = self._heads()
+        p = reach[None] & self._codes_of(include)[:, None]  # [B, N]
+        rows = index.gather(1, p.T.to(torch.long)).T.long()  # [B, N]
+        return table[rows].permute(0, 2, 1).reshape(len(include), -1, H, W)
 
-        The head (a 3 x 3 convolution, ReLU, 1 x 1 convolution) of a subset differs from the ego-alone head
-        only on cells within one cell of a changed one: there it runs on the gathered 3 x 3 neighbourhoods,
-        elsewhere the ego-alone output is kept (equal to the dense head up to float rounding, tested); a
-        subset that changes more than ``DENSE_FRACTION`` of those cells runs the dense head."""
-        return torch.stack([self._head(row) for row in include])
-
-    DENSE_FRACTION = 0.5
-
-    def _head(self, include: torch.Tensor) -> torch.Tensor:
-        D, H, W = self.shape
-        fused, rows = self._fused_cells(include)
-        if not self._sparse_head:
-            return self.model.head(fused.view(H, W, D).permute(2, 0, 1)[None])[0]
-        if not len(rows):
-            return self.base_head.view(-1, H, W)
-        mask = torch.zeros(H * W, dtype=fused.dtype, device=fused.device)
-        mask[rows] = 1
-        near = torch.nn.functional.max_pool2d(mask.view(1, 1, H, W), 3, 1, 1).flatten()
-        touched = torch.nonzero(near > 0).flatten()
-        if len(touched) > self.DENSE_FRACTION * H * W:
-            return self.model.head(fused.view(H, W, D).permute(2, 0, 1)[None])[0]
-        conv, _, last = self.model.head.net
-        padded = torch.nn.functional.pad(fused.view(H, W, D), (0, 0, 1, 1, 1, 1))  # [H + 2, W + 2, D]
-        ty, tx = touched // W, touched % W
-        patches = torch.stack([padded[ty + dy, tx + dx] for dy in range(3) for dx in range(3)], dim=1)  # [n, 9, D]
-        w1 = conv.weight.permute(0, 2, 3, 1).reshape(conv.out_channels, 9 * D)
-        hidden = torch.relu(torch.addmm(conv.bias, patches.reshape(len(touched), 9 * D).to(w1.dtype), w1.T))
-        values = torch.addmm(last.bias, hidden, last.weight.flatten(1).T)  # [n, 9]
-        out = self.base_head.clone()
-        out[:, touched] = values.T.to(out.dtype)
-        return out.view(-1, H, W)
-
-    @property
-    def base_head(self) -> torch.Tensor:
-        """The ego-alone head output [9, H * W]."""
-        if self._base_head is None:
+    def _heads(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """The head table [N + E, 9] (the ego-alone head of the N cells, then one entry per (cell, submask of
+        the partners that sent a cell of its 3 x 3 neighbourhood)), its index [N, 2^K] and those partners
+        [N] (``reach``). Built on first use."""
+        if self._head_table is None:
             D, H, W = self.shape
-            self._base_head = self.model.head(self.base.view(H, W, D).permute(2, 0, 1)[None])[0].flatten(1)
-        return self._base_head
+            N, dev = H * W, self.codes.device
+            conv, _, last = self.model.head.net
+            base = self.model.head(self.base.view(H, W, D).permute(2, 0, 1)[None])[0].flatten(1).T  # [N, 9]
+            # The 9 neighbours of every cell (conv weight order: dy, then dx); off the map: a zero feature.
+            yx = torch.arange(N, device=dev)
+            y, x = yx // W, yx % W
+            nbrs = []
+            for dy in (-1, 0, 1):
+                for dx in (-1, 0, 1):
+                    inside = (y + dy >= 0) & (y + dy < H) & (x + dx >= 0) & (x + dx < W)
+                    nbrs.append(torch.where(inside, yx + dy * W + dx, N))
+            nbr = torch.stack(nbrs, dim=1)  # [N, 9], N = off the map
+            codes = torch.cat([self.codes, self.codes.new_zeros(1)])
+            reach = torch.zeros_like(self.codes)
+            for o in range(9):
+                reach |= codes[nbr[:, o]]
+            table = torch.cat([self.table, self.table.new_zeros(1, D)])
+            index = torch.cat([self.index, torch.full_like(self.index[:1], len(self.table))])
+            cells, masks = self._submask_pairs(reach)
+            w1 = conv.weight.permute(0, 2, 3, 1).reshape(conv.out_channels, 9 * D)
+            parts = [base]
+            for i in range(0, len(cells), self.BLOCK):
+                nb, q = nbr[cells[i : i + self.BLOCK]], masks[i : i + self.BLOCK, None]  # [n, 9], [n, 1]
+                patches = table[index[nb, (q & codes[nb])].long()]  # [n, 9, D]
+                hidden = torch.relu(torch.addmm(conv.bias, patches.reshape(len(nb), 9 * D).to(w1.dtype), w1.T))
+                parts.append(torch.addmm(last.bias, hidden, last.weight.flatten(1).T).to(base.dtype))
+            head_index = torch.arange(N, dtype=torch.int32, device=dev)[:, None].repeat(1, 1 << self.num_partners)
+            head_index[cells, masks] = N + torch.arange(len(cells), dtype=torch.int32, device=dev)
+            self._head_table = (torch.cat(parts), head_index, reach)
+        return self._head_table
 
 
 @torch.no_grad()
-def subset_aps(
-    model: CoopDetector, msgs: PartnerMessages, include: torch.Tensor, gt_boxes: torch.Tensor, chunk: int = 8
-) -> torch.Tensor:
+def subset_aps(fuser: SubsetFuser, include: torch.Tensor, gt_boxes: torch.Tensor, chunk: int = 8) -> torch.Tensor:
     """AP@0.5 [B] (``frame_ap``: empty cases as documented there) of each subset of ``include`` [B, K]
-    against the frame's ground truth ``gt_boxes`` [G, 7] (ego level frame). Decoding runs on the CPU: its
-    NMS is a sequential loop, which on a GPU would synchronise at every box."""
-    fuser = SubsetFuser(model, msgs)
-    gt = gt_boxes.cpu()
-    out = []
-    for i in range(0, len(include), chunk):
-        heads = fuser.heads(include[i : i + chunk]).float().cpu()
-        for det in decode(heads, model.cfg.grid, model.stride):
-            out.append(frame_ap(det.boxes, det.scores, gt))
-    return torch.tensor(out, dtype=torch.float64)
+    against the frame's ground truth ``gt_boxes`` [G, 7] (ego level frame), ``chunk`` subsets decoded at a
+    time. Subsets that differ only in partners that sent nothing have the same detections and are decoded
+    once. Decoding runs on the CPU: its NMS is a sequential loop, which on a GPU would synchronise at every
+    box."""
+    effective = fuser._codes_of(include) & fuser.senders
+    unique, inverse = torch.unique(effective, return_inverse=True)
+    rows = ((unique[:, None] >> torch.arange(fuser.num_partners, device=unique.device)) & 1).bool()
+    gt, aps = gt_boxes.cpu(), []
+    for i in range(0, len(rows), chunk):
+        heads = fuser.heads(rows[i : i + chunk]).float().cpu()
+        aps += [frame_ap(det.boxes, det.scores, gt) for det in decode(heads, fuser.model.cfg.grid, fuser.model.stride)]
+    return torch.tensor(aps, dtype=torch.float64)[inverse.cpu()]
 
 
 def all_subsets(k: int, device: torch.device | str = "cpu") -> torch.Tensor:

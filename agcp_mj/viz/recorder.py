@@ -201,7 +201,8 @@ class EpisodeRecorder:
         msgs = live.messages[self.source.tau]
         fused = entry["fused"][0].to(msgs.sent.device)
         with torch.no_grad():
-            head = SubsetFuser(model, msgs).heads(fused[None]).float().cpu()
+            fuser = live.fusers.get(self.source.tau) or SubsetFuser(model, msgs)
+            head = fuser.heads(fused[None]).float().cpu()
         det = decode(head, model.cfg.grid, model.stride)[0]
         keep = det.scores >= self.cfg.score_min
         boxes, scores = det.boxes[keep], det.scores[keep]

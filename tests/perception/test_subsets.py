@@ -5,22 +5,28 @@ import torch
 
 from agcp_mj.config import BevGridCfg
 from agcp_mj.perception.model import CoopDetector, PerceptionCfg
-from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets
+from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets, subset_aps
 
 GRID = BevGridCfg(x_range_m=(-8.0, 8.0), y_range_m=(-4.0, 4.0), pillar_m=0.5)
 
 
-@pytest.mark.parametrize("density", [0.3, 0.01])  # dense head / head on the changed neighbourhoods only
-@pytest.mark.parametrize("fusion", ["attention", "max"])
-def test_subset_fuser_equals_the_fusion_of_each_subset(fusion, density):
-    torch.manual_seed(0)
-    sizes = {"channels": 8, "widths": (8, 16), "depth": 1, "up_channels": 8, "features": 8, "heads": 2}
-    cfg = PerceptionCfg(grid=GRID, fusion=fusion, **sizes)
-    model = CoopDetector(cfg).eval()
-    K, D, H, W = 3, 8, GRID.ny, GRID.nx
+SIZES = {"channels": 8, "widths": (8, 16), "depth": 1, "up_channels": 8, "features": 8, "heads": 2}
+
+
+def _setup(fusion: str, density: float, K: int = 3, seed: int = 0) -> tuple[CoopDetector, PartnerMessages]:
+    torch.manual_seed(seed)
+    model = CoopDetector(PerceptionCfg(grid=GRID, fusion=fusion, **SIZES)).eval()
+    D, H, W = 8, GRID.ny, GRID.nx
     sent = torch.rand(K, H, W) < density
     warped = torch.randn(K, D, H, W) * sent[:, None]
-    msgs = PartnerMessages(torch.randn(D, H, W), warped, sent, torch.zeros(K))
+    return model, PartnerMessages(torch.randn(D, H, W), warped, sent, torch.zeros(K))
+
+
+@pytest.mark.parametrize("density", [0.9, 0.3, 0.01])  # most cells sent by several partners .. a few by one
+@pytest.mark.parametrize("fusion", ["attention", "max"])
+def test_subset_fuser_equals_the_fusion_of_each_subset(fusion, density):
+    model, msgs = _setup(fusion, density)
+    K, (_, H, W), warped, sent = 3, msgs.ego.shape, msgs.warped, msgs.sent
     include = all_subsets(K)
     with torch.no_grad():
         fast = SubsetFuser(model, msgs).heads(include)
@@ -30,3 +36,33 @@ def test_subset_fuser_equals_the_fusion_of_each_subset(fusion, density):
             ref = model.head(model.fusion(stack, present))[0]
             assert torch.allclose(fast[b], ref, atol=1e-5), f"subset {b}"
     assert not torch.allclose(fast[0], fast[-1], atol=1e-3)  # the partners do change the result
+
+
+def test_a_subsets_result_does_not_depend_on_the_others_asked_for():
+    """Bit for bit: a trace (every subset at once) and a live run (a few at a time) must agree exactly."""
+    model, msgs = _setup("attention", 0.3, K=4)
+    include = all_subsets(4)
+    with torch.no_grad():
+        together = SubsetFuser(model, msgs).heads(include)
+        for b in (0, 5, 15):
+            alone = SubsetFuser(model, msgs).heads(include[b : b + 1])[0]
+            assert torch.equal(together[b], alone)
+
+
+def test_a_partner_that_sent_nothing_changes_no_ap():
+    model, msgs = _setup("attention", 0.3, K=3)
+    msgs.sent[2] = False
+    msgs.warped[2] = 0
+    include = all_subsets(3)
+    gt = torch.tensor([[1.0, 0.5, -1.0, 4.0, 1.8, 1.5, 0.1]])
+    with torch.no_grad():
+        aps = subset_aps(SubsetFuser(model, msgs), include, gt, chunk=3)
+        heads = SubsetFuser(model, msgs).heads(include)
+    assert torch.equal(aps[:4], aps[4:])  # subsets s and s + partner 2
+    assert torch.equal(heads[:4], heads[4:])
+
+
+def test_too_many_partners_for_the_tables_is_an_error():
+    model, msgs = _setup("max", 0.1, K=SubsetFuser.MAX_PARTNERS + 1)
+    with pytest.raises(ValueError, match="2\\^K partner submasks"):
+        SubsetFuser(model, msgs)
