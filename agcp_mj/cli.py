@@ -13,6 +13,7 @@ from agcp_mj.bench.env import EnvBenchCfg
 from agcp_mj.bench.lidar import LidarBenchCfg
 from agcp_mj.bench.perception import PerceptionBenchCfg
 from agcp_mj.bench.physics import PhysicsBenchCfg
+from agcp_mj.bench.subsets import SubsetBenchCfg
 from agcp_mj.bench.train import TrainBenchCfg
 from agcp_mj.config import WorldCfg
 from agcp_mj.demo import DemoCfg
@@ -80,13 +81,15 @@ def bench(
         Annotated[PhysicsBenchCfg, tyro.conf.subcommand("physics")]
         | Annotated[LidarBenchCfg, tyro.conf.subcommand("lidar")]
         | Annotated[PerceptionBenchCfg, tyro.conf.subcommand("perception")]
+        | Annotated[SubsetBenchCfg, tyro.conf.subcommand("subsets")]
         | Annotated[EnvBenchCfg, tyro.conf.subcommand("env")]
         | Annotated[TrainBenchCfg, tyro.conf.subcommand("train")],
         NoPrefix,
     ],
 ) -> None:
     """Benchmarks (table + JSON): ``physics`` (default world, steps/s), ``lidar`` (rays/s against
-    mj_multiRay and mujoco_warp), ``perception`` (encode / fuse time of the detector), ``env`` (decision-env
+    mj_multiRay and mujoco_warp), ``perception`` (encode / fuse time of the detector), ``subsets`` (the AP of
+    all 2^C partner subsets of a slot, tabulated against per-subset fusion), ``env`` (decision-env
     slot-steps/s in trace and live mode) or ``train`` (HPPO-AT's time to converge in trace mode)."""
     if isinstance(cfg, PhysicsBenchCfg):
         from agcp_mj.bench.physics import run_physics_bench
@@ -100,6 +103,10 @@ def bench(
         from agcp_mj.bench.env import run_env_bench
 
         run_env_bench(cfg)
+    elif isinstance(cfg, SubsetBenchCfg):
+        from agcp_mj.bench.subsets import run_subset_bench
+
+        run_subset_bench(cfg)
     elif isinstance(cfg, LidarBenchCfg):
         from agcp_mj.bench.lidar import run_lidar_bench
 

@@ -1,0 +1,99 @@
+"""Subset-fusion benchmark: the AP of all 2^C partner subsets of one live slot (what a trace stores per slot
+and operating point), through ``SubsetFuser`` against the anchor, the detector's own fusion and head run on
+each subset in turn, on the same slot and in the same process; the APs of the two are compared."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+
+from agcp_mj.bench.common import machine, print_table, write_json
+from agcp_mj.config import LidarCfg, to_jsonable
+from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.live import LiveSource, load_model_and_taus
+from agcp_mj.paths import asset_path
+from agcp_mj.perception.ap import frame_ap
+from agcp_mj.perception.detector import decode
+from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets, subset_aps
+from agcp_mj.perception.training import resolve_device
+
+
+@dataclass(frozen=True, kw_only=True)
+class SubsetBenchCfg:
+    """Subset-fusion timing settings."""
+
+    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
+    mask_ratios: tuple[float, ...] = (0.98, 0.78, 0.0)
+    """Operating points timed (each its tau from the model's evaluation)."""
+    world_seed: int = 7
+    slots: int = 3
+    """Slots simulated before the timed one."""
+    anchor: bool = True
+    """Also time the per-subset reference (slow at mask ratio 0: about a minute per operating point on CPU)."""
+    device: str = "auto"
+    lidar_device: str = "cpu"
+    threads: int = 1
+    chunk: int = 16
+    out: Path = Path("outputs/bench/subsets.json")
+
+
+@torch.no_grad()
+def reference_aps(model, msgs: PartnerMessages, include: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
+    """The anchor: ``model.fusion`` and ``model.head`` on each subset's own stack of messages."""
+    out = []
+    for row in include:
+        stack = torch.cat([msgs.ego[None], msgs.warped])[None]
+        present = torch.cat([torch.ones_like(msgs.sent[:1]), msgs.sent & row.to(msgs.sent.device)[:, None, None]])
+        head = model.head(model.fusion(stack, present[None])).float().cpu()
+        det = decode(head, model.cfg.grid, model.stride)[0]
+        out.append(frame_ap(det.boxes, det.scores, gt.cpu()))
+    return torch.tensor(out, dtype=torch.float64)
+
+
+def _timed(fn):
+    sync = torch.cuda.synchronize if torch.cuda.is_available() else (lambda: None)
+    sync()
+    t = time.perf_counter()
+    result = fn()
+    sync()
+    return result, time.perf_counter() - t
+
+
+def run_subset_bench(cfg: SubsetBenchCfg) -> dict:
+    torch.set_num_threads(max(1, cfg.threads))
+    device = resolve_device(cfg.device)
+    model, taus = load_model_and_taus(cfg.model, cfg.mask_ratios, device)
+    source = LiveSource(
+        EnvCfg(mask_ratio=cfg.mask_ratios[0]), model, taus, seed=cfg.world_seed, lidar=LidarCfg(device=cfg.lidar_device)
+    )
+    for _ in range(cfg.slots):
+        source.advance(torch.ones(1, dtype=torch.bool))
+    slot = source.slots[0]
+    include = all_subsets(source.num_candidates).to(source.model_device)
+    results, rows = [], []
+    for ratio, msgs in zip(source.mask_ratios, slot.messages, strict=True):
+        aps, seconds = _timed(lambda m=msgs: subset_aps(SubsetFuser(model, m), include, slot.gt, cfg.chunk))
+        r = {"mask_ratio": ratio, "tau": taus[ratio], "subsets": len(include), "fuser_s": seconds,
+             "sent_fraction": float(msgs.sent.float().mean())}  # fmt: skip
+        if cfg.anchor:
+            ref, r["anchor_s"] = _timed(lambda m=msgs: reference_aps(model, m, include, slot.gt))
+            r["speedup"] = r["anchor_s"] / seconds
+            r["ap_max_abs_diff"] = float((aps - ref).abs().max())
+            r["ap_differ"] = int(((aps - ref).abs() > 0).sum())
+        results.append(r)
+        rows.append({
+            "mask ratio": f"{ratio:.2f}", "subsets": len(include), "SubsetFuser": f"{seconds:.2f} s",
+            "anchor": f"{r['anchor_s']:.2f} s" if cfg.anchor else "-",
+            "speedup": f"{r['speedup']:.1f}x" if cfg.anchor else "-",
+            "APs differing": f"{r['ap_differ']} (max {r['ap_max_abs_diff']:.1e})" if cfg.anchor else "-",
+        })  # fmt: skip
+    print_table(rows, ["mask ratio", "subsets", "SubsetFuser", "anchor", "speedup", "APs differing"])
+    payload = {"machine": machine(), "torch": torch.__version__, "device": str(device),
+               "config": to_jsonable(asdict(cfg)), "results": results}  # fmt: skip
+    if device.type == "cuda":
+        payload["machine"]["gpu"] = torch.cuda.get_device_name()
+    write_json(cfg.out, payload)
+    return payload
