@@ -113,14 +113,15 @@ class SubsetFuser:
                 parts.append(fusion(self.tokens[j][..., None, None], with_ego[..., None, None])[..., 0, 0])
         return torch.cat(parts), index
 
-    def _codes_of(self, include: torch.Tensor) -> torch.Tensor:
+    def codes_of(self, include: torch.Tensor) -> torch.Tensor:
+        """Subset codes [...] (bit i = partner i) of ``include`` [..., K] (bool)."""
         bits = 1 << torch.arange(self.num_partners, device=self.codes.device)
         return (include.to(self.codes.device).long() * bits).sum(-1)
 
     def fused(self, include: torch.Tensor) -> torch.Tensor:
         """Fused features [D, H, W] of the subset ``include`` [K] (bool)."""
         D, H, W = self.shape
-        p = self.codes & self._codes_of(include)
+        p = self.codes & self.codes_of(include)
         rows = self.index.gather(1, p[:, None].to(torch.long))[:, 0].long()
         return self.table[rows].view(H, W, D).permute(2, 0, 1)
 
@@ -130,7 +131,7 @@ class SubsetFuser:
         if not self._tabulated_head:
             return self.model.head(torch.stack([self.fused(row) for row in include]))
         table, index, reach = self._heads()
-        p = reach[None] & self._codes_of(include)[:, None]  # [B, N]
+        p = reach[None] & self.codes_of(include)[:, None]  # [B, N]
         rows = index.gather(1, p.T.to(torch.long)).T.long()  # [B, N]
         return table[rows].permute(0, 2, 1).reshape(len(include), -1, H, W)
 
@@ -179,7 +180,7 @@ def subset_aps(fuser: SubsetFuser, include: torch.Tensor, gt_boxes: torch.Tensor
     time. Subsets that differ only in partners that sent nothing have the same detections and are decoded
     once. Decoding runs on the CPU: its NMS is a sequential loop, which on a GPU would synchronise at every
     box."""
-    effective = fuser._codes_of(include) & fuser.senders
+    effective = fuser.codes_of(include) & fuser.senders
     unique, inverse = torch.unique(effective, return_inverse=True)
     rows = ((unique[:, None] >> torch.arange(fuser.num_partners, device=unique.device)) & 1).bool()
     gt, aps = gt_boxes.cpu(), []
