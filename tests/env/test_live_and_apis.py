@@ -156,3 +156,29 @@ def test_the_high_level_history_keeps_the_states_of_past_decision_points(tmp_pat
     for _ in range(9):
         obs, _, done, _ = env.step(actions)
     assert bool(done.all()) and bool((obs["high_hist"][:, :2] == 0).all())  # a new episode starts empty
+
+
+@pytest.mark.parametrize(
+    "folder, fusion, ratios",
+    [
+        ("attention", "attention", [0.0, 0.78, 0.98]),
+        ("attention_test", "attention", [0.0, 0.78, 0.98]),
+        ("attention_3w", "attention", [0.0, 0.78, 0.98]),
+        ("attention_mr98", "attention", [0.98]),
+        ("max", "max", [0.0, 0.78, 0.98]),
+        ("max_test", "max", [0.0, 0.78, 0.98]),
+    ],
+)
+def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(folder, fusion, ratios):
+    import numpy as np
+
+    from agcp_mj.env.trace import file_sha256
+    from agcp_mj.paths import asset_path
+
+    traces = load_trace_set(asset_path("traces", folder))
+    assert traces.fusion == fusion and traces.mask_ratios.tolist() == ratios and traces.num_slots >= 100
+    sha = file_sha256(asset_path("models", f"perception_{fusion}.pt"))
+    for path in sorted(asset_path("traces", folder).glob("episode_*.npz")):
+        assert str(np.load(path)["model_sha256"]) == sha, path.name
+    # Cooperation helps: the best subset of a slot beats the ego alone (subset 0) on average.
+    assert float(traces.ap.amax(-1).mean()) > float(traces.ap[..., 0].mean()) + 0.05
