@@ -46,13 +46,15 @@ class SubsetFuser:
     and a subset's fused map or head output is a gather from those tables. Equal to ``model.fusion`` and
     ``model.head`` on each subset up to float rounding (tested). The tables are built in one fixed order and
     batching, so a subset's result does not depend on which other subsets are asked for, or in what batches
-    (a trace and a live run agree bit for bit)."""
+    (a trace and a live run agree bit for bit). Inference only: it builds no autograd graph, whatever the
+    caller's grad mode."""
 
     BLOCK = 32768
     """Table entries computed per batch (bounds the memory of one batch)."""
     MAX_PARTNERS = 10
     """The tables index every cell by a submask of the K partners: [cells, 2^K] entries."""
 
+    @torch.no_grad()
     def __init__(self, model: CoopDetector, msgs: PartnerMessages):
         self.model, self.msgs = model, msgs
         K, H, W = msgs.sent.shape
@@ -118,6 +120,7 @@ class SubsetFuser:
         bits = 1 << torch.arange(self.num_partners, device=self.codes.device)
         return (include.to(self.codes.device).long() * bits).sum(-1)
 
+    @torch.no_grad()
     def fused(self, include: torch.Tensor) -> torch.Tensor:
         """Fused features [D, H, W] of the subset ``include`` [K] (bool)."""
         D, H, W = self.shape
@@ -125,6 +128,7 @@ class SubsetFuser:
         rows = self.index.gather(1, p[:, None].to(torch.long))[:, 0].long()
         return self.table[rows].view(H, W, D).permute(2, 0, 1)
 
+    @torch.no_grad()
     def heads(self, include: torch.Tensor) -> torch.Tensor:
         """Head outputs [B, 9, H, W] of the subsets ``include`` [B, K] (bool)."""
         _, H, W = self.shape
@@ -135,6 +139,7 @@ class SubsetFuser:
         rows = index.gather(1, p.T.to(torch.long)).T.long()  # [B, N]
         return table[rows].permute(0, 2, 1).reshape(len(include), -1, H, W)
 
+    @torch.no_grad()
     def _heads(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """The head table [N + E, 9] (the ego-alone head of the N cells, then one entry per (cell, submask of
         the partners that sent a cell of its 3 x 3 neighbourhood)), its index [N, 2^K] and those partners

@@ -66,3 +66,12 @@ def test_too_many_partners_for_the_tables_is_an_error():
     model, msgs = _setup("max", 0.1, K=SubsetFuser.MAX_PARTNERS + 1)
     with pytest.raises(ValueError, match="2\\^K partner submasks"):
         SubsetFuser(model, msgs)
+
+
+def test_the_fuser_builds_no_autograd_graph_even_with_grad_enabled():
+    """Its tables hold one entry per (cell, submask): a graph over them would cost time and memory."""
+    model, msgs = _setup("attention", 0.3)
+    assert torch.is_grad_enabled()
+    fuser = SubsetFuser(model, msgs)
+    assert not fuser.table.requires_grad
+    assert not fuser.heads(all_subsets(3)).requires_grad
