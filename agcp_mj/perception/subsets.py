@@ -60,71 +60,68 @@ class SubsetFuser:
         K, H, W = msgs.sent.shape
         if K > self.MAX_PARTNERS:
             raise ValueError(f"SubsetFuser tabulates 2^K partner submasks per cell; K = {K} > {self.MAX_PARTNERS}")
-        D = msgs.ego.shape[0]
-        self.shape, self.num_partners = (D, H, W), K
-        dev = msgs.sent.device
-        bits = 1 << torch.arange(K, device=dev)
-        self.codes = (msgs.sent.reshape(K, H * W).long() * bits[:, None]).sum(0)  # [N] which partners sent a cell
-        self.senders = int((msgs.sent.reshape(K, -1).any(1).long() * bits).sum())  # partners that sent anything
-        self.ego = msgs.ego.permute(1, 2, 0).reshape(H * W, D)
-        fusion = model.fusion
-        rows = torch.nonzero(self.codes).flatten()  # cells some partner sent
-        self._row_of = torch.full((H * W,), -1, dtype=torch.long, device=dev)
-        self._row_of[rows] = torch.arange(len(rows), device=dev)
-        tokens = torch.cat([self.ego[None], msgs.warped.permute(0, 2, 3, 1).reshape(K, H * W, D)])[:, rows]
-        self.tokens = tokens.permute(1, 0, 2)  # [R, A, D]
-        if isinstance(fusion, AttentionFusion):
-            self.base = fusion.finish(self.ego, fusion.ego_only(self.ego))  # every cell of the ego-alone fusion
-            self.scores, self.values = fusion.scores_values(self.tokens)
-        else:
-            self.base = self.ego
-        self.table, self.index = self._fused_table(rows)
+        self.shape, self.num_partners = (msgs.ego.shape[0], H, W), K
+        sent = msgs.sent.reshape(K, H * W)
+        self.codes = self.codes_of(sent.T)  # [N] which partners sent a cell
+        self.senders = int(self.codes_of(sent.any(1)))  # partners that sent anything
+        self.base, self.table, self.index = self._fused_table()
         net = getattr(model.head, "net", None)  # CenterHead: 3 x 3 conv, ReLU, 1 x 1 conv
         self._tabulated_head = isinstance(net, torch.nn.Sequential) and len(net) == 3 and net[0].kernel_size == (3, 3)
         self._head_table: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
-    def _submask_pairs(self, codes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Every (cell, nonzero submask of ``codes[cell]``), submask-major, cells ascending."""
+    def _submask_pairs(self, codes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Every (cell, nonzero submask of ``codes[cell]``), submask-major, cells ascending, and the index
+        [N, 2^K] (int32) of a table that holds the N cells' base entries, then one entry per pair: row
+        ``index[cell, submask]`` (the cell's base row for submask 0)."""
         cells, masks = [], []
         for p in range(1, 1 << self.num_partners):
             c = torch.nonzero((codes & p) == p).flatten()
             cells.append(c)
             masks.append(torch.full_like(c, p))
-        return torch.cat(cells), torch.cat(masks)
+        cells, masks = torch.cat(cells), torch.cat(masks)
+        N, dev = codes.numel(), codes.device
+        index = torch.arange(N, dtype=torch.int32, device=dev)[:, None].repeat(1, 1 << self.num_partners)
+        index[cells, masks] = N + torch.arange(len(cells), dtype=torch.int32, device=dev)
+        return cells, masks, index
 
-    def _present(self, masks: torch.Tensor) -> torch.Tensor:
-        """[n, A] bool: the ego and the partners of each submask."""
-        bits = (masks[:, None] >> torch.arange(self.num_partners, device=masks.device)) & 1
-        return torch.cat([torch.ones_like(bits[:, :1]), bits], dim=1).bool()
-
-    def _fused_table(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """table [N + E, D] (the ego-alone features of the N cells, then one entry per (cell, submask)) and
-        index [N, 2^K] (int32): the table row of a cell fused with a submask of its senders."""
-        N = self.codes.numel()
-        cells, masks = self._submask_pairs(self.codes)
-        index = torch.arange(N, dtype=torch.int32, device=cells.device)[:, None].repeat(1, 1 << self.num_partners)
-        index[cells, masks] = N + torch.arange(len(cells), dtype=torch.int32, device=cells.device)
-        fusion, parts = self.model.fusion, [self.base]
+    def _fused_table(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """base [N, D] (the ego-alone fused features), table [N + E, D] (base, then one entry per (cell,
+        submask of its senders)) and its index [N, 2^K] (``_submask_pairs``)."""
+        msgs, fusion = self.msgs, self.model.fusion
+        (D, H, W), K = self.shape, self.num_partners
+        ego = msgs.ego.permute(1, 2, 0).reshape(H * W, D)
+        rows = torch.nonzero(self.codes).flatten()  # cells some partner sent
+        row_of = torch.full((H * W,), -1, dtype=torch.long, device=rows.device)
+        row_of[rows] = torch.arange(len(rows), device=rows.device)
+        tokens = torch.cat([ego[None], msgs.warped.permute(0, 2, 3, 1).reshape(K, H * W, D)])[:, rows]
+        tokens = tokens.permute(1, 0, 2)  # [R, A, D]
+        if isinstance(fusion, AttentionFusion):
+            base = fusion.finish(ego, fusion.ego_only(ego))  # every cell of the ego-alone fusion
+            scores, values = fusion.scores_values(tokens)
+        else:
+            base = ego
+        cells, masks, index = self._submask_pairs(self.codes)
+        parts = [base]
         for i in range(0, len(cells), self.BLOCK):
-            c, j = cells[i : i + self.BLOCK], self._row_of[cells[i : i + self.BLOCK]]
-            with_ego = self._present(masks[i : i + self.BLOCK])
+            c, j = cells[i : i + self.BLOCK], row_of[cells[i : i + self.BLOCK]]
+            present = all_subsets(K, c.device)[masks[i : i + self.BLOCK]]
+            with_ego = torch.cat([torch.ones_like(present[:, :1]), present], dim=1)  # [n, A]
             if isinstance(fusion, AttentionFusion):
-                mixed = fusion.mix(self.scores[j], self.values[j], ~with_ego)
-                parts.append(fusion.finish(self.ego[c], mixed).to(self.base.dtype))
+                parts.append(fusion.finish(ego[c], fusion.mix(scores[j], values[j], ~with_ego)).to(base.dtype))
             else:  # the same fusion on the cells, as one-cell maps
-                parts.append(fusion(self.tokens[j][..., None, None], with_ego[..., None, None])[..., 0, 0])
-        return torch.cat(parts), index
+                parts.append(fusion(tokens[j][..., None, None], with_ego[..., None, None])[..., 0, 0])
+        return base, torch.cat(parts), index
 
     def codes_of(self, include: torch.Tensor) -> torch.Tensor:
         """Subset codes [...] (bit i = partner i) of ``include`` [..., K] (bool)."""
-        bits = 1 << torch.arange(self.num_partners, device=self.codes.device)
-        return (include.to(self.codes.device).long() * bits).sum(-1)
+        bits = 1 << torch.arange(self.num_partners, device=include.device)
+        return (include.long() * bits).sum(-1)
 
     @torch.no_grad()
     def fused(self, include: torch.Tensor) -> torch.Tensor:
         """Fused features [D, H, W] of the subset ``include`` [K] (bool)."""
         D, H, W = self.shape
-        p = self.codes & self.codes_of(include)
+        p = self.codes & self.codes_of(include.to(self.codes.device))
         rows = self.index.gather(1, p[:, None].to(torch.long))[:, 0].long()
         return self.table[rows].view(H, W, D).permute(2, 0, 1)
 
@@ -135,7 +132,7 @@ class SubsetFuser:
         if not self._tabulated_head:
             return self.model.head(torch.stack([self.fused(row) for row in include]))
         table, index, reach = self._heads()
-        p = reach[None] & self.codes_of(include)[:, None]  # [B, N]
+        p = reach[None] & self.codes_of(include.to(reach.device))[:, None]  # [B, N]
         rows = index.gather(1, p.T.to(torch.long)).T.long()  # [B, N]
         return table[rows].permute(0, 2, 1).reshape(len(include), -1, H, W)
 
@@ -164,7 +161,7 @@ class SubsetFuser:
                 reach |= codes[nbr[:, o]]
             table = torch.cat([self.table, self.table.new_zeros(1, D)])
             index = torch.cat([self.index, torch.full_like(self.index[:1], len(self.table))])
-            cells, masks = self._submask_pairs(reach)
+            cells, masks, head_index = self._submask_pairs(reach)
             w1 = conv.weight.permute(0, 2, 3, 1).reshape(conv.out_channels, 9 * D)
             parts = [base]
             for i in range(0, len(cells), self.BLOCK):
@@ -172,8 +169,6 @@ class SubsetFuser:
                 patches = table[index[nb, (q & codes[nb])].long()]  # [n, 9, D]
                 hidden = torch.relu(torch.addmm(conv.bias, patches.reshape(len(nb), 9 * D).to(w1.dtype), w1.T))
                 parts.append(torch.addmm(last.bias, hidden, last.weight.flatten(1).T).to(base.dtype))
-            head_index = torch.arange(N, dtype=torch.int32, device=dev)[:, None].repeat(1, 1 << self.num_partners)
-            head_index[cells, masks] = N + torch.arange(len(cells), dtype=torch.int32, device=dev)
             self._head_table = (torch.cat(parts), head_index, reach)
         return self._head_table
 
@@ -187,7 +182,7 @@ def subset_aps(fuser: SubsetFuser, include: torch.Tensor, gt_boxes: torch.Tensor
     box."""
     effective = fuser.codes_of(include) & fuser.senders
     unique, inverse = torch.unique(effective, return_inverse=True)
-    rows = ((unique[:, None] >> torch.arange(fuser.num_partners, device=unique.device)) & 1).bool()
+    rows = all_subsets(fuser.num_partners, unique.device)[unique]
     gt, aps = gt_boxes.cpu(), []
     for i in range(0, len(rows), chunk):
         heads = fuser.heads(rows[i : i + chunk]).float().cpu()
