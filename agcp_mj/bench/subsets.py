@@ -43,18 +43,17 @@ class SubsetBenchCfg:
 @torch.no_grad()
 def reference_aps(model, msgs: PartnerMessages, include: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
     """The anchor: ``model.fusion`` and ``model.head`` on each subset's own stack of messages."""
-    out = []
+    stack, gt, out = torch.cat([msgs.ego[None], msgs.warped])[None], gt.cpu(), []
     for row in include:
-        stack = torch.cat([msgs.ego[None], msgs.warped])[None]
         present = torch.cat([torch.ones_like(msgs.sent[:1]), msgs.sent & row.to(msgs.sent.device)[:, None, None]])
         head = model.head(model.fusion(stack, present[None])).float().cpu()
         det = decode(head, model.cfg.grid, model.stride)[0]
-        out.append(frame_ap(det.boxes, det.scores, gt.cpu()))
+        out.append(frame_ap(det.boxes, det.scores, gt))
     return torch.tensor(out, dtype=torch.float64)
 
 
-def _timed(fn):
-    sync = torch.cuda.synchronize if torch.cuda.is_available() else (lambda: None)
+def _timed(fn, device: torch.device):
+    sync = torch.cuda.synchronize if device.type == "cuda" else (lambda: None)
     sync()
     t = time.perf_counter()
     result = fn()
@@ -75,11 +74,11 @@ def run_subset_bench(cfg: SubsetBenchCfg) -> dict:
     include = all_subsets(source.num_candidates).to(source.model_device)
     results, rows = [], []
     for ratio, msgs in zip(source.mask_ratios, slot.messages, strict=True):
-        aps, seconds = _timed(lambda m=msgs: subset_aps(SubsetFuser(model, m), include, slot.gt, cfg.chunk))
+        aps, seconds = _timed(lambda m=msgs: subset_aps(SubsetFuser(model, m), include, slot.gt, cfg.chunk), device)
         r = {"mask_ratio": ratio, "tau": taus[ratio], "subsets": len(include), "fuser_s": seconds,
              "sent_fraction": float(msgs.sent.float().mean())}  # fmt: skip
         if cfg.anchor:
-            ref, r["anchor_s"] = _timed(lambda m=msgs: reference_aps(model, m, include, slot.gt))
+            ref, r["anchor_s"] = _timed(lambda m=msgs: reference_aps(model, m, include, slot.gt), device)
             r["speedup"] = r["anchor_s"] / seconds
             r["ap_max_abs_diff"] = float((aps - ref).abs().max())
             r["ap_differ"] = int(((aps - ref).abs() > 0).sum())
