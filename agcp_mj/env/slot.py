@@ -31,6 +31,7 @@ from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
 from agcp_mj.comm.rate import TYPE_CAV, TYPE_NAMES, link_attenuation, rate_at_bandwidth, received_power_w
 from agcp_mj.compute import comp_latency_s, data_ready_latency_s, switching_latency_s, total_latency_s
 from agcp_mj.env.config import EnvCfg
+from agcp_mj.perception.subsets import subset_codes
 
 
 @dataclass
@@ -178,12 +179,6 @@ def apply_selection(
         comm_s=slowest,
         c8_violated=latency_min + switch > cfg.l_max_s,
     )
-
-
-def subset_codes(mask: torch.Tensor) -> torch.Tensor:
-    """Subset index s = sum_i mask_i 2^i [E] of candidate masks [E, C] (the trace's ``ap`` layout)."""
-    weights = 2 ** torch.arange(mask.shape[-1], device=mask.device)
-    return (mask.long() * weights).sum(-1)
 
 
 @functools.cache

@@ -62,8 +62,8 @@ class SubsetFuser:
             raise ValueError(f"SubsetFuser tabulates 2^K partner submasks per cell; K = {K} > {self.MAX_PARTNERS}")
         self.shape, self.num_partners = (msgs.ego.shape[0], H, W), K
         sent = msgs.sent.reshape(K, H * W)
-        self.codes = self.codes_of(sent.T)  # [N] which partners sent a cell
-        self.senders = int(self.codes_of(sent.any(1)))  # partners that sent anything
+        self.codes = subset_codes(sent.T)  # [N] which partners sent a cell
+        self.senders = int(subset_codes(sent.any(1)))  # partners that sent anything
         self.base, self.table, self.index = self._fused_table()
         net = getattr(model.head, "net", None)  # CenterHead: 3 x 3 conv, ReLU, 1 x 1 conv
         self._tabulated_head = isinstance(net, torch.nn.Sequential) and len(net) == 3 and net[0].kernel_size == (3, 3)
@@ -112,16 +112,11 @@ class SubsetFuser:
                 parts.append(fusion(tokens[j][..., None, None], with_ego[..., None, None])[..., 0, 0])
         return base, torch.cat(parts), index
 
-    def codes_of(self, include: torch.Tensor) -> torch.Tensor:
-        """Subset codes [...] (bit i = partner i) of ``include`` [..., K] (bool)."""
-        bits = 1 << torch.arange(self.num_partners, device=include.device)
-        return (include.long() * bits).sum(-1)
-
     @torch.no_grad()
     def fused(self, include: torch.Tensor) -> torch.Tensor:
         """Fused features [D, H, W] of the subset ``include`` [K] (bool)."""
         D, H, W = self.shape
-        p = self.codes & self.codes_of(include.to(self.codes.device))
+        p = self.codes & subset_codes(include.to(self.codes.device))
         rows = self.index.gather(1, p[:, None].to(torch.long))[:, 0].long()
         return self.table[rows].view(H, W, D).permute(2, 0, 1)
 
@@ -132,7 +127,7 @@ class SubsetFuser:
         if not self._tabulated_head:
             return self.model.head(torch.stack([self.fused(row) for row in include]))
         table, index, reach = self._heads()
-        p = reach[None] & self.codes_of(include.to(reach.device))[:, None]  # [B, N]
+        p = reach[None] & subset_codes(include.to(reach.device))[:, None]  # [B, N]
         rows = index.gather(1, p.T.to(torch.long)).T.long()  # [B, N]
         return table[rows].permute(0, 2, 1).reshape(len(include), -1, H, W)
 
@@ -180,7 +175,7 @@ def subset_aps(fuser: SubsetFuser, include: torch.Tensor, gt_boxes: torch.Tensor
     time. Subsets that differ only in partners that sent nothing have the same detections and are decoded
     once. Decoding runs on the CPU: its NMS is a sequential loop, which on a GPU would synchronise at every
     box."""
-    effective = fuser.codes_of(include) & fuser.senders
+    effective = subset_codes(include) & fuser.senders
     unique, inverse = torch.unique(effective, return_inverse=True)
     rows = all_subsets(fuser.num_partners, unique.device)[unique]
     gt, aps = gt_boxes.cpu(), []
@@ -188,6 +183,12 @@ def subset_aps(fuser: SubsetFuser, include: torch.Tensor, gt_boxes: torch.Tensor
         heads = fuser.heads(rows[i : i + chunk]).float().cpu()
         aps += [frame_ap(det.boxes, det.scores, gt) for det in decode(heads, fuser.model.cfg.grid, fuser.model.stride)]
     return torch.tensor(aps, dtype=torch.float64)[inverse.cpu()]
+
+
+def subset_codes(mask: torch.Tensor) -> torch.Tensor:
+    """Subset codes s = sum_i mask_i 2^i [...] of masks [..., K] (bool; the trace's ``ap`` layout)."""
+    weights = 1 << torch.arange(mask.shape[-1], device=mask.device)
+    return (mask.long() * weights).sum(-1)
 
 
 def all_subsets(k: int, device: torch.device | str = "cpu") -> torch.Tensor:
