@@ -165,6 +165,8 @@ def test_the_high_level_history_keeps_the_states_of_past_decision_points(tmp_pat
         ("attention_test", "attention", [0.0, 0.78, 0.98]),
         ("attention_3w", "attention", [0.0, 0.78, 0.98]),
         ("attention_mr98", "attention", [0.98]),
+        ("attention_8w", "attention", [0.78, 0.98]),
+        ("attention_4w_test", "attention", [0.78, 0.98]),
         ("max", "max", [0.0, 0.78, 0.98]),
         ("max_test", "max", [0.0, 0.78, 0.98]),
     ],
