@@ -17,7 +17,8 @@ import torch
 from agcp_mj.env import observations as obs_lib
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.reward import ap_distance, latency_distance, slot_reward, tchebycheff_distance
-from agcp_mj.env.slot import SlotInputs, apply_selection, availability, subset_codes
+from agcp_mj.env.slot import SlotInputs, apply_selection, availability
+from agcp_mj.perception.subsets import subset_codes
 
 INFO_SUMS = ("ap", "latency_s", "tchebycheff", "d_ap", "d_l", "partners", "comm_s", "switches")
 """Per-slot quantities summed over a decision's slots in ``info`` (divide by ``info['slots']``)."""

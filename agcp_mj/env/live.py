@@ -21,7 +21,7 @@ from agcp_mj.comm.visibility import cav_link_states
 from agcp_mj.compute import count_flops, fusion_flops_table
 from agcp_mj.config import LidarCfg, WorldCfg
 from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.slot import SlotInputs, link_geometry, subset_codes
+from agcp_mj.env.slot import SlotInputs, link_geometry
 from agcp_mj.env.trace import confidence_features
 from agcp_mj.lidar import WorldLidar
 from agcp_mj.perception.dataset import Episode, episode_arrays, record_frame
@@ -29,7 +29,14 @@ from agcp_mj.perception.message import confidence_map
 from agcp_mj.perception.model import CoopDetector
 from agcp_mj.perception.pillars import crop
 from agcp_mj.perception.samples import Frame, episode_frames, relative_poses
-from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets, partner_messages, subset_aps
+from agcp_mj.perception.subsets import (
+    PartnerMessages,
+    SubsetFuser,
+    all_subsets,
+    partner_messages,
+    subset_aps,
+    subset_codes,
+)
 from agcp_mj.perception.training import model_from_checkpoint
 from agcp_mj.scene import World
 

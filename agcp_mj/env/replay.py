@@ -12,8 +12,9 @@ import torch
 
 from agcp_mj.comm import sample_episode_params
 from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.slot import SlotInputs, link_geometry, subset_bounds, subset_codes
+from agcp_mj.env.slot import SlotInputs, link_geometry, subset_bounds
 from agcp_mj.env.trace import TraceSet
+from agcp_mj.perception.subsets import subset_codes
 
 PARAMS = ("sampled", "recorded")
 
