@@ -61,6 +61,15 @@ def setup(info: DistInfo, device: str) -> str:
     return device
 
 
+def teardown(info: DistInfo) -> None:
+    """Waits for every process (rank 0 may still be writing the checkpoint), then ends the process group, so
+    that it is not left to be torn down at interpreter exit (once seen to abort a gloo process with
+    "terminate called without an active exception")."""
+    if info.enabled and dist.is_initialized():
+        dist.barrier()
+        dist.destroy_process_group()
+
+
 def all_agree(flag: bool, info: DistInfo, device: str) -> bool:
     """True only if ``flag`` holds in every process (a collective: all processes must call it)."""
     if not info.enabled:

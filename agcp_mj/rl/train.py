@@ -144,4 +144,5 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
         runner.save(last)
         writer.close()
         log.close()
+    distributed.teardown(info)
     return rows
