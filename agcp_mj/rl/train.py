@@ -1,5 +1,6 @@
-"""``agcp train``: HPPO-AT on traces (trace mode, CPU by default), with a progress bar, tensorboard logs,
-``metrics.jsonl``, checkpoints and resume.
+"""``agcp train``: HPPO-AT on traces (trace mode, CPU by default) or on live worlds (``--mode live``: physics,
+LiDAR and perception every slot), with a progress bar, tensorboard logs, ``metrics.jsonl``, checkpoints and
+resume.
 
 Run folder: ``config.json`` (resolved config), ``metrics.jsonl`` (one line per iteration), ``last.pt``
 (both levels, written every ``checkpoint_every`` iterations and at the end; a rerun with the same ``out``
@@ -18,7 +19,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from agcp_mj.config import check_min, to_jsonable
+from agcp_mj.config import LidarCfg, WorldCfg, _check, check_min, to_jsonable
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
@@ -37,14 +38,36 @@ the off-policy learners of ``agcp_mj.rl.offpolicy`` (HDQN, HSAC, HDDPG, HTD3).""
 
 
 @dataclass(frozen=True, kw_only=True)
+class LiveTrainCfg:
+    """Live mode of ``agcp train``: every env is a live world (``agcp_mj.env.live.LiveSource``: world seeds
+    ``seed, seed + 1, ...``, a new one at each reset). A slot costs the whole pipeline: about 1 s of one
+    world on the 2-core CPU with ``--env.ap-bounds anchors`` (``docs/PERFORMANCE.md``; the default
+    ``subsets`` bounds fuse every subset of the available partners), so Table II's 4,096 decisions of 1-5
+    slots per iteration take hours there; put the model and LiDAR on the GPU (``--live.device cuda
+    --live.lidar.device cuda:0``) or train on smaller batches (``--hppo.low.train-batch-size``)."""
+
+    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
+    """Perception checkpoint (its held-out evaluation gives tau for ``--env.mask-ratio``)."""
+    device: str = "cpu"
+    """Torch device of the perception model (``cuda`` on a GPU machine)."""
+    world: WorldCfg = field(default_factory=WorldCfg)
+    lidar: LidarCfg = field(default_factory=LidarCfg)
+    chunk: int = 16
+    """Subsets fused per batch for the AP bounds."""
+
+
+@dataclass(frozen=True, kw_only=True)
 class TrainCfg:
-    """One training run of a hierarchical learner on traces."""
+    """One training run of a hierarchical learner on traces (or live worlds)."""
 
     algo: str = "hppo-at"
     """Learner (``ALGOS``): ``hppo-at``, ``hppo``, ``hppo-gru``, ``fix-frequency``, ``himpala``, ``hdqn``,
     ``hsac``, ``hddpg`` or ``htd3``."""
+    mode: str = "trace"
+    """``trace`` (replay ``traces``) or ``live`` (live worlds, ``live``; the learner on the CPU)."""
     traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
-    """Folder of trace episodes (``agcp gen-traces``)."""
+    """Folder of trace episodes (``agcp gen-traces``); trace mode."""
+    live: LiveTrainCfg = field(default_factory=LiveTrainCfg)
     out: Path = Path("outputs/train/hppo-at")
     iterations: int = 100
     seed: int = 0
@@ -63,6 +86,14 @@ class TrainCfg:
             raise ValueError(f"TrainCfg.algo: unknown learner {self.algo!r}; available: {', '.join(ALGOS)}")
         check_min(self, ("iterations", "checkpoint_every"), 1)
         check_min(self, ("seed", "threads"), 0)
+        _check(self.mode in ("trace", "live"), self, "mode", f"must be 'trace' or 'live', got {self.mode!r}")
+        _check(
+            self.mode == "trace" or self.device == "cpu",
+            self,
+            "device",
+            f"live mode trains on the CPU (its decision tensors live there), got {self.device!r}; "
+            "put the perception model on the GPU with --live.device cuda",
+        )
 
 
 def algo_cfg(cfg: TrainCfg) -> HppoTrainCfg | OffPolicyCfg:
@@ -93,6 +124,19 @@ def build_runner(env: AgcpVecEnv, runner_cfg, device: str = "cpu", dist=None, se
     return HierarchicalRunner(env, runner_cfg, device=device, dist=dist)
 
 
+def make_env(cfg: TrainCfg, num_envs: int, seed: int, device: str) -> AgcpVecEnv:
+    """The training envs: trace replay on ``device``, or ``num_envs`` live worlds from world seed ``seed``."""
+    if cfg.mode == "trace":
+        return AgcpVecEnv.from_traces(load_trace_set(cfg.traces, device), cfg.env, num_envs=num_envs, seed=seed)
+    from agcp_mj.env.live import LiveSource, load_model_and_taus
+
+    live = cfg.live
+    model, taus = load_model_and_taus(live.model, (cfg.env.mask_ratio,), live.device)
+    source = LiveSource(cfg.env, model, taus, num_envs=num_envs, seed=seed, world=live.world, lidar=live.lidar,
+                        chunk=live.chunk)  # fmt: skip
+    return AgcpVecEnv(cfg.env, source)
+
+
 def train_hierarchical(cfg: TrainCfg) -> list[dict]:
     """Trains (or resumes) and returns the per-iteration metrics of this run. Under torchrun every process
     trains on its own envs (seeds offset by rank) and rank 0 logs the means over processes and checkpoints
@@ -107,10 +151,9 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
     if info.is_main:
         cfg.out.mkdir(parents=True, exist_ok=True)
         (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
-    traces = load_trace_set(cfg.traces, device)
     env_seed = cfg.seed + RANK_SEED * info.rank
     runner_cfg = algo_cfg(cfg)
-    env = AgcpVecEnv.from_traces(traces, cfg.env, num_envs=runner_cfg.num_envs, seed=env_seed)
+    env = make_env(cfg, runner_cfg.num_envs, env_seed, device)
     runner = build_runner(env, runner_cfg, device=device, dist=info, seed=cfg.seed)
     last = cfg.out / "last.pt"
     if last.exists():
