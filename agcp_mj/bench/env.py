@@ -41,6 +41,9 @@ class EnvBenchCfg:
     live_model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
     live_envs: tuple[int, ...] = (1,)
     """Numbers of live worlds stepped together (each slot steps every world)."""
+    live_workers: tuple[int, ...] = (0,)
+    """Process counts of the live worlds (``ParallelLiveSource``); 0: all in this process (``LiveSource``).
+    Every count is timed at every world count."""
     threads: int = 0
     """torch CPU threads (0: torch's default)."""
     seed: int = 0
@@ -74,16 +77,21 @@ def _trace_rate(cfg: EnvBenchCfg, traces, num_envs: int) -> dict:
             "decisions_per_s": cfg.decisions * num_envs / seconds}  # fmt: skip
 
 
-def _live_rate(cfg: EnvBenchCfg, num_envs: int) -> dict:
+def _live_rate(cfg: EnvBenchCfg, num_envs: int, workers: int) -> dict:
     from agcp_mj.env.core import DecisionCore
     from agcp_mj.env.live import LiveSource, load_model_and_taus
+    from agcp_mj.env.live_parallel import ParallelLiveSource
     from agcp_mj.env.policies import FixedRulePolicy
 
     env_cfg = EnvCfg(**{**cfg.env.__dict__, "ap_bounds": "anchors"})
     device = "cuda" if cfg.device.startswith("cuda") else "cpu"
-    model, taus = load_model_and_taus(cfg.live_model, (env_cfg.mask_ratio,), device)
     lidar = LidarCfg(device="cuda:0" if device == "cuda" else "cpu")
-    source = LiveSource(env_cfg, model, taus, num_envs=num_envs, seed=cfg.seed, lidar=lidar, chunk=1)
+    if workers:
+        source = ParallelLiveSource(env_cfg, cfg.live_model, num_envs=num_envs, seed=cfg.seed, lidar=lidar, chunk=1,
+                                    workers=workers, device=device, threads=max(cfg.threads, 1))  # fmt: skip
+    else:
+        model, taus = load_model_and_taus(cfg.live_model, (env_cfg.mask_ratio,), device)
+        source = LiveSource(env_cfg, model, taus, num_envs=num_envs, seed=cfg.seed, lidar=lidar, chunk=1)
     core = DecisionCore(env_cfg, source)
     policy = FixedRulePolicy("full-coop", env_cfg, source.num_candidates)
     core.step(*policy(core.observe()))
@@ -91,8 +99,10 @@ def _live_rate(cfg: EnvBenchCfg, num_envs: int) -> dict:
     for _ in range(cfg.live_slots):
         core.step(*policy(core.observe()))
     seconds = time.perf_counter() - t0
+    if workers:
+        source.close()
     rate = cfg.live_slots * num_envs / seconds
-    return {"envs": num_envs, "slots": cfg.live_slots, "seconds": seconds, "slots_per_s": rate,
+    return {"envs": num_envs, "workers": workers, "slots": cfg.live_slots, "seconds": seconds, "slots_per_s": rate,
             "real_time_factor": rate * env_cfg.compute.slot_s, "model": str(cfg.live_model)}  # fmt: skip
 
 
@@ -107,15 +117,17 @@ def run_env_bench(cfg: EnvBenchCfg) -> dict:
                 save_trace(folder / f"episode_{s:06d}.npz", synthetic_trace(s, slots=120, candidates=7, taus=3))
         traces = load_trace_set(folder, cfg.device)
     runs = [_trace_rate(cfg, traces, n) for n in cfg.envs]
-    live = [_live_rate(cfg, n) for n in cfg.live_envs] if cfg.live_slots > 0 else []
+    live = [_live_rate(cfg, n, w) for n in cfg.live_envs for w in cfg.live_workers] if cfg.live_slots > 0 else []
     rows = [
         {"mode": f"trace [{cfg.device}]", "envs": r["envs"], "slot-steps/s": f"{r['slot_steps_per_s']:,.0f}",
          "decisions/s": f"{r['decisions_per_s']:,.0f}"}
         for r in runs
     ]  # fmt: skip
     for r in live:
-        rows.append({"mode": f"live [{cfg.device}]", "envs": r["envs"], "slot-steps/s": f"{r['slots_per_s']:.2f}",
-                     "decisions/s": f"{r['slots_per_s']:.2f}"})  # fmt: skip
+        workers = f", {r['workers']} processes" if r["workers"] else ""
+        rate = f"{r['slots_per_s']:.2f}"
+        rows.append({"mode": f"live [{cfg.device}{workers}]", "envs": r["envs"], "slot-steps/s": rate,
+                     "decisions/s": rate})  # fmt: skip
     source = str(cfg.traces) if cfg.traces else "synthetic traces (7 candidates, 3 taus, 120 slots)"
     print(f"decision env, {source}; torch threads {torch.get_num_threads()}")
     print_table(rows, ["mode", "envs", "slot-steps/s", "decisions/s"])

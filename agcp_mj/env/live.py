@@ -68,6 +68,7 @@ class LiveSlot:
 
     gt: torch.Tensor  # [G, 7] cooperative ground truth, ego level frame
     messages: list[PartnerMessages]  # per tau
+    bits: torch.Tensor  # [T, C] each candidate's payload per tau (CPU)
     conf_feat: torch.Tensor  # [C, D_g]
     conf_peak: torch.Tensor  # [C]
     cav_state: torch.Tensor  # [C]
@@ -130,33 +131,35 @@ class LiveSource:
         chunk: int = 16,
         keep_views: bool = False,
     ):
-        self.cfg, self.model = cfg, model.eval()
+        self._init_state(cfg, taus, num_envs, world, lidar, chunk)
+        self.model = model.eval()
+        self.model_device = next(model.parameters()).device
+        self.keep_views = keep_views
+        """Keep each slot's raw frame and confidence maps in ``LiveSlot.view`` (``agcp view``)."""
+        self.worlds: list[World | None] = [None] * num_envs
+        self.lidars: list[WorldLidar | None] = [None] * num_envs
+        self.reseed(seed)
+        self.reset(torch.arange(num_envs))
+
+    def _init_state(self, cfg: EnvCfg, taus: dict[float, float], num_envs: int, world: WorldCfg | None,
+                    lidar: LidarCfg | None, chunk: int) -> None:  # fmt: skip
+        """The state every live source keeps (also ``agcp_mj.env.live_parallel``'s processes and front)."""
+        self.cfg = cfg
         self.mask_ratios, self.taus = list(taus), list(taus.values())
         match = [i for i, r in enumerate(self.mask_ratios) if abs(r - cfg.mask_ratio) < 1e-9]
         if not match:
             raise ValueError(f"EnvCfg.mask_ratio={cfg.mask_ratio} is not among the operating points {self.mask_ratios}")
         self.tau = match[0]
-        self.num_envs, self.seed, self.chunk = num_envs, seed, chunk
+        self.num_envs, self.chunk = num_envs, chunk
         self.world_cfg = world or WorldCfg()
         self.lidar_cfg = lidar or LidarCfg()
         self.device = torch.device("cpu")  # the decision tensors; the model runs on its own device
-        self.model_device = next(model.parameters()).device
-        self.generator = torch.Generator().manual_seed(seed)
-        self._episodes = 0
-        self.worlds: list[World | None] = [None] * num_envs
-        self.lidars: list[WorldLidar | None] = [None] * num_envs
+        self.generator = torch.Generator()
         self.slots: list[LiveSlot | None] = [None] * num_envs
         self.episode_seed = [0] * num_envs
         self.flops: dict[str, torch.Tensor] | None = None
         self.params_of: list[dict[str, torch.Tensor] | None] = [None] * num_envs
-        self.keep_views = keep_views
-        """Keep each slot's raw frame and confidence maps in ``LiveSlot.view`` (``agcp view``)."""
-        self.reset(torch.arange(num_envs))
-        agents = self.worlds[0].agents()
-        self.agent_names = [a.name for a in agents]
-        self.agent_types = torch.tensor([TYPE_NAMES.index(a.type) for a in agents])
-        self.link_type = self.agent_types[1:]
-        self.num_candidates = len(agents) - 1
+        self.agent_types: torch.Tensor | None = None
 
     # ------------------------------------------------------------------ episodes
     def reseed(self, seed: int) -> None:
@@ -165,17 +168,36 @@ class LiveSource:
         self.generator.manual_seed(seed)
 
     def reset(self, env_ids: torch.Tensor) -> None:
+        """Starts a new episode in each env of ``env_ids``: the next world seeds in order, then each env's
+        radio and compute parameters drawn from the source's generator."""
+        starts = []
         for e in env_ids.tolist():
-            seed = self.seed + self._episodes
+            starts.append((e, self.seed + self._episodes))
             self._episodes += 1
+        self._start(starts)
+        for e, _ in starts:
+            p = sample_episode_params(self.cfg.radio, self.cfg.compute, self.agent_types[1:], 1, self.generator)
+            self.params_of[e] = {k: getattr(p, k)[0] for k in ("p_tx_dbm", "pool_hz", "tflops", "ego_tflops")}
+
+    def _start(self, starts: list[tuple[int, int]]) -> None:
+        """Builds the world of each (env, world seed) and observes its first slot."""
+        for e, seed in starts:
             self.episode_seed[e] = seed
             world = World.build(dataclasses.replace(self.world_cfg, seed=seed))
             self.worlds[e] = world
             self.lidars[e] = WorldLidar(world, self.lidar_cfg)
-            types = torch.tensor([TYPE_NAMES.index(a.type) for a in world.agents()])
-            p = sample_episode_params(self.cfg.radio, self.cfg.compute, types[1:], 1, self.generator)
-            self.params_of[e] = {k: getattr(p, k)[0] for k in ("p_tx_dbm", "pool_hz", "tflops", "ego_tflops")}
             self.slots[e] = self._observe(e)
+            self._describe([(a.name, a.type) for a in world.agents()])
+
+    def _describe(self, agents: list[tuple[str, str]]) -> None:
+        """Agent names and types (every world of a ``WorldCfg`` has the same agents)."""
+        types = torch.tensor([TYPE_NAMES.index(t) for _, t in agents])
+        if self.agent_types is not None and not torch.equal(types, self.agent_types):
+            raise ValueError(f"a world with other agents ({types.tolist()} vs {self.agent_types.tolist()})")
+        self.agent_names = [name for name, _ in agents]
+        self.agent_types = types
+        self.link_type = types[1:]
+        self.num_candidates = len(agents) - 1
 
     @torch.no_grad()
     def _observe(self, e: int) -> LiveSlot:
@@ -199,6 +221,7 @@ class LiveSource:
         return LiveSlot(
             gt=gt,
             messages=msgs,
+            bits=torch.stack([m.bits.cpu() for m in msgs]),
             conf_feat=confidence_features(conf).cpu(),
             conf_peak=conf.flatten(1).amax(1).float().cpu(),
             cav_state=cav.cpu().long(),
@@ -239,7 +262,7 @@ class LiveSource:
             state_prob=prob,
             attenuation=att,
             conf_peak=torch.stack([s.conf_peak for s in self.slots]),
-            payload_bits=torch.stack([s.messages[self.tau].bits.cpu() for s in self.slots]),
+            payload_bits=torch.stack([s.bits[self.tau] for s in self.slots]),
             p_tx_dbm=p["p_tx_dbm"],
             pool_hz=p["pool_hz"],
             tflops=p["tflops"],
@@ -273,22 +296,28 @@ class LiveSource:
             slot.ap_cache.update({(tau, c): ap for c, ap in zip(todo, aps, strict=True)})
         return [slot.ap_cache[(tau, c)] for c in codes]
 
+    def subset_aps_of(self, requests: dict[int, list[int]]) -> dict[int, list[float]]:
+        """``subset_ap`` of several envs: {env: subset codes} -> {env: APs}."""
+        return {e: self.subset_ap(e, codes) for e, codes in requests.items()}
+
     def ap(self, codes: torch.Tensor) -> torch.Tensor:
-        aps = [self.subset_ap(e, [int(c)])[0] for e, c in enumerate(codes.tolist())]
-        return torch.tensor(aps, dtype=torch.float32).double()  # as a trace stores it
+        aps = self.subset_aps_of({e: [int(c)] for e, c in enumerate(codes.tolist())})
+        return torch.tensor([aps[e][0] for e in range(self.num_envs)], dtype=torch.float32).double()  # as a trace
 
     def ap_bounds(self, available: torch.Tensor, mode: str) -> tuple[torch.Tensor, torch.Tensor]:
-        hi, lo = [], []
         all_codes = torch.arange(2**self.num_candidates)
-        for e in range(self.num_envs):
-            code = int(subset_codes(available[e : e + 1])[0])
-            codes = all_codes[(all_codes & ~code) == 0].tolist() if mode == "subsets" else [0, code]
-            aps = self.subset_ap(e, codes)
-            hi.append(max(aps))
-            lo.append(min(aps))
+        requests = {}
+        for e, code in enumerate(subset_codes(available).tolist()):
+            requests[e] = all_codes[(all_codes & ~code) == 0].tolist() if mode == "subsets" else [0, code]
+        aps = self.subset_aps_of(requests)
+        hi = [max(aps[e]) for e in range(self.num_envs)]
+        lo = [min(aps[e]) for e in range(self.num_envs)]
         return torch.tensor(hi, dtype=torch.float32).double(), torch.tensor(lo, dtype=torch.float32).double()
 
     def advance(self, active: torch.Tensor) -> None:
-        for e in torch.nonzero(active).flatten().tolist():
+        self._advance(torch.nonzero(active).flatten().tolist())
+
+    def _advance(self, envs: list[int]) -> None:
+        for e in envs:
             self.worlds[e].step_slot()
             self.slots[e] = self._observe(e)

@@ -54,6 +54,11 @@ class LiveTrainCfg:
     lidar: LidarCfg = field(default_factory=LidarCfg)
     chunk: int = 16
     """Subsets fused per batch for the AP bounds."""
+    workers: int = 0
+    """Processes stepping the worlds (``agcp_mj.env.live_parallel``, each with its copy of the model and
+    ``threads`` torch threads); 0: all worlds in the training process."""
+    threads: int = 1
+    """torch threads of each worker process."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -131,6 +136,13 @@ def make_env(cfg: TrainCfg, num_envs: int, seed: int, device: str) -> AgcpVecEnv
     from agcp_mj.env.live import LiveSource, load_model_and_taus
 
     live = cfg.live
+    if live.workers:
+        from agcp_mj.env.live_parallel import ParallelLiveSource
+
+        source = ParallelLiveSource(cfg.env, live.model, num_envs=num_envs, seed=seed, world=live.world,
+                                    lidar=live.lidar, chunk=live.chunk, workers=live.workers, device=live.device,
+                                    threads=live.threads)  # fmt: skip
+        return AgcpVecEnv(cfg.env, source)
     model, taus = load_model_and_taus(live.model, (cfg.env.mask_ratio,), live.device)
     source = LiveSource(cfg.env, model, taus, num_envs=num_envs, seed=seed, world=live.world, lidar=live.lidar,
                         chunk=live.chunk)  # fmt: skip
