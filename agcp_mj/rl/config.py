@@ -41,9 +41,21 @@ class PPOCfg:
     """Steps per env per update (rsl-rl's ``num_steps_per_env``)."""
     max_grad_norm: float = 1.0
     """Not in Table II: rsl-rl's default."""
+    schedule: str = "fixed"
+    """Learning-rate schedule: ``fixed`` (Table II) or ``adaptive`` (rsl-rl's, beyond the paper: after each
+    minibatch the rate is divided by 1.5 when the policy's KL from the rollout's is above 2 x ``desired_kl``
+    and multiplied by 1.5 when below half of it, within [1e-5, 1e-2])."""
+    desired_kl: float = 0.01
+    """KL target of the ``adaptive`` schedule."""
 
     def __post_init__(self) -> None:
-        check_min(self, ("learning_rate", "clip_param"), 0.0, strict=True)
+        check_min(self, ("learning_rate", "clip_param", "desired_kl"), 0.0, strict=True)
+        _check(
+            self.schedule in ("fixed", "adaptive"),
+            self,
+            "schedule",
+            f"must be 'fixed' or 'adaptive', got {self.schedule!r}",
+        )
         check_min(self, ("entropy_coef", "value_loss_coef"), 0.0)
         check_min(self, ("num_learning_epochs", "train_batch_size", "minibatch_size", "rollout_fragment_length"), 1)
         _check(0.0 < self.gamma <= 1.0, self, "gamma", f"must be in (0, 1], got {self.gamma}")
@@ -80,7 +92,8 @@ class PPOCfg:
             "num_mini_batches": self.train_batch_size // self.minibatch_size,
             "max_grad_norm": self.max_grad_norm,
             "use_clipped_value_loss": False,
-            "schedule": "fixed",
+            "schedule": self.schedule,
+            "desired_kl": self.desired_kl,
         }
 
 

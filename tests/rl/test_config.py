@@ -44,3 +44,24 @@ def test_both_levels_build_as_rsl_rl_ppo_on_the_env(tmp_path):
             assert int(actions.max()) < len(cfg.intervals) and bool((actions == actions.round()).all())
         else:
             assert float((actions * (1 - obs["available"])).sum()) == 0.0  # masked partners never chosen
+
+
+def test_the_adaptive_schedule_lowers_a_learning_rate_that_moves_the_policy_too_far(tmp_path):
+    from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
+
+    save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
+    env = AgcpVecEnv.from_traces(load_trace_set(tmp_path), EnvCfg(episode_slots=30), num_envs=4, seed=0)
+    rates = {}
+    for schedule in ("fixed", "adaptive"):
+        low = PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16, learning_rate=1e-2,
+                     schedule=schedule, desired_kl=1e-6)  # fmt: skip
+        cfg = HppoTrainCfg(low=low, high=PPOCfg(train_batch_size=16, minibatch_size=4, rollout_fragment_length=4),
+                           attention=AttentionCfg(hidden=16, heads=2, layers=1))  # fmt: skip
+        runner = HierarchicalRunner(env, cfg)
+        runner.learn(1, log_every=0)
+        rates[schedule] = runner.low.optimizer.param_groups[0]["lr"]
+    # a rate of 1e-2 moves the policy far beyond a KL of 1e-6: the adaptive schedule divides it by 1.5 per
+    # minibatch (down to rsl-rl's floor of 1e-5), the fixed one keeps it
+    assert rates["fixed"] == 1e-2 and rates["adaptive"] < 1e-3
+    with pytest.raises(ValueError, match="schedule"):
+        PPOCfg(schedule="cosine")
