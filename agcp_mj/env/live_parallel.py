@@ -20,6 +20,7 @@ from pathlib import Path
 
 import torch
 
+from agcp_mj.comm.rate import TYPE_NAMES
 from agcp_mj.config import LidarCfg, WorldCfg
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.live import LiveSlot, LiveSource, load_model_and_taus, model_taus
@@ -185,8 +186,6 @@ class ParallelLiveSource(LiveSource):
             self.flops = answers[self.owner[starts[0][0]][0]]["flops"]
 
     def _describe(self, agents: list[tuple[str, int | str]]) -> None:
-        from agcp_mj.comm.rate import TYPE_NAMES
-
         super()._describe([(name, TYPE_NAMES[t] if isinstance(t, int) else t) for name, t in agents])
 
     def _advance(self, envs: list[int]) -> None:
