@@ -79,19 +79,14 @@ def _trace_rate(cfg: EnvBenchCfg, traces, num_envs: int) -> dict:
 
 def _live_rate(cfg: EnvBenchCfg, num_envs: int, workers: int) -> dict:
     from agcp_mj.env.core import DecisionCore
-    from agcp_mj.env.live import LiveSource, load_model_and_taus
-    from agcp_mj.env.live_parallel import ParallelLiveSource
+    from agcp_mj.env.live_parallel import live_source
     from agcp_mj.env.policies import FixedRulePolicy
 
     env_cfg = EnvCfg(**{**cfg.env.__dict__, "ap_bounds": "anchors"})
     device = "cuda" if cfg.device.startswith("cuda") else "cpu"
     lidar = LidarCfg(device="cuda:0" if device == "cuda" else "cpu")
-    if workers:
-        source = ParallelLiveSource(env_cfg, cfg.live_model, num_envs=num_envs, seed=cfg.seed, lidar=lidar, chunk=1,
-                                    workers=workers, device=device, threads=max(cfg.threads, 1))  # fmt: skip
-    else:
-        model, taus = load_model_and_taus(cfg.live_model, (env_cfg.mask_ratio,), device)
-        source = LiveSource(env_cfg, model, taus, num_envs=num_envs, seed=cfg.seed, lidar=lidar, chunk=1)
+    source = live_source(env_cfg, cfg.live_model, num_envs=num_envs, seed=cfg.seed, lidar=lidar, chunk=1,
+                         workers=workers, device=device, threads=max(cfg.threads, 1))  # fmt: skip
     core = DecisionCore(env_cfg, source)
     policy = FixedRulePolicy("full-coop", env_cfg, source.num_candidates)
     core.step(*policy(core.observe()))

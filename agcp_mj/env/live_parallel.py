@@ -20,7 +20,6 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.comm.rate import TYPE_NAMES
 from agcp_mj.config import LidarCfg, WorldCfg
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.live import LiveSlot, LiveSource, load_model_and_taus, model_taus
@@ -60,8 +59,8 @@ class _Worlds(LiveSource):
         if cmd == "start":
             self._start(arg)
             envs = [e for e, _ in arg]
-            return {"slots": {e: _light(self.slots[e]) for e in envs}, "flops": self.flops,
-                    "agents": list(zip(self.agent_names, self.agent_types.tolist(), strict=True))}  # fmt: skip
+            agents = [(a.name, a.type) for a in self.worlds[envs[0]].agents()]
+            return {"slots": {e: _light(self.slots[e]) for e in envs}, "flops": self.flops, "agents": agents}
         if cmd == "advance":
             self._advance(arg)
             return {e: _light(self.slots[e]) for e in arg}
@@ -185,9 +184,6 @@ class ParallelLiveSource(LiveSource):
         if self.flops is None:  # as LiveSource: counted on the first slot of the first world started
             self.flops = answers[self.owner[starts[0][0]][0]]["flops"]
 
-    def _describe(self, agents: list[tuple[str, int | str]]) -> None:
-        super()._describe([(name, TYPE_NAMES[t] if isinstance(t, int) else t) for name, t in agents])
-
     def _advance(self, envs: list[int]) -> None:
         groups = self._split(envs)
         answers = self._ask({w: ("advance", [local for _, local in g]) for w, g in groups.items()})
@@ -204,3 +200,24 @@ class ParallelLiveSource(LiveSource):
         if tau is not None and tau != self.tau:
             raise ValueError("ParallelLiveSource answers at its own operating point only")
         return self.subset_aps_of({env: codes})[env]
+
+
+def live_source(
+    cfg: EnvCfg,
+    model: str | Path,
+    num_envs: int = 1,
+    seed: int = 0,
+    world: WorldCfg | None = None,
+    lidar: LidarCfg | None = None,
+    chunk: int = 16,
+    workers: int = 0,
+    device: str = "cpu",
+    threads: int = 1,
+) -> LiveSource:
+    """Live worlds from a perception checkpoint: in this process (``workers`` 0, ``LiveSource``, the model on
+    ``device``) or in ``workers`` processes (``ParallelLiveSource``, ``threads`` torch threads each)."""
+    if workers:
+        return ParallelLiveSource(cfg, model, num_envs=num_envs, seed=seed, world=world, lidar=lidar, chunk=chunk,
+                                  workers=workers, device=device, threads=threads)  # fmt: skip
+    detector, taus = load_model_and_taus(model, (cfg.mask_ratio,), device)
+    return LiveSource(cfg, detector, taus, num_envs=num_envs, seed=seed, world=world, lidar=lidar, chunk=chunk)

@@ -133,19 +133,11 @@ def make_env(cfg: TrainCfg, num_envs: int, seed: int, device: str) -> AgcpVecEnv
     """The training envs: trace replay on ``device``, or ``num_envs`` live worlds from world seed ``seed``."""
     if cfg.mode == "trace":
         return AgcpVecEnv.from_traces(load_trace_set(cfg.traces, device), cfg.env, num_envs=num_envs, seed=seed)
-    from agcp_mj.env.live import LiveSource, load_model_and_taus
+    from agcp_mj.env.live_parallel import live_source
 
     live = cfg.live
-    if live.workers:
-        from agcp_mj.env.live_parallel import ParallelLiveSource
-
-        source = ParallelLiveSource(cfg.env, live.model, num_envs=num_envs, seed=seed, world=live.world,
-                                    lidar=live.lidar, chunk=live.chunk, workers=live.workers, device=live.device,
-                                    threads=live.threads)  # fmt: skip
-        return AgcpVecEnv(cfg.env, source)
-    model, taus = load_model_and_taus(live.model, (cfg.env.mask_ratio,), live.device)
-    source = LiveSource(cfg.env, model, taus, num_envs=num_envs, seed=seed, world=live.world, lidar=live.lidar,
-                        chunk=live.chunk)  # fmt: skip
+    source = live_source(cfg.env, live.model, num_envs=num_envs, seed=seed, world=live.world, lidar=live.lidar,
+                         chunk=live.chunk, workers=live.workers, device=live.device, threads=live.threads)  # fmt: skip
     return AgcpVecEnv(cfg.env, source)
 
 

@@ -5,15 +5,13 @@ import json
 import pytest
 import torch
 
-from agcp_mj.config import TrafficCfg, UavCfg, WorldCfg
 from agcp_mj.env import EnvCfg
 from agcp_mj.rl import train
 from agcp_mj.rl.config import AttentionCfg, PPOCfg
 from agcp_mj.rl.runner import HppoTrainCfg
 from agcp_mj.rl.train import LiveTrainCfg, TrainCfg, make_env, train_hierarchical
+from tests.env.conftest import SMALL_WORLD  # 2 CAVs, 1 UAV, 1 RSU: 3 candidates
 
-SMALL_WORLD = WorldCfg(traffic=TrafficCfg(num_cavs=2, num_background=10), uav=UavCfg(num_uavs=1))
-"""2 CAVs, 1 UAV, 1 RSU: 3 candidates."""
 LIVE = HppoTrainCfg(
     low=PPOCfg(train_batch_size=4, minibatch_size=2, rollout_fragment_length=2),
     high=PPOCfg(train_batch_size=2, minibatch_size=1, rollout_fragment_length=1),
