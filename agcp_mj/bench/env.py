@@ -44,6 +44,9 @@ class EnvBenchCfg:
     live_workers: tuple[int, ...] = (0,)
     """Process counts of the live worlds (``ParallelLiveSource``); 0: all in this process (``LiveSource``).
     Every count is timed at every world count."""
+    live_profile: bool = False
+    """After each live measurement, run as many slots again with per-stage timing (``LiveSource.profile``;
+    CUDA synchronized at every stage boundary) and report the milliseconds per world-slot of each stage."""
     threads: int = 0
     """torch CPU threads (0: torch's default)."""
     seed: int = 0
@@ -94,11 +97,32 @@ def _live_rate(cfg: EnvBenchCfg, num_envs: int, workers: int) -> dict:
     for _ in range(cfg.live_slots):
         core.step(*policy(core.observe()))
     seconds = time.perf_counter() - t0
+    rate = cfg.live_slots * num_envs / seconds
+    out = {"envs": num_envs, "workers": workers, "slots": cfg.live_slots, "seconds": seconds, "slots_per_s": rate,
+           "real_time_factor": rate * env_cfg.compute.slot_s, "model": str(cfg.live_model)}  # fmt: skip
+    if cfg.live_profile:
+        source.profile(True)
+        t0 = time.perf_counter()
+        for _ in range(cfg.live_slots):
+            core.step(*policy(core.observe()))
+        wall = time.perf_counter() - t0
+        per = 1e3 / (cfg.live_slots * num_envs)
+        out["profile"] = {"wall_ms_per_slot": 1e3 * wall / cfg.live_slots,
+                          "stage_ms_per_world_slot": {k: v * per for k, v in source.stage_seconds().items()}}  # fmt: skip
+        source.profile(False)
     if workers:
         source.close()
-    rate = cfg.live_slots * num_envs / seconds
-    return {"envs": num_envs, "workers": workers, "slots": cfg.live_slots, "seconds": seconds, "slots_per_s": rate,
-            "real_time_factor": rate * env_cfg.compute.slot_s, "model": str(cfg.live_model)}  # fmt: skip
+    return out
+
+
+def _print_profile(run: dict) -> None:
+    prof = run["profile"]
+    stages = prof["stage_ms_per_world_slot"]
+    where = f"{run['workers']} processes" if run["workers"] else "one process"
+    print(f"\nlive stages, {run['envs']} worlds in {where}: {prof['wall_ms_per_slot']:.1f} ms wall per slot (profiled)")
+    rows = [{"stage": k, "ms per world-slot": f"{v:.2f}"} for k, v in sorted(stages.items(), key=lambda kv: -kv[1])]
+    rows.append({"stage": "sum of stages", "ms per world-slot": f"{sum(stages.values()):.2f}"})
+    print_table(rows, ["stage", "ms per world-slot"])
 
 
 def run_env_bench(cfg: EnvBenchCfg) -> dict:
@@ -126,6 +150,9 @@ def run_env_bench(cfg: EnvBenchCfg) -> dict:
     source = str(cfg.traces) if cfg.traces else "synthetic traces (7 candidates, 3 taus, 120 slots)"
     print(f"decision env, {source}; torch threads {torch.get_num_threads()}")
     print_table(rows, ["mode", "envs", "slot-steps/s", "decisions/s"])
+    for r in live:
+        if "profile" in r:
+            _print_profile(r)
     payload = {
         "benchmark": "env",
         "machine": machine(),

@@ -7,7 +7,9 @@ One ``World`` per env; the ego is the world's ego CAV (agent 0), the candidates 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,6 +62,36 @@ def load_model_and_taus(
     """A perception checkpoint's detector and its {mask ratio: tau} (``model_taus``), read once."""
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     return model_from_checkpoint(ckpt, path, device), model_taus(ckpt.get("evaluation"), mask_ratios)
+
+
+class StageTimer:
+    """Wall time per named stage of the live pipeline, summed since the last ``reset`` (off unless
+    ``enabled``). With a CUDA ``device`` each stage synchronizes before and after, so GPU work is charged to
+    the stage that launched it (which slows the pipeline slightly: use it to profile, not to benchmark)."""
+
+    def __init__(self, device: torch.device, enabled: bool = False):
+        self.device, self.enabled = device, enabled
+        self.seconds: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+
+    def reset(self) -> None:
+        self.seconds, self.calls = {}, {}
+
+    def _sync(self) -> None:
+        if self.device.type == "cuda":
+            torch.cuda.synchronize(self.device)
+
+    @contextlib.contextmanager
+    def __call__(self, stage: str):
+        if not self.enabled:
+            yield
+            return
+        self._sync()
+        t0 = time.perf_counter()
+        yield
+        self._sync()
+        self.seconds[stage] = self.seconds.get(stage, 0.0) + time.perf_counter() - t0
+        self.calls[stage] = self.calls.get(stage, 0) + 1
 
 
 @dataclass
@@ -134,6 +166,7 @@ class LiveSource:
         self._init_state(cfg, taus, num_envs, world, lidar, chunk)
         self.model = model.eval()
         self.model_device = next(model.parameters()).device
+        self.timer.device = self.model_device
         self.keep_views = keep_views
         """Keep each slot's raw frame and confidence maps in ``LiveSlot.view`` (``agcp view``)."""
         self.worlds: list[World | None] = [None] * num_envs
@@ -160,6 +193,8 @@ class LiveSource:
         self.flops: dict[str, torch.Tensor] | None = None
         self.params_of: list[dict[str, torch.Tensor] | None] = [None] * num_envs
         self.agent_types: torch.Tensor | None = None
+        self.timer = StageTimer(torch.device("cpu"))
+        """Per-stage wall time of this process's worlds (``profile``)."""
 
     # ------------------------------------------------------------------ episodes
     def reseed(self, seed: int) -> None:
@@ -201,36 +236,44 @@ class LiveSource:
 
     @torch.no_grad()
     def _observe(self, e: int) -> LiveSlot:
-        world, lidar, model = self.worlds[e], self.lidars[e], self.model
-        raw = record_frame(world, lidar, model.cfg.grid)
-        frame = episode_frames(
-            Episode(episode_arrays([raw], lidar.agents, world, self.episode_seed[e])), self.model_device
-        )[0]
+        world, lidar, model, stage = self.worlds[e], self.lidars[e], self.model, self.timer
+        with stage("lidar scan + frame"):
+            raw = record_frame(world, lidar, model.cfg.grid)
+        with stage("frame to tensors"):
+            frame = episode_frames(
+                Episode(episode_arrays([raw], lidar.agents, world, self.episode_seed[e])), self.model_device
+            )[0]
         if self.flops is None:
             self.flops = perception_flops(model, frame)
-        enc = model.encode(frame.points, frame.types)
+        with stage("encode all agents"):
+            enc = model.encode(frame.points, frame.types)
         A = len(frame.types)
-        poses = relative_poses(frame.poses[0], frame.poses[1:])
-        msgs = [partner_messages(model, enc, 0, list(range(1, A)), tau, poses) for tau in self.taus]
-        gt = frame.coop_targets(0, list(range(A)), model.cfg.grid)
-        agents = lidar.agents
-        pos = np.array([a.pos for a in agents])
-        roots = lidar.caster.root_of([a.body_id for a in agents])
-        cav = cav_link_states(lidar.caster, pos[None, 0], pos[None, 1:], roots[None, 0], roots[None, 1:])[0]
-        conf = enc.confidence[1:]
-        return LiveSlot(
-            gt=gt,
-            messages=msgs,
-            bits=torch.stack([m.bits.cpu() for m in msgs]),
-            conf_feat=confidence_features(conf).cpu(),
-            conf_peak=conf.flatten(1).amax(1).float().cpu(),
-            cav_state=cav.cpu().long(),
-            pos=torch.as_tensor(pos, dtype=torch.float32).double(),  # as a trace stores it
-            yaw_roll=self._yaw_roll(agents),
-            speed=torch.as_tensor(self._speeds(world, agents), dtype=torch.float32),
-            ap_cache={},
-            view={"raw": raw, "confidence": enc.confidence.float().cpu()} if self.keep_views else None,
-        )
+        with stage("messages"):
+            poses = relative_poses(frame.poses[0], frame.poses[1:])
+            msgs = [partner_messages(model, enc, 0, list(range(1, A)), tau, poses) for tau in self.taus]
+        with stage("ground truth"):
+            gt = frame.coop_targets(0, list(range(A)), model.cfg.grid)
+        with stage("CAV visibility"):
+            agents = lidar.agents
+            pos = np.array([a.pos for a in agents])
+            roots = lidar.caster.root_of([a.body_id for a in agents])
+            cav = cav_link_states(lidar.caster, pos[None, 0], pos[None, 1:], roots[None, 0], roots[None, 1:])[0]
+        with stage("observation features"):
+            conf = enc.confidence[1:]
+            slot = LiveSlot(
+                gt=gt,
+                messages=msgs,
+                bits=torch.stack([m.bits.cpu() for m in msgs]),
+                conf_feat=confidence_features(conf).cpu(),
+                conf_peak=conf.flatten(1).amax(1).float().cpu(),
+                cav_state=cav.cpu().long(),
+                pos=torch.as_tensor(pos, dtype=torch.float32).double(),  # as a trace stores it
+                yaw_roll=self._yaw_roll(agents),
+                speed=torch.as_tensor(self._speeds(world, agents), dtype=torch.float32),
+                ap_cache={},
+                view={"raw": raw, "confidence": enc.confidence.float().cpu()} if self.keep_views else None,
+            )
+        return slot
 
     @staticmethod
     def _yaw_roll(agents) -> torch.Tensor:
@@ -248,6 +291,16 @@ class LiveSource:
             mujoco.mj_objectVelocity(world.model, world.data, mujoco.mjtObj.mjOBJ_BODY, a.body_id, vel, 0)
             out[i] = float(np.linalg.norm(vel[3:]))
         return out
+
+    def profile(self, enabled: bool = True) -> None:
+        """Starts (clears) or stops the per-stage timing of the worlds' pipeline (``stage_seconds``)."""
+        self.timer.enabled = enabled
+        self.timer.reset()
+
+    def stage_seconds(self) -> dict[str, float]:
+        """Seconds per pipeline stage since ``profile``, summed over the worlds (and over the processes of a
+        ``ParallelLiveSource``, where stages of different processes overlap in time)."""
+        return dict(self.timer.seconds)
 
     # ------------------------------------------------------------------ the SlotSource protocol
     def inputs(self) -> SlotInputs:
@@ -289,10 +342,11 @@ class LiveSource:
         slot, tau = self.slots[env], self.tau if tau is None else tau
         todo = sorted({c for c in codes if (tau, c) not in slot.ap_cache})
         if todo:
-            if tau not in slot.fusers:
-                slot.fusers[tau] = SubsetFuser(self.model, slot.messages[tau])
-            subsets = all_subsets(self.num_candidates).to(self.model_device)[todo]
-            aps = subset_aps(slot.fusers[tau], subsets, slot.gt, self.chunk).tolist()
+            with self.timer("subset fusion + AP"):
+                if tau not in slot.fusers:
+                    slot.fusers[tau] = SubsetFuser(self.model, slot.messages[tau])
+                subsets = all_subsets(self.num_candidates).to(self.model_device)[todo]
+                aps = subset_aps(slot.fusers[tau], subsets, slot.gt, self.chunk).tolist()
             slot.ap_cache.update({(tau, c): ap for c, ap in zip(todo, aps, strict=True)})
         return [slot.ap_cache[(tau, c)] for c in codes]
 
@@ -319,5 +373,6 @@ class LiveSource:
 
     def _advance(self, envs: list[int]) -> None:
         for e in envs:
-            self.worlds[e].step_slot()
+            with self.timer("physics"):
+                self.worlds[e].step_slot()
             self.slots[e] = self._observe(e)

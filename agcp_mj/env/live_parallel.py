@@ -52,6 +52,7 @@ class _Worlds(LiveSource):
         model, taus = load_model_and_taus(spec.model, spec.mask_ratios, spec.device)
         self._init_state(spec.cfg, taus, spec.num_envs, spec.world, spec.lidar, spec.chunk)
         self.model, self.model_device, self.keep_views = model.eval(), next(model.parameters()).device, False
+        self.timer.device = self.model_device
         self.worlds = [None] * spec.num_envs
         self.lidars = [None] * spec.num_envs
 
@@ -66,6 +67,10 @@ class _Worlds(LiveSource):
             return {e: _light(self.slots[e]) for e in arg}
         if cmd == "aps":
             return self.subset_aps_of(arg)
+        if cmd == "profile":
+            return self.profile(arg)
+        if cmd == "stages":
+            return self.stage_seconds()
         raise ValueError(f"unknown command {cmd!r}")
 
 
@@ -195,6 +200,16 @@ class ParallelLiveSource(LiveSource):
         groups = self._split(requests)
         answers = self._ask({w: ("aps", {local: requests[e] for e, local in g}) for w, g in groups.items()})
         return {e: answers[w][local] for w, g in groups.items() for e, local in g}
+
+    def profile(self, enabled: bool = True) -> None:
+        self._ask({w: ("profile", enabled) for w in range(self.workers)})
+
+    def stage_seconds(self) -> dict[str, float]:
+        total: dict[str, float] = {}
+        for stages in self._ask({w: ("stages", None) for w in range(self.workers)}).values():
+            for name, seconds in stages.items():
+                total[name] = total.get(name, 0.0) + seconds
+        return total
 
     def subset_ap(self, env: int, codes: list[int], tau: int | None = None) -> list[float]:
         if tau is not None and tau != self.tau:

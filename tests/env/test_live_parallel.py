@@ -32,12 +32,16 @@ def test_worker_processes_reproduce_the_single_process_live_source():
     try:
         model, taus = load_model_and_taus(MODEL, (ENV.mask_ratio,))
         one = LiveSource(ENV, model, taus, num_envs=3, seed=11, world=SMALL_WORLD, chunk=8)
+        one.profile()  # timing the stages must not change what they compute
         expected = _episode(one, slots=3)
+        stages_one = one.stage_seconds()
         many = ParallelLiveSource(ENV, MODEL, num_envs=3, seed=11, world=SMALL_WORLD, chunk=8, workers=2, threads=1)
         try:
             assert many.owner == [(0, 0), (1, 0), (0, 1)] and many.episode_seed == [11, 12, 13]
             assert torch.equal(many.agent_types, one.agent_types) and many.agent_names == one.agent_names
+            many.profile()
             got = _episode(many, slots=3)
+            stages_many = many.stage_seconds()
             for key in ("p_tx_dbm", "pool_hz", "tflops", "ego_tflops"):  # drawn by the front, same generator
                 assert all(torch.equal(a[key], b[key]) for a, b in zip(many.params_of, one.params_of, strict=True))
         finally:
@@ -49,3 +53,6 @@ def test_worker_processes_reproduce_the_single_process_live_source():
         for key in ("ap", "latency_s", "fused", "ap_max", "ap_min", "reward"):
             assert torch.equal(a[key], b[key]), key
     assert float(torch.stack([s["ap"] for s in got]).max()) > 0  # the worlds' egos detect vehicles
+    stages = {"physics", "lidar scan + frame", "encode all agents", "messages", "subset fusion + AP"}
+    assert stages <= set(stages_one) and set(stages_many) == set(stages_one)
+    assert all(v > 0 for v in [*stages_one.values(), *stages_many.values()])
