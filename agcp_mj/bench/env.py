@@ -107,8 +107,8 @@ def _live_rate(cfg: EnvBenchCfg, num_envs: int, workers: int) -> dict:
             core.step(*policy(core.observe()))
         wall = time.perf_counter() - t0
         per = 1e3 / (cfg.live_slots * num_envs)
-        out["profile"] = {"wall_ms_per_slot": 1e3 * wall / cfg.live_slots,
-                          "stage_ms_per_world_slot": {k: v * per for k, v in source.stage_seconds().items()}}  # fmt: skip
+        stages = {k: v * per for k, v in source.stage_seconds().items()}
+        out["profile"] = {"wall_ms_per_slot": 1e3 * wall / cfg.live_slots, "stage_ms_per_world_slot": stages}
         source.profile(False)
     if workers:
         source.close()
