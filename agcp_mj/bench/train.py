@@ -7,6 +7,13 @@ cumulative wall time (rollouts + updates) at the first iteration from which the 
 ``tolerance`` x final of it. A curve that enters that band only in its last two windows has not levelled
 off: the run is reported as not converged. Target (issue 7): <= 15 minutes on the 2-core development
 machine. The anchor of the same run is the whole training's wall time.
+
+The training rollouts' distance falls as the policy's entropy falls, even where its most likely actions no
+longer change. With ``policy_every`` the run also keeps a checkpoint every ``policy_every`` iterations and
+scores each, deterministic, as ``agcp reproduce`` scores a row (``policy_seeds`` x ``policy_envs`` test
+episodes of ``policy_traces``, the same episodes for every checkpoint): the policy's time to converge is the
+wall time at the first checkpoint from which every later one is within ``tolerance`` x the last one's
+distance; entering that band only at one of the last two checkpoints counts as not converged.
 """
 
 from __future__ import annotations
@@ -19,6 +26,11 @@ from pathlib import Path
 import torch
 
 from agcp_mj.bench.common import machine, print_table, write_json
+from agcp_mj.env.trace import load_trace_set
+from agcp_mj.env.vec_env import AgcpVecEnv
+from agcp_mj.paths import asset_path
+from agcp_mj.rl.evaluate import learned_policy, run_episodes
+from agcp_mj.rl.reproduce import EVAL_SEED
 from agcp_mj.rl.train import TrainCfg, train_hierarchical
 
 
@@ -30,6 +42,12 @@ class TrainBenchCfg:
     """The run (resumed if its folder holds one)."""
     tolerance: float = 0.02
     window: int = 5
+    policy_every: int = 0
+    """Keep and score the policy every this many iterations (0: the training curve only)."""
+    policy_traces: Path = field(default_factory=lambda: asset_path("traces/attention_test"))
+    """Test traces the checkpoints are scored on (held-out by default)."""
+    policy_seeds: int = 5
+    policy_envs: int = 8
     out: Path = Path("outputs/bench/train.json")
 
 
@@ -53,8 +71,47 @@ def time_to_converge(rows: list[dict], tolerance: float, window: int) -> dict:
             "total_seconds": float(wall[-1]), "iterations": len(t), "converged": bool(converged)}  # fmt: skip
 
 
+def policy_distance(checkpoint: Path, cfg: TrainBenchCfg) -> float:
+    """Held-out per-slot Tchebycheff distance of a checkpoint's deterministic policy (mean over the test
+    episodes, as a table row)."""
+    traces = load_trace_set(cfg.policy_traces, "cpu")
+    means = []
+    for s in range(cfg.policy_seeds):
+        env = AgcpVecEnv.from_traces(traces, cfg.train.env, num_envs=cfg.policy_envs, seed=EVAL_SEED + s)
+        _, act = learned_policy(checkpoint, env)
+        means.append(run_episodes(env, act)["tchebycheff"].mean(dim=1))
+    return float(torch.cat(means).mean())
+
+
+def policy_time_to_converge(points: list[dict], tolerance: float) -> dict:
+    """(iterations, wall seconds) of the first checkpoint from which every later one's distance is within
+    ``tolerance`` of the last one's; see the module docstring. ``points``: iteration, seconds, distance."""
+    if len(points) < 3:
+        raise ValueError(f"needs at least 3 scored checkpoints, got {len(points)}")
+    final = points[-1]["tchebycheff"]
+    inside = [abs(p["tchebycheff"] - final) <= tolerance * final for p in points]
+    first = len(points) - 1
+    while first > 0 and all(inside[first - 1 :]):
+        first -= 1
+    return {"iteration": points[first]["iteration"], "seconds": points[first]["seconds"], "final_tchebycheff": final,
+            "converged": first <= len(points) - 3}  # fmt: skip
+
+
+def _score_checkpoints(cfg: TrainBenchCfg, rows: list[dict]) -> list[dict]:
+    wall = torch.tensor([r["time_s"] for r in rows], dtype=torch.float64).cumsum(0)
+    points = []
+    for path in sorted(cfg.train.out.glob("it_*.pt")):
+        done = int(path.stem.split("_")[1])
+        if done > len(rows):
+            continue
+        points.append({"iteration": done, "seconds": float(wall[done - 1]), "tchebycheff": policy_distance(path, cfg)})
+        print(f"policy after {done} iterations ({points[-1]['seconds'] / 60:.1f} min): {points[-1]['tchebycheff']:.4f}")
+    return points
+
+
 def run_train_bench(cfg: TrainBenchCfg) -> dict:
-    train_hierarchical(cfg.train)
+    train_cfg = dataclasses.replace(cfg.train, keep_every=cfg.policy_every) if cfg.policy_every else cfg.train
+    train_hierarchical(train_cfg)
     rows = [json.loads(x) for x in (cfg.train.out / "metrics.jsonl").read_text().splitlines()]
     result = time_to_converge(rows, cfg.tolerance, cfg.window)
     print(f"{cfg.train.algo} on {cfg.train.traces}, device {cfg.train.device}, torch threads {torch.get_num_threads()}")
@@ -70,6 +127,16 @@ def run_train_bench(cfg: TrainBenchCfg) -> dict:
         else f"not converged in {result['iterations']} iterations",
     }
     print_table([row], list(row))
+    policy = None
+    if cfg.policy_every:
+        points = _score_checkpoints(cfg, rows)
+        policy = {"points": points, **policy_time_to_converge(points, cfg.tolerance)}
+        verdict = ("met" if policy["seconds"] <= 900 else "missed") if policy["converged"] else "not converged"
+        print(
+            f"deterministic policy on {cfg.policy_traces}: final {policy['final_tchebycheff']:.4f}, within "
+            f"{100 * cfg.tolerance:g} % from iteration {policy['iteration']} ({policy['seconds'] / 60:.1f} min): "
+            f"target <= 15 min {verdict}"
+        )
     curve = [{"iteration": r["iteration"], "tchebycheff": r["tchebycheff"], "time_s": r["time_s"]} for r in rows]
     payload = {
         "benchmark": "train",
@@ -79,6 +146,7 @@ def run_train_bench(cfg: TrainBenchCfg) -> dict:
         "config": json.loads(json.dumps(dataclasses.asdict(cfg), default=str)),
         "result": result,
         "curve": curve,
+        "policy": policy,
     }
     write_json(cfg.out, payload)
     return payload

@@ -80,6 +80,9 @@ class TrainCfg:
     threads: int = 0
     """torch CPU threads (0: torch's default)."""
     checkpoint_every: int = 10
+    keep_every: int = 0
+    """Also keep the checkpoint after every ``keep_every`` iterations as ``it_NNNN.pt`` (N iterations done;
+    0: none), e.g. to evaluate the policy along the training (``agcp bench train --policy-every``)."""
     env: EnvCfg = field(default_factory=EnvCfg)
     hppo: HppoTrainCfg = field(default_factory=HppoTrainCfg)
     offpolicy: OffPolicyCfg = field(default_factory=OffPolicyCfg)
@@ -90,7 +93,7 @@ class TrainCfg:
         if self.algo not in ALGOS:
             raise ValueError(f"TrainCfg.algo: unknown learner {self.algo!r}; available: {', '.join(ALGOS)}")
         check_min(self, ("iterations", "checkpoint_every"), 1)
-        check_min(self, ("seed", "threads"), 0)
+        check_min(self, ("seed", "threads", "keep_every"), 0)
         _check(self.mode in ("trace", "live"), self, "mode", f"must be 'trace' or 'live', got {self.mode!r}")
         _check(
             self.mode == "trace" or self.device == "cpu",
@@ -187,6 +190,8 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
                     writer.add_scalar(key if "/" in key else f"Train/{key}", value, row["iteration"])
             if runner.iteration % cfg.checkpoint_every == 0:
                 runner.save(last)
+            if cfg.keep_every and runner.iteration % cfg.keep_every == 0:
+                runner.save(cfg.out / f"it_{runner.iteration:04d}.pt")
     if info.is_main:
         runner.save(last)
         writer.close()

@@ -56,13 +56,14 @@ def test_agcp_train_writes_its_run_and_resumes(tmp_path):
     for s in range(2):
         save_trace(tmp_path / f"episode_{s:06d}.npz", synthetic_trace(s, slots=40, candidates=7, taus=3))
     cfg = TrainCfg(traces=tmp_path, out=tmp_path / "run", iterations=2, hppo=TINY, env=EnvCfg(episode_slots=30),
-                   progress=False, checkpoint_every=1)  # fmt: skip
+                   progress=False, checkpoint_every=1, keep_every=2)  # fmt: skip
     assert len(train_hierarchical(cfg)) == 2
     rows = train_hierarchical(TrainCfg(**{**cfg.__dict__, "iterations": 3}))  # resumes at iteration 2
     assert [r["iteration"] for r in rows] == [2]
     lines = (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
     assert len(lines) == 3 and (tmp_path / "run" / "config.json").exists() and any((tmp_path / "run" / "tb").iterdir())
     assert torch.load(tmp_path / "run" / "last.pt", weights_only=False)["iteration"] == 3
+    assert [p.name for p in sorted((tmp_path / "run").glob("it_*.pt"))] == ["it_0002.pt"]  # kept after 2 iterations
     with pytest.raises(ValueError, match="unknown learner"):
         TrainCfg(algo="not-a-learner")
 
@@ -115,6 +116,32 @@ def test_time_to_converge_finds_where_the_curve_settles():
     assert not time_to_converge(falling, tolerance=0.02, window=3)["converged"]
     with pytest.raises(ValueError, match="at least"):
         time_to_converge(rows[:4], 0.02, 3)
+
+
+def test_policy_convergence_is_read_from_scored_checkpoints(tmp_path):
+    from agcp_mj.bench.train import TrainBenchCfg, policy_distance, policy_time_to_converge, run_train_bench
+    from agcp_mj.rl.train import TrainCfg
+
+    pts = [{"iteration": 5 * (i + 1), "seconds": 60.0 * (i + 1), "tchebycheff": t}
+           for i, t in enumerate([0.20, 0.12, 0.101, 0.1005, 0.100])]  # fmt: skip
+    r = policy_time_to_converge(pts, tolerance=0.02)
+    assert (r["iteration"], r["seconds"], r["final_tchebycheff"], r["converged"]) == (15, 180.0, 0.100, True)
+    assert not policy_time_to_converge(pts[:3], tolerance=0.02)["converged"]  # only the last one is in the band
+    with pytest.raises(ValueError, match="at least 3"):
+        policy_time_to_converge(pts[:2], 0.02)
+
+    for s in range(2):
+        save_trace(tmp_path / f"episode_{s:06d}.npz", synthetic_trace(s, slots=40, candidates=7, taus=3))
+    train = TrainCfg(traces=tmp_path, out=tmp_path / "run", iterations=3, hppo=TINY, env=EnvCfg(episode_slots=20),
+                     progress=False)  # fmt: skip
+    cfg = TrainBenchCfg(train=train, window=1, policy_every=1, policy_traces=tmp_path, policy_seeds=1, policy_envs=2,
+                        out=tmp_path / "bench.json")  # fmt: skip
+    policy = run_train_bench(cfg)["policy"]
+    assert [p["iteration"] for p in policy["points"]] == [1, 2, 3]
+    assert all(0.0 <= p["tchebycheff"] <= 1.0 for p in policy["points"])
+    assert policy["points"][0]["seconds"] < policy["points"][1]["seconds"] < policy["points"][2]["seconds"]
+    # the last kept checkpoint is the run's final policy: it scores exactly as last.pt
+    assert policy["points"][-1]["tchebycheff"] == policy_distance(tmp_path / "run" / "last.pt", cfg)
 
 
 def test_vtrace_on_policy_is_the_discounted_return_and_clips_off_policy():
