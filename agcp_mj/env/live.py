@@ -72,10 +72,9 @@ class StageTimer:
     def __init__(self, device: torch.device, enabled: bool = False):
         self.device, self.enabled = device, enabled
         self.seconds: dict[str, float] = {}
-        self.calls: dict[str, int] = {}
 
     def reset(self) -> None:
-        self.seconds, self.calls = {}, {}
+        self.seconds = {}
 
     def _sync(self) -> None:
         if self.device.type == "cuda":
@@ -91,7 +90,6 @@ class StageTimer:
         yield
         self._sync()
         self.seconds[stage] = self.seconds.get(stage, 0.0) + time.perf_counter() - t0
-        self.calls[stage] = self.calls.get(stage, 0) + 1
 
 
 @dataclass
