@@ -72,8 +72,8 @@ def time_to_converge(rows: list[dict], tolerance: float, window: int) -> dict:
 
 
 def policy_distance(checkpoint: Path, cfg: TrainBenchCfg) -> float:
-    """Held-out per-slot Tchebycheff distance of a checkpoint's deterministic policy (mean over the test
-    episodes, as a table row)."""
+    """Per-slot Tchebycheff distance of a checkpoint's deterministic policy on ``cfg.policy_traces`` (mean over
+    the test episodes, as a table row)."""
     traces = load_trace_set(cfg.policy_traces, "cpu")
     means = []
     for s in range(cfg.policy_seeds):
