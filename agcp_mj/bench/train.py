@@ -71,10 +71,10 @@ def time_to_converge(rows: list[dict], tolerance: float, window: int) -> dict:
             "total_seconds": float(wall[-1]), "iterations": len(t), "converged": bool(converged)}  # fmt: skip
 
 
-def policy_distance(checkpoint: Path, cfg: TrainBenchCfg) -> float:
+def policy_distance(checkpoint: Path, cfg: TrainBenchCfg, traces=None) -> float:
     """Per-slot Tchebycheff distance of a checkpoint's deterministic policy on ``cfg.policy_traces`` (mean over
-    the test episodes, as a table row)."""
-    traces = load_trace_set(cfg.policy_traces, "cpu")
+    the test episodes, as a table row); ``traces``: that trace set, if already loaded."""
+    traces = load_trace_set(cfg.policy_traces, "cpu") if traces is None else traces
     means = []
     for s in range(cfg.policy_seeds):
         env = AgcpVecEnv.from_traces(traces, cfg.train.env, num_envs=cfg.policy_envs, seed=EVAL_SEED + s)
@@ -99,12 +99,14 @@ def policy_time_to_converge(points: list[dict], tolerance: float) -> dict:
 
 def _score_checkpoints(cfg: TrainBenchCfg, rows: list[dict]) -> list[dict]:
     wall = torch.tensor([r["time_s"] for r in rows], dtype=torch.float64).cumsum(0)
+    traces = load_trace_set(cfg.policy_traces, "cpu")  # once for every checkpoint
     points = []
     for path in sorted(cfg.train.out.glob("it_*.pt")):
         done = int(path.stem.split("_")[1])
         if done > len(rows):
             continue
-        points.append({"iteration": done, "seconds": float(wall[done - 1]), "tchebycheff": policy_distance(path, cfg)})
+        distance = policy_distance(path, cfg, traces)
+        points.append({"iteration": done, "seconds": float(wall[done - 1]), "tchebycheff": distance})
         print(f"policy after {done} iterations ({points[-1]['seconds'] / 60:.1f} min): {points[-1]['tchebycheff']:.4f}")
     return points
 
