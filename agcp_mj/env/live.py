@@ -162,9 +162,7 @@ class LiveSource:
         keep_views: bool = False,
     ):
         self._init_state(cfg, taus, num_envs, world, lidar, chunk)
-        self.model = model.eval()
-        self.model_device = next(model.parameters()).device
-        self.timer.device = self.model_device
+        self._set_model(model)
         self.keep_views = keep_views
         """Keep each slot's raw frame and confidence maps in ``LiveSlot.view`` (``agcp view``)."""
         self.worlds: list[World | None] = [None] * num_envs
@@ -193,6 +191,12 @@ class LiveSource:
         self.agent_types: torch.Tensor | None = None
         self.timer = StageTimer(torch.device("cpu"))
         """Per-stage wall time of this process's worlds (``profile``)."""
+
+    def _set_model(self, model: CoopDetector) -> None:
+        """The perception model (in eval mode); its device is the one the stage timer synchronizes."""
+        self.model = model.eval()
+        self.model_device = next(model.parameters()).device
+        self.timer.device = self.model_device
 
     # ------------------------------------------------------------------ episodes
     def reseed(self, seed: int) -> None:

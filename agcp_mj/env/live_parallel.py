@@ -51,8 +51,8 @@ class _Worlds(LiveSource):
     def __init__(self, spec: _Spec):
         model, taus = load_model_and_taus(spec.model, spec.mask_ratios, spec.device)
         self._init_state(spec.cfg, taus, spec.num_envs, spec.world, spec.lidar, spec.chunk)
-        self.model, self.model_device, self.keep_views = model.eval(), next(model.parameters()).device, False
-        self.timer.device = self.model_device
+        self._set_model(model)
+        self.keep_views = False
         self.worlds = [None] * spec.num_envs
         self.lidars = [None] * spec.num_envs
 
