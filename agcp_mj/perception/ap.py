@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 
 from agcp_mj.perception.boxes import bev_iou
@@ -30,11 +31,11 @@ def match_frame(
     tp = torch.zeros(len(det_boxes), dtype=torch.bool)
     if len(det_boxes) == 0 or len(gt_boxes) == 0:
         return tp
-    iou = bev_iou(det_boxes.double(), gt_boxes.double()).cpu()
-    free = torch.ones(len(gt_boxes), dtype=torch.bool)
+    iou = bev_iou(det_boxes.double(), gt_boxes.double()).cpu().numpy()  # the greedy loop: in numpy
+    free = np.ones(len(gt_boxes), dtype=bool)
     for d in torch.argsort(det_scores.cpu(), descending=True).tolist():
-        candidates = torch.where(free, iou[d], torch.full_like(iou[d], -1.0))
-        best = int(torch.argmax(candidates))
+        candidates = np.where(free, iou[d], -1.0)
+        best = int(np.argmax(candidates))
         if candidates[best] >= iou_threshold:
             tp[d] = True
             free[best] = False

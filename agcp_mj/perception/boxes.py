@@ -8,6 +8,7 @@ by a convex quadrilateral has at most 8 vertices).
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 MAX_VERTS = 8
@@ -80,12 +81,12 @@ def rotated_nms(boxes: torch.Tensor, scores: torch.Tensor, iou_threshold: float)
     if len(boxes) == 0:
         return torch.zeros(0, dtype=torch.long, device=boxes.device)
     order = torch.argsort(scores, descending=True)
-    iou = bev_iou(boxes[order], boxes[order])
-    suppressed = torch.zeros(len(order), dtype=torch.bool, device=boxes.device)
+    over = (bev_iou(boxes[order], boxes[order]) > iou_threshold).cpu().numpy()  # the greedy loop: in numpy
+    suppressed = np.zeros(len(order), dtype=bool)
     keep = []
     for i in range(len(order)):
         if suppressed[i]:
             continue
         keep.append(i)
-        suppressed |= iou[i] > iou_threshold
+        suppressed |= over[i]
     return order[torch.tensor(keep, dtype=torch.long, device=boxes.device)]

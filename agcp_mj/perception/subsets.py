@@ -73,13 +73,16 @@ class SubsetFuser:
         """Every (cell, nonzero submask of ``codes[cell]``), submask-major, cells ascending, and the index
         [N, 2^K] (int32) of a table that holds the N cells' base entries, then one entry per pair: row
         ``index[cell, submask]`` (the cell's base row for submask 0)."""
-        cells, masks = [], []
-        for p in range(1, 1 << self.num_partners):
-            c = torch.nonzero((codes & p) == p).flatten()
-            cells.append(c)
-            masks.append(torch.full_like(c, p))
-        cells, masks = torch.cat(cells), torch.cat(masks)
         N, dev = codes.numel(), codes.device
+        rows = torch.nonzero(codes).flatten()  # the cells with a nonzero submask (with sparse messages, few)
+        sent = codes[rows]
+        cells, masks, step = [], [], max(1, self.BLOCK * 256 // max(len(rows), 1))  # ~2^23 entries per block
+        for first in range(1, 1 << self.num_partners, step):
+            p = torch.arange(first, min(first + step, 1 << self.num_partners), device=dev)
+            m, c = torch.nonzero((sent[None] & p[:, None]) == p[:, None], as_tuple=True)
+            cells.append(rows[c])
+            masks.append(p[m])
+        cells, masks = torch.cat(cells), torch.cat(masks)
         index = torch.arange(N, dtype=torch.int32, device=dev)[:, None].repeat(1, 1 << self.num_partners)
         index[cells, masks] = N + torch.arange(len(cells), dtype=torch.int32, device=dev)
         return cells, masks, index
