@@ -105,7 +105,8 @@ def _traces_line(cfg: ReproduceCfg) -> str:
     )
 
 
-def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[Cell], evals: dict, meta: dict) -> Path:
+def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, str]], evals: dict, meta: dict) -> Path:
+    """``cfg.results`` (Markdown) and its figures; ``skipped``: the rows not run, each with the reason."""
     figs = cfg.results.parent / "results"
     lines = ["# Results: the paper's Tables III-V regenerated on agcp-mj", ""]
     cmd = "agcp reproduce " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if "reproduce" in sys.argv else ""
@@ -155,9 +156,9 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[Cell], evals
             lines += [""]
     if skipped:
         lines += ["## Not run", ""]
-        for c in skipped:
-            lines.append(f"- Table {c.table}, {NAMES.get(c.method, c.label)} at mask ratio {c.mask_ratio:g}: "
-                         f"missing traces {sorted(meta['missing'])}.")  # fmt: skip
+        for c, why in skipped:
+            name = c.label if c.table == "IV" else NAMES.get(c.method, c.label)
+            lines.append(f"- Table {c.table}, {name} at mask ratio {c.mask_ratio:g}: {why}.")
         lines += [""]
     pngs = _figures(cfg, rows, evals, figs)
     if pngs:

@@ -154,6 +154,21 @@ def cells(cfg: ReproduceCfg) -> list[Cell]:
     return rows
 
 
+def unrecorded_points(cfg: ReproduceCfg, rows: list[Cell]) -> list[tuple[Cell, str]]:
+    """The rows whose operating point (mask ratio) is not recorded in their training or test traces, each
+    with the reason (such rows are reported as not run instead of failing the whole reproduction)."""
+    recorded: dict[Path, list[float]] = {}
+    out = []
+    for c in rows:
+        for folder in (cfg.folder(c.fusion, test=False), cfg.folder(c.fusion, test=True)):
+            if folder not in recorded:
+                recorded[folder] = load_trace_set(folder).mask_ratios.tolist()
+            if not any(math.isclose(r, c.mask_ratio, abs_tol=1e-9) for r in recorded[folder]):
+                out.append((c, f"{folder} records mask ratios {recorded[folder]} only"))
+                break
+    return out
+
+
 def _train_job(cfg: TrainCfg) -> int:
     train_hierarchical(cfg)
     return 1
@@ -214,8 +229,9 @@ def run_reproduce(cfg: ReproduceCfg) -> dict[str, dict]:
                 missing[f"{fusion} {'test' if test else 'training'}"] = cfg.folder(fusion, test)
     if any(k.startswith("attention") for k in missing):
         raise FileNotFoundError(f"agcp reproduce needs attention traces: missing {missing}")
-    skipped = [c for c in rows if c.fusion == "max" and missing]
-    rows = [c for c in rows if c not in skipped]
+    skipped = [(c, f"missing traces {sorted(missing)}") for c in rows if c.fusion == "max" and missing]
+    skipped += unrecorded_points(cfg, [c for c in rows if not (c.fusion == "max" and missing)])
+    rows = [c for c in rows if c not in {s for s, _ in skipped}]
     # trainings
     jobs, seen = [], set()
     for c in rows:

@@ -42,3 +42,15 @@ def test_reproduce_writes_tables_with_intervals_and_skips_missing_max_traces(tmp
     again = run_reproduce(cfg)
     assert json.dumps(again, sort_keys=True) == json.dumps(evals, sort_keys=True)
     assert {p: p.stat().st_mtime for p in (tmp_path / "out" / "evals").iterdir()} == before
+
+
+def test_rows_at_an_operating_point_the_traces_lack_are_reported_not_run(tmp_path):
+    from agcp_mj.rl.reproduce import ReproduceCfg, cells, unrecorded_points
+
+    for name in ("attention", "attention_test"):  # two operating points recorded: 0.78 and 0.98
+        save_trace(tmp_path / name / "episode_000000.npz", synthetic_trace(0, slots=12, candidates=7, taus=2))
+    cfg = ReproduceCfg(traces=tmp_path / "attention", tables=("IV",), progress=False)
+    rows = cells(cfg)
+    skipped = unrecorded_points(cfg, rows)
+    assert [c.label for c, _ in skipped] == ["mask ratio 0"]  # Table IV's uncompressed row, and only it
+    assert "records mask ratios [0.78, 0.98] only" in skipped[0][1]
