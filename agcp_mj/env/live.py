@@ -28,7 +28,7 @@ from agcp_mj.env.trace import confidence_features
 from agcp_mj.lidar import WorldLidar
 from agcp_mj.perception.dataset import Episode, episode_arrays, record_frame
 from agcp_mj.perception.message import confidence_map
-from agcp_mj.perception.model import CoopDetector
+from agcp_mj.perception.model import AgentFeatures, CoopDetector
 from agcp_mj.perception.pillars import crop
 from agcp_mj.perception.samples import Frame, episode_frames, relative_poses
 from agcp_mj.perception.subsets import (
@@ -217,14 +217,14 @@ class LiveSource:
             self.params_of[e] = {k: getattr(p, k)[0] for k in ("p_tx_dbm", "pool_hz", "tflops", "ego_tflops")}
 
     def _start(self, starts: list[tuple[int, int]]) -> None:
-        """Builds the world of each (env, world seed) and observes its first slot."""
+        """Builds the world of each (env, world seed) and observes their first slots."""
         for e, seed in starts:
             self.episode_seed[e] = seed
             world = World.build(dataclasses.replace(self.world_cfg, seed=seed))
             self.worlds[e] = world
             self.lidars[e] = WorldLidar(world, self.lidar_cfg)
-            self.slots[e] = self._observe(e)
             self._describe([(a.name, a.type) for a in world.agents()])
+        self._observe([e for e, _ in starts])
 
     def _describe(self, agents: list[tuple[str, str]]) -> None:
         """Agent names and types (every world of a ``WorldCfg`` has the same agents)."""
@@ -237,24 +237,43 @@ class LiveSource:
         self.num_candidates = len(agents) - 1
 
     @torch.no_grad()
-    def _observe(self, e: int) -> LiveSlot:
-        world, lidar, model, stage = self.worlds[e], self.lidars[e], self.model, self.timer
-        with stage("lidar scan + frame"):
-            raw = record_frame(world, lidar, model.cfg.grid)
-        with stage("frame to tensors"):
-            frame = episode_frames(
-                Episode(episode_arrays([raw], lidar.agents, world, self.episode_seed[e])), self.model_device
-            )[0]
+    def _observe(self, envs: list[int]) -> None:
+        """The perception state (``slots``) of the current slot of each env of ``envs``: every world scanned,
+        then the agents of all of them encoded in one batch and their messages made and warped in one batch
+        per tau (fewer, larger kernels for many worlds on a GPU; the same per-world result on the CPU, which
+        tests check)."""
+        if not envs:
+            return
+        model, stage = self.model, self.timer
+        raws, frames = [], []
+        for e in envs:
+            world, lidar = self.worlds[e], self.lidars[e]
+            with stage("lidar scan + frame"):
+                raws.append(record_frame(world, lidar, model.cfg.grid))
+            with stage("frame to tensors"):
+                episode = Episode(episode_arrays([raws[-1]], lidar.agents, world, self.episode_seed[e]))
+                frames.append(episode_frames(episode, self.model_device)[0])
         if self.flops is None:
-            self.flops = perception_flops(model, frame)
+            self.flops = perception_flops(model, frames[0])
+        A, n = len(frames[0].types), len(envs)
         with stage("encode all agents"):
-            enc = model.encode(frame.points, frame.types)
-        A = len(frame.types)
+            enc = model.encode([p for f in frames for p in f.points], [t for f in frames for t in f.types])
         with stage("messages"):
-            poses = relative_poses(frame.poses[0], frame.poses[1:])
-            msgs = [partner_messages(model, enc, 0, list(range(1, A)), tau, poses) for tau in self.taus]
+            poses = torch.cat([relative_poses(f.poses[0], f.poses[1:]) for f in frames])
+            partners = [i * A + k for i in range(n) for k in range(1, A)]
+            batched = [partner_messages(model, enc, 0, partners, tau, poses) for tau in self.taus]
+            msgs = [[PartnerMessages(enc.features[i * A], m.warped[i * (A - 1) : (i + 1) * (A - 1)],
+                                     m.sent[i * (A - 1) : (i + 1) * (A - 1)], m.bits[i * (A - 1) : (i + 1) * (A - 1)])
+                     for m in batched] for i in range(n)]  # fmt: skip
+        for i, (e, raw, frame) in enumerate(zip(envs, raws, frames, strict=True)):
+            own = AgentFeatures(*(x[i * A : (i + 1) * A] for x in (enc.features, enc.head, enc.confidence)))
+            self.slots[e] = self._slot(e, raw, frame, own, msgs[i])
+
+    def _slot(self, e: int, raw: dict, frame: Frame, enc: AgentFeatures, msgs: list[PartnerMessages]) -> LiveSlot:
+        """Env ``e``'s slot state from its frame, its agents' features and its messages at every tau."""
+        world, lidar, stage = self.worlds[e], self.lidars[e], self.timer
         with stage("ground truth"):
-            gt = frame.coop_targets(0, list(range(A)), model.cfg.grid)
+            gt = frame.coop_targets(0, list(range(len(frame.types))), self.model.cfg.grid)
         with stage("CAV visibility"):
             agents = lidar.agents
             pos = np.array([a.pos for a in agents])
@@ -262,7 +281,7 @@ class LiveSource:
             cav = cav_link_states(lidar.caster, pos[None, 0], pos[None, 1:], roots[None, 0], roots[None, 1:])[0]
         with stage("observation features"):
             conf = enc.confidence[1:]
-            slot = LiveSlot(
+            return LiveSlot(
                 gt=gt,
                 messages=msgs,
                 bits=torch.stack([m.bits.cpu() for m in msgs]),
@@ -275,7 +294,6 @@ class LiveSource:
                 ap_cache={},
                 view={"raw": raw, "confidence": enc.confidence.float().cpu()} if self.keep_views else None,
             )
-        return slot
 
     @staticmethod
     def _yaw_roll(agents) -> torch.Tensor:
@@ -377,4 +395,4 @@ class LiveSource:
         for e in envs:
             with self.timer("physics"):
                 self.worlds[e].step_slot()
-            self.slots[e] = self._observe(e)
+        self._observe(envs)
