@@ -47,6 +47,9 @@ class EnvBenchCfg:
     live_profile: bool = False
     """After each live measurement, run as many slots again with per-stage timing (``LiveSource.profile``;
     CUDA synchronized at every stage boundary) and report the milliseconds per world-slot of each stage."""
+    live_ops: bool = False
+    """With ``live_profile``, in one process: also count each stage's torch operator calls per world-slot over
+    3 more slots under ``torch.profiler`` (top-level calls: on a GPU, what the stage dispatches and launches)."""
     threads: int = 0
     """torch CPU threads (0: torch's default)."""
     seed: int = 0
@@ -109,10 +112,36 @@ def _live_rate(cfg: EnvBenchCfg, num_envs: int, workers: int) -> dict:
         per = 1e3 / (cfg.live_slots * num_envs)
         stages = {k: v * per for k, v in source.stage_seconds().items()}
         out["profile"] = {"wall_ms_per_slot": 1e3 * wall / cfg.live_slots, "stage_ms_per_world_slot": stages}
+        if cfg.live_ops and not workers:
+            source.profile(True)
+            with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as prof:
+                for _ in range(3):
+                    core.step(*policy(core.observe()))
+            ops = stage_op_calls(prof.events())
+            out["profile"]["ops_per_world_slot"] = {k: v / (3 * num_envs) for k, v in ops.items()}
         source.profile(False)
     if workers:
         source.close()
     return out
+
+
+def stage_op_calls(events) -> dict[str, int]:
+    """Top-level torch operator calls (``aten::`` events not inside another) in each live stage's range
+    (``StageTimer``) of a ``torch.profiler`` event list; the others under ``outside the stages``."""
+    from agcp_mj.env.live import STAGE_PREFIX
+
+    counts: dict[str, int] = {}
+    for e in events:
+        if not e.name.startswith("aten::"):
+            continue
+        up = e.cpu_parent
+        while up is not None and not up.name.startswith(("aten::", STAGE_PREFIX)):
+            up = up.cpu_parent
+        if up is not None and up.name.startswith("aten::"):
+            continue  # called by another operator
+        key = up.name[len(STAGE_PREFIX) :] if up is not None else "outside the stages"
+        counts[key] = counts.get(key, 0) + 1
+    return counts
 
 
 def _print_profile(run: dict) -> None:
@@ -120,9 +149,16 @@ def _print_profile(run: dict) -> None:
     stages = prof["stage_ms_per_world_slot"]
     where = f"{run['workers']} processes" if run["workers"] else "one process"
     print(f"\nlive stages, {run['envs']} worlds in {where}: {prof['wall_ms_per_slot']:.1f} ms wall per slot (profiled)")
-    rows = [{"stage": k, "ms per world-slot": f"{v:.2f}"} for k, v in sorted(stages.items(), key=lambda kv: -kv[1])]
-    rows.append({"stage": "sum of stages", "ms per world-slot": f"{sum(stages.values()):.2f}"})
-    print_table(rows, ["stage", "ms per world-slot"])
+    ops = prof.get("ops_per_world_slot", {})
+    cols = ["stage", "ms per world-slot"] + (["torch calls per world-slot"] if ops else [])
+    rows = [{"stage": k, "ms per world-slot": f"{v:.2f}", "torch calls per world-slot": f"{ops.get(k, 0):,.0f}"}
+            for k, v in sorted(stages.items(), key=lambda kv: -kv[1])]  # fmt: skip
+    if ops:
+        rows.append({"stage": "outside the stages", "ms per world-slot": "",
+                     "torch calls per world-slot": f"{ops.get('outside the stages', 0):,.0f}"})  # fmt: skip
+    rows.append({"stage": "sum of stages", "ms per world-slot": f"{sum(stages.values()):.2f}",
+                 "torch calls per world-slot": f"{sum(ops.values()):,.0f}"})  # fmt: skip
+    print_table(rows, cols)
 
 
 def run_env_bench(cfg: EnvBenchCfg) -> dict:

@@ -64,10 +64,15 @@ def load_model_and_taus(
     return model_from_checkpoint(ckpt, path, device), model_taus(ckpt.get("evaluation"), mask_ratios)
 
 
+STAGE_PREFIX = "live::"
+"""Name prefix of a stage's ``torch.profiler.record_function`` range while ``StageTimer`` is enabled."""
+
+
 class StageTimer:
     """Wall time per named stage of the live pipeline, summed since the last ``reset`` (off unless
     ``enabled``). With a CUDA ``device`` each stage synchronizes before and after, so GPU work is charged to
-    the stage that launched it (which slows the pipeline slightly: use it to profile, not to benchmark)."""
+    the stage that launched it (which slows the pipeline slightly: use it to profile, not to benchmark).
+    Enabled, each stage is also a ``record_function`` range named ``STAGE_PREFIX + stage``."""
 
     def __init__(self, device: torch.device, enabled: bool = False):
         self.device, self.enabled = device, enabled
@@ -87,7 +92,8 @@ class StageTimer:
             return
         self._sync()
         t0 = time.perf_counter()
-        yield
+        with torch.profiler.record_function(STAGE_PREFIX + stage):  # the stage's range in a torch profile
+            yield
         self._sync()
         self.seconds[stage] = self.seconds.get(stage, 0.0) + time.perf_counter() - t0
 
