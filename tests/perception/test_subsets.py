@@ -75,3 +75,15 @@ def test_the_fuser_builds_no_autograd_graph_even_with_grad_enabled():
     fuser = SubsetFuser(model, msgs)
     assert not fuser.table.requires_grad
     assert not fuser.heads(all_subsets(3)).requires_grad
+
+
+def test_the_table_rows_are_every_cell_and_nonzero_submask_of_its_senders_in_order():
+    _, msgs = _setup("attention", 0.3, K=4)
+    fuser = SubsetFuser(CoopDetector(PerceptionCfg(grid=GRID, **SIZES)).eval(), msgs)
+    codes = fuser.codes
+    cells, masks, index = fuser._submask_pairs(codes)
+    expected = [(c, p) for p in range(1, 16) for c in range(len(codes)) if int(codes[c]) & p == p]
+    assert list(zip(cells.tolist(), masks.tolist(), strict=True)) == expected  # submask-major, cells ascending
+    N = len(codes)
+    assert torch.equal(index[:, 0], torch.arange(N, dtype=torch.int32))  # submask 0: the cell's base row
+    assert torch.equal(index[cells, masks], N + torch.arange(len(cells), dtype=torch.int32))
