@@ -268,12 +268,12 @@ class LiveSource:
             poses = torch.cat([relative_poses(f.poses[0], f.poses[1:]) for f in frames])
             partners = [i * A + k for i in range(n) for k in range(1, A)]
             batched = [partner_messages(model, enc, 0, partners, tau, poses) for tau in self.taus]
-            msgs = [[PartnerMessages(enc.features[i * A], m.warped[i * (A - 1) : (i + 1) * (A - 1)],
-                                     m.sent[i * (A - 1) : (i + 1) * (A - 1)], m.bits[i * (A - 1) : (i + 1) * (A - 1)])
-                     for m in batched] for i in range(n)]  # fmt: skip
         for i, (e, raw, frame) in enumerate(zip(envs, raws, frames, strict=True)):
-            own = AgentFeatures(*(x[i * A : (i + 1) * A] for x in (enc.features, enc.head, enc.confidence)))
-            self.slots[e] = self._slot(e, raw, frame, own, msgs[i])
+            own, theirs = slice(i * A, (i + 1) * A), slice(i * (A - 1), (i + 1) * (A - 1))
+            msgs = [PartnerMessages(enc.features[i * A], m.warped[theirs], m.sent[theirs], m.bits[theirs])
+                    for m in batched]  # fmt: skip
+            world_enc = AgentFeatures(enc.features[own], enc.head[own], enc.confidence[own])
+            self.slots[e] = self._slot(e, raw, frame, world_enc, msgs)
 
     def _slot(self, e: int, raw: dict, frame: Frame, enc: AgentFeatures, msgs: list[PartnerMessages]) -> LiveSlot:
         """Env ``e``'s slot state from its frame, its agents' features and its messages at every tau."""
