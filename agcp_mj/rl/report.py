@@ -157,8 +157,9 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
     if skipped:
         lines += ["## Not run", ""]
         for c, why in skipped:
-            name = c.label if c.table == "IV" else NAMES.get(c.method, c.label)
-            lines.append(f"- Table {c.table}, {name} at mask ratio {c.mask_ratio:g}: {why}.")
+            point = f"{NAMES.get(c.method, c.label)} at mask ratio {c.mask_ratio:g}"
+            row = f"row {c.label}" if c.table == "IV" else point
+            lines.append(f"- Table {c.table}, {row}: {why}.")
         lines += [""]
     pngs = _figures(cfg, rows, evals, figs)
     if pngs:
