@@ -170,6 +170,7 @@ def test_the_high_level_history_keeps_the_states_of_past_decision_points(tmp_pat
         ("max", "max", [0.0, 0.78, 0.98]),
         ("max_test", "max", [0.0, 0.78, 0.98]),
         ("max_8w", "max", [0.78, 0.98]),
+        ("max_4w_test", "max", [0.78, 0.98]),
     ],
 )
 def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(folder, fusion, ratios):
