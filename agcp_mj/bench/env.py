@@ -157,7 +157,10 @@ def _print_profile(run: dict) -> None:
         rows.append({"stage": "outside the stages", "ms per world-slot": "",
                      "torch calls per world-slot": f"{ops.get('outside the stages', 0):,.0f}"})  # fmt: skip
     rows.append({"stage": "sum of stages", "ms per world-slot": f"{sum(stages.values()):.2f}",
-                 "torch calls per world-slot": f"{sum(ops.values()):,.0f}"})  # fmt: skip
+                 "torch calls per world-slot": f"{sum(v for k, v in ops.items() if k in stages):,.0f}"})  # fmt: skip
+    if ops:
+        rows.append({"stage": "all (stages and outside)", "ms per world-slot": "",
+                     "torch calls per world-slot": f"{sum(ops.values()):,.0f}"})  # fmt: skip
     print_table(rows, cols)
 
 

@@ -27,10 +27,9 @@ import torch
 
 from agcp_mj.bench.common import machine, print_table, write_json
 from agcp_mj.env.trace import load_trace_set
-from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.paths import asset_path
-from agcp_mj.rl.evaluate import learned_policy, run_episodes
-from agcp_mj.rl.reproduce import EVAL_SEED
+from agcp_mj.rl.evaluate import learned_policy
+from agcp_mj.rl.reproduce import score_episodes
 from agcp_mj.rl.train import TrainCfg, train_hierarchical
 
 
@@ -75,12 +74,9 @@ def policy_distance(checkpoint: Path, cfg: TrainBenchCfg, traces=None) -> float:
     """Per-slot Tchebycheff distance of a checkpoint's deterministic policy on ``cfg.policy_traces`` (mean over
     the test episodes, as a table row); ``traces``: that trace set, if already loaded."""
     traces = load_trace_set(cfg.policy_traces, "cpu") if traces is None else traces
-    means = []
-    for s in range(cfg.policy_seeds):
-        env = AgcpVecEnv.from_traces(traces, cfg.train.env, num_envs=cfg.policy_envs, seed=EVAL_SEED + s)
-        _, act = learned_policy(checkpoint, env)
-        means.append(run_episodes(env, act)["tchebycheff"].mean(dim=1))
-    return float(torch.cat(means).mean())
+    policy = [lambda env, seed: learned_policy(checkpoint, env)[1]]
+    per_slot = score_episodes(traces, cfg.train.env, cfg.policy_seeds, cfg.policy_envs, policy)
+    return float(per_slot["tchebycheff"].mean(dim=1).mean())
 
 
 def policy_time_to_converge(points: list[dict], tolerance: float) -> dict:

@@ -26,7 +26,7 @@ from tqdm import tqdm
 from agcp_mj.bench.common import machine
 from agcp_mj.config import check_min
 from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.trace import load_trace_set
+from agcp_mj.env.trace import TraceSet, load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.jobs import run_jobs
 from agcp_mj.paths import asset_path
@@ -157,14 +157,17 @@ def cells(cfg: ReproduceCfg) -> list[Cell]:
 def unrecorded_points(cfg: ReproduceCfg, rows: list[Cell]) -> list[tuple[Cell, str]]:
     """The rows whose operating point (mask ratio) is not recorded in their training or test traces, each
     with the reason (such rows are reported as not run instead of failing the whole reproduction)."""
-    recorded: dict[Path, list[float]] = {}
+    sets: dict[Path, TraceSet] = {}
     out = []
     for c in rows:
         for folder in (cfg.folder(c.fusion, test=False), cfg.folder(c.fusion, test=True)):
-            if folder not in recorded:
-                recorded[folder] = load_trace_set(folder).mask_ratios.tolist()
-            if not any(math.isclose(r, c.mask_ratio, abs_tol=1e-9) for r in recorded[folder]):
-                out.append((c, f"{folder} records mask ratios {recorded[folder]} only"))
+            if folder not in sets:
+                sets[folder] = load_trace_set(folder)
+            traces = sets[folder]
+            try:
+                traces.tau_index(c.mask_ratio)  # the match the env makes
+            except ValueError:
+                out.append((c, f"{folder} records mask ratios {traces.mask_ratios.tolist()} only"))
                 break
     return out
 
@@ -195,22 +198,28 @@ def summarize(per_episode: list[float]) -> tuple[float, float]:
     return float(x.mean()), t95(len(x)) * float(x.std()) / math.sqrt(len(x))
 
 
+def score_episodes(traces: TraceSet, env_cfg: EnvCfg, eval_seeds: int, envs: int, policies: list) -> dict:
+    """Per-slot values {key: [episodes, slots]} of ``eval_seeds`` x ``envs`` test episodes of ``traces`` (env
+    seeds ``EVAL_SEED + s``: the same episodes for every policy), under each of ``policies``
+    (``policy(env, seed) -> act``), seeds outermost."""
+    per_slot: dict[str, list[torch.Tensor]] = {}
+    for s in range(eval_seeds):
+        for policy in policies:
+            env = AgcpVecEnv.from_traces(traces, env_cfg, num_envs=envs, seed=EVAL_SEED + s)
+            for key, value in run_episodes(env, policy(env, EVAL_SEED + s)).items():
+                per_slot.setdefault(key, []).append(value)
+    return {k: torch.cat(v) for k, v in per_slot.items()}
+
+
 def evaluate_cell(cell: Cell, cfg: ReproduceCfg, runs: list[Path]) -> dict:
     """Every row of a table is scored this way: ``cfg.eval_seeds`` x ``cfg.envs`` held-out test episodes of
     the cell's setting, under the rule or each of ``runs`` (deterministic); per-episode and 10-slot means."""
     traces = load_trace_set(cfg.folder(cell.fusion, test=True), cfg.device)
-    env_cfg = cell.env(cfg.env)
-    per_slot: dict[str, list[torch.Tensor]] = {}
-    for s in range(cfg.eval_seeds):
-        for run in runs or [None]:
-            env = AgcpVecEnv.from_traces(traces, env_cfg, num_envs=cfg.envs, seed=EVAL_SEED + s)
-            if run is None:
-                act = rule_policy(cell.method, env, seed=EVAL_SEED + s)
-            else:
-                _, act = learned_policy(run / "last.pt", env)
-            for key, value in run_episodes(env, act).items():
-                per_slot.setdefault(key, []).append(value)
-    stacked = {k: torch.cat(v) for k, v in per_slot.items()}  # [episodes, slots]
+    if runs:
+        policies = [lambda env, seed, run=run: learned_policy(run / "last.pt", env)[1] for run in runs]
+    else:
+        policies = [lambda env, seed: rule_policy(cell.method, env, seed=seed)]
+    stacked = score_episodes(traces, cell.env(cfg.env), cfg.eval_seeds, cfg.envs, policies)  # [episodes, slots]
     episodes = {k: v.mean(dim=1).tolist() for k, v in stacked.items()}
     steps = stacked["ap"].shape[1]
     stepwise = {k: [float(v[:, i : i + 10].mean()) for i in range(0, steps, 10)] for k, v in stacked.items()}
