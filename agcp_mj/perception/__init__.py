@@ -1,6 +1,7 @@
-"""Perception: boxes and rotated BEV IoU, NMS, average precision (the detector lands with issue 5)."""
+"""Perception: boxes and rotated BEV IoU, NMS, average precision; the detector, messages and fusion live in
+the submodules (docs/perception.md)."""
 
-from agcp_mj.perception.ap import IOU_THRESHOLDS, APAccumulator, frame_ap, match_frame, voc_ap
+from agcp_mj.perception.ap import IOU_THRESHOLDS, APAccumulator, frame_ap, frame_aps, match_frame, voc_ap
 from agcp_mj.perception.boxes import bev_corners, bev_iou, rotated_nms
 
 __all__ = [
@@ -9,6 +10,7 @@ __all__ = [
     "bev_corners",
     "bev_iou",
     "frame_ap",
+    "frame_aps",
     "match_frame",
     "rotated_nms",
     "voc_ap",

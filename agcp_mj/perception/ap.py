@@ -28,11 +28,17 @@ def match_frame(
     det_boxes: torch.Tensor, det_scores: torch.Tensor, gt_boxes: torch.Tensor, iou_threshold: float
 ) -> torch.Tensor:
     """True-positive flags [D] of a frame's detections, greedy by descending score, one GT each."""
-    tp = torch.zeros(len(det_boxes), dtype=torch.bool)
     if len(det_boxes) == 0 or len(gt_boxes) == 0:
-        return tp
-    iou = bev_iou(det_boxes.double(), gt_boxes.double()).cpu().numpy()  # the greedy loop: in numpy
-    free = np.ones(len(gt_boxes), dtype=bool)
+        return torch.zeros(len(det_boxes), dtype=torch.bool)
+    iou = bev_iou(det_boxes.double(), gt_boxes.double()).cpu().numpy()
+    return greedy_match(iou, det_scores, iou_threshold)
+
+
+def greedy_match(iou: np.ndarray, det_scores: torch.Tensor, iou_threshold: float) -> torch.Tensor:
+    """``match_frame`` on the IoU matrix [D, G] of a frame's detections and ground truth (the greedy loop, in
+    numpy)."""
+    tp = torch.zeros(len(iou), dtype=torch.bool)
+    free = np.ones(iou.shape[1], dtype=bool)
     for d in torch.argsort(det_scores.cpu(), descending=True).tolist():
         candidates = np.where(free, iou[d], -1.0)
         best = int(np.argmax(candidates))
@@ -60,13 +66,18 @@ class APAccumulator:
     tps: dict[float, list[torch.Tensor]] = field(default_factory=dict)
     num_gt: int = 0
 
-    def add(self, det_boxes: torch.Tensor, det_scores: torch.Tensor, gt_boxes: torch.Tensor) -> None:
-        """One frame: detections [D, 7] with scores [D], ground truth [G, 7] (same frame)."""
+    def add(
+        self, det_boxes: torch.Tensor, det_scores: torch.Tensor, gt_boxes: torch.Tensor, iou: np.ndarray | None = None
+    ) -> None:
+        """One frame: detections [D, 7] with scores [D], ground truth [G, 7] (same frame); ``iou``: their
+        BEV IoU [D, G], if already computed."""
         self.scores.append(det_scores.detach().cpu().double())
+        matched = len(det_boxes) > 0 and len(gt_boxes) > 0
+        if matched and iou is None:
+            iou = bev_iou(det_boxes.detach().double(), gt_boxes.detach().double()).cpu().numpy()
         for t in self.iou_thresholds:
-            self.tps.setdefault(t, []).append(
-                match_frame(det_boxes.detach(), det_scores.detach(), gt_boxes.detach(), t)
-            )
+            tp = greedy_match(iou, det_scores, t) if matched else torch.zeros(len(det_boxes), dtype=torch.bool)
+            self.tps.setdefault(t, []).append(tp)
         self.num_gt += len(gt_boxes)
 
     def ap(self) -> dict[float, float]:
@@ -94,3 +105,24 @@ def frame_ap(
     acc = APAccumulator(iou_thresholds=(iou_threshold,))
     acc.add(det_boxes, det_scores, gt_boxes)
     return acc.ap()[iou_threshold]
+
+
+def frame_aps(
+    detections: list[tuple[torch.Tensor, torch.Tensor]], gt_boxes: torch.Tensor, iou_threshold: float = 0.5
+) -> list[float]:
+    """``frame_ap`` of several detection sets ``(boxes [D_i, 7], scores [D_i])`` of the same frame (the
+    subsets of one slot) against its ground truth [G, 7], their IoUs in one call."""
+    if not detections:
+        return []
+    gt = gt_boxes.detach().double()
+    size = max(len(b) for b, _ in detections)
+    padded = torch.zeros(len(detections), size, 7, dtype=torch.float64, device=gt.device)
+    for i, (b, _) in enumerate(detections):
+        padded[i, : len(b)] = b.detach().to(padded)
+    iou = bev_iou(padded, gt).cpu().numpy()  # [B, size, G]
+    aps = []
+    for i, (b, s) in enumerate(detections):
+        acc = APAccumulator(iou_thresholds=(iou_threshold,))
+        acc.add(b, s, gt, iou=iou[i, : len(b)])
+        aps.append(acc.ap()[iou_threshold])
+    return aps

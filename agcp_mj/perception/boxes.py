@@ -1,9 +1,12 @@
 """Boxes ``(x, y, z, l, w, h, yaw)`` and their rotated bird's-eye-view overlap, vectorized in torch.
 
 The BEV IoU of two boxes is the area of the intersection of their footprints (convex quadrilaterals) over
-the area of their union. The intersection is found by clipping one footprint by the four edges of the other
-(Sutherland-Hodgman), for all pairs at once with fixed-size vertex buffers (a convex quadrilateral clipped
-by a convex quadrilateral has at most 8 vertices).
+the area of their union. The intersection of two convex polygons is the convex hull of the corners of each
+that lie inside the other and of the points where their edges cross: for two quadrilaterals at most 4 + 4
++ 16 candidate points. All pairs are computed at once, over any leading batch dimensions, with a fixed
+buffer of 24 candidates: the valid ones are sorted by angle around their mean (an interior point of the
+convex intersection) and the shoelace formula gives the area. Each pair is computed in a frame centred on
+its first box, so the coordinates stay small and float32 rounding small (about 1e-5 of IoU).
 """
 
 from __future__ import annotations
@@ -11,7 +14,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-MAX_VERTS = 8
+EPS = 1e-6
+"""Tolerance (m, and fraction of an edge) of the inside and edge-crossing tests: points on a boundary count."""
 
 
 def bev_corners(boxes: torch.Tensor) -> torch.Tensor:
@@ -23,57 +27,62 @@ def bev_corners(boxes: torch.Tensor) -> torch.Tensor:
     return torch.stack([x[..., None] + c * lx - s * ly, y[..., None] + s * lx + c * ly], dim=-1)
 
 
-def _polygon_area(verts: torch.Tensor, count: torch.Tensor) -> torch.Tensor:
-    """Shoelace area [...] of polygons stored in the first ``count`` of ``verts`` [..., K, 2]."""
-    k = torch.arange(verts.shape[-2], device=verts.device)
-    valid = k < count[..., None]
-    first = verts[..., :1, :]
-    v = torch.where(valid[..., None], verts, first)  # padding repeats the first vertex: no area
-    nxt = torch.roll(v, -1, dims=-2)
-    cross = v[..., 0] * nxt[..., 1] - v[..., 1] * nxt[..., 0]
-    return 0.5 * torch.abs(cross.sum(-1))
+def _cross(ux: torch.Tensor, uy: torch.Tensor, vx: torch.Tensor, vy: torch.Tensor) -> torch.Tensor:
+    return ux * vy - uy * vx
 
 
-def _clip(
-    poly: torch.Tensor, count: torch.Tensor, a: torch.Tensor, b: torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Clips polygons [..., K, 2] (first ``count`` vertices valid) by the half-plane left of edge a -> b [..., 2]."""
-    K = poly.shape[-2]
-    k = torch.arange(K, device=poly.device)
-    valid = k < count[..., None]
-    # the next vertex of i is i + 1, or 0 after the last valid one
-    nxt_idx = torch.where(k[None] + 1 < count[..., None], k[None] + 1, torch.zeros_like(k)[None]).expand_as(valid)
-    nxt = torch.gather(poly, -2, nxt_idx[..., None].expand(*nxt_idx.shape, 2))
-    edge = (b - a)[..., None, :]
-    side = lambda p: edge[..., 0] * (p[..., 1] - a[..., None, 1]) - edge[..., 1] * (p[..., 0] - a[..., None, 0])  # noqa: E731
-    s_cur, s_nxt = side(poly), side(nxt)
-    inside_cur, inside_nxt = s_cur >= 0, s_nxt >= 0
-    t = (s_cur / torch.where(s_cur - s_nxt == 0, torch.ones_like(s_cur), s_cur - s_nxt))[..., None]
-    crossing = poly + t * (nxt - poly)
-    # each vertex emits (itself if inside, the crossing if the edge to the next one crosses the line)
-    emit_v = valid & inside_cur
-    emit_x = valid & (inside_cur != inside_nxt)
-    cand = torch.stack([poly, crossing], dim=-2).flatten(-3, -2)  # [..., 2K, 2]
-    keep = torch.stack([emit_v, emit_x], dim=-1).flatten(-2)  # [..., 2K]
-    order = torch.argsort((~keep).to(torch.int8), dim=-1, stable=True)[..., :K]
-    packed = torch.gather(cand, -2, order[..., None].expand(*order.shape, 2))
-    return packed, torch.clamp(keep.sum(-1), max=K)
+def convex_overlap(p: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+    """Area [...] of the intersection of convex quadrilaterals p and q [..., 4, 2] (counter-clockwise
+    corners; the leading dimensions broadcast)."""
+    p, q = torch.broadcast_tensors(p, q)
+    px, py = p[..., 0], p[..., 1]
+    qx, qy = q[..., 0], q[..., 1]
+    ex, ey = p[..., [1, 2, 3, 0], 0] - px, p[..., [1, 2, 3, 0], 1] - py  # edge i of p: p_i -> p_i+1
+    fx, fy = q[..., [1, 2, 3, 0], 0] - qx, q[..., [1, 2, 3, 0], 1] - qy
+    ex_i, ey_i, fx_j, fy_j = ex[..., :, None], ey[..., :, None], fx[..., None, :], fy[..., None, :]
+    dx, dy = qx[..., None, :] - px[..., :, None], qy[..., None, :] - py[..., :, None]  # [..., i, j]: q_j - p_i
+    p_in = (_cross(fx_j, fy_j, dx, dy) <= EPS).all(-1)  # p_i left of (or on) every edge j of q
+    q_in = (_cross(ex_i, ey_i, dx, dy) >= -EPS).all(-2)  # q_j left of every edge i of p
+    # edge i of p meets edge j of q at p_i + t e_i = q_j + u f_j
+    den = _cross(ex_i, ey_i, fx_j, fy_j)
+    safe = torch.where(den == 0, torch.ones_like(den), den)
+    t, u = _cross(dx, dy, fx_j, fy_j) / safe, _cross(dx, dy, ex_i, ey_i) / safe
+    hit = (den != 0) & (t >= -EPS) & (t <= 1 + EPS) & (u >= -EPS) & (u <= 1 + EPS)
+    vx = torch.cat([px, qx, (px[..., :, None] + t * ex_i).flatten(-2)], -1)  # [..., 24] candidates
+    vy = torch.cat([py, qy, (py[..., :, None] + t * ey_i).flatten(-2)], -1)
+    valid = torch.cat([p_in, q_in, hit.flatten(-2)], -1)
+    w = valid.to(vx.dtype)
+    n = w.sum(-1, keepdim=True)
+    cx, cy = (vx * w).sum(-1, keepdim=True) / n.clamp(min=1), (vy * w).sum(-1, keepdim=True) / n.clamp(min=1)
+    angle = torch.where(valid, torch.atan2(vy - cy, vx - cx), torch.full_like(vx, 4.0))  # invalid ones last
+    order = torch.argsort(angle, dim=-1)
+    valid = valid.gather(-1, order)
+    # padding repeats the first vertex: it closes the polygon and adds no area
+    vx = torch.where(valid, vx.gather(-1, order), vx.gather(-1, order[..., :1]))
+    vy = torch.where(valid, vy.gather(-1, order), vy.gather(-1, order[..., :1]))
+    area = 0.5 * _cross(vx, vy, vx.roll(-1, -1), vy.roll(-1, -1)).sum(-1).abs()
+    return torch.where(n[..., 0] >= 3, area, torch.zeros_like(area))
 
 
 def bev_iou(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Rotated BEV IoU [N, M] of boxes a [N, 7] and b [M, 7]."""
-    ca, cb = bev_corners(a), bev_corners(b)
-    N, M = len(a), len(b)
-    poly = torch.zeros(N, M, MAX_VERTS, 2, dtype=a.dtype, device=a.device)
-    poly[:, :, :4] = ca[:, None]
-    count = torch.full((N, M), 4, dtype=torch.long, device=a.device)
-    for e in range(4):
-        p, q = cb[:, e][None].expand(N, M, 2), cb[:, (e + 1) % 4][None].expand(N, M, 2)
-        poly, count = _clip(poly, count, p, q)
-    inter = torch.where(count >= 3, _polygon_area(poly, count), torch.zeros(N, M, dtype=a.dtype, device=a.device))
-    area_a = (a[:, 3] * a[:, 4])[:, None]
-    area_b = (b[:, 3] * b[:, 4])[None]
+    """Rotated BEV IoU [..., N, M] of boxes a [..., N, 7] and b [..., M, 7] (leading dimensions broadcast)."""
+    centre = a[..., :, None, None, :2]  # each pair in a frame centred on its first box
+    inter = convex_overlap(bev_corners(a)[..., :, None, :, :] - centre, bev_corners(b)[..., None, :, :, :] - centre)
+    area_a = (a[..., 3] * a[..., 4])[..., :, None]
+    area_b = (b[..., 3] * b[..., 4])[..., None, :]
     return inter / torch.clamp(area_a + area_b - inter, min=1e-9)
+
+
+def greedy_nms(over: np.ndarray) -> list[int]:
+    """Greedy NMS on a boolean overlap matrix [K, K] of boxes in descending score order: kept positions."""
+    suppressed = np.zeros(len(over), dtype=bool)
+    keep = []
+    for i in range(len(over)):
+        if suppressed[i]:
+            continue
+        keep.append(i)
+        suppressed |= over[i]
+    return keep
 
 
 def rotated_nms(boxes: torch.Tensor, scores: torch.Tensor, iou_threshold: float) -> torch.Tensor:
@@ -82,11 +91,4 @@ def rotated_nms(boxes: torch.Tensor, scores: torch.Tensor, iou_threshold: float)
         return torch.zeros(0, dtype=torch.long, device=boxes.device)
     order = torch.argsort(scores, descending=True)
     over = (bev_iou(boxes[order], boxes[order]) > iou_threshold).cpu().numpy()  # the greedy loop: in numpy
-    suppressed = np.zeros(len(order), dtype=bool)
-    keep = []
-    for i in range(len(order)):
-        if suppressed[i]:
-            continue
-        keep.append(i)
-        suppressed |= over[i]
-    return order[torch.tensor(keep, dtype=torch.long, device=boxes.device)]
+    return order[torch.tensor(greedy_nms(over), dtype=torch.long, device=boxes.device)]

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 
 from agcp_mj.config import BevGridCfg
-from agcp_mj.perception.boxes import rotated_nms
+from agcp_mj.perception.boxes import bev_iou, greedy_nms
 
 HEAD_CHANNELS = 1 + 2 + 1 + 3 + 2
 
@@ -114,18 +115,22 @@ def decode(
     heat = torch.sigmoid(head_out[:, 0])
     peaks = heat * (heat == nn.functional.max_pool2d(heat[:, None], 3, 1, 1)[:, 0])
     cell = grid.pillar_m * stride
+    scores, idx = torch.topk(peaks.flatten(1), min(top_k, H * W))  # [B, k], each row as alone
+    iy, ix = idx // W, idx % W
+    reg = head_out[:, 1:].flatten(2).gather(2, idx[:, None].expand(B, HEAD_CHANNELS - 1, idx.shape[1]))
+    reg = reg.transpose(1, 2)  # [B, k, 8]
+    x = grid.x_range_m[0] + (ix.to(reg.dtype) + 0.5 + reg[..., 0]) * cell
+    y = grid.y_range_m[0] + (iy.to(reg.dtype) + 0.5 + reg[..., 1]) * cell
+    size = torch.exp(reg[..., 3:6])
+    yaw = torch.atan2(reg[..., 6], reg[..., 7])
+    boxes = torch.cat([x[..., None], y[..., None], reg[..., 2:3], size, yaw[..., None]], dim=-1)  # [B, k, 7]
+    keep = (scores > score_threshold).cpu()
+    # NMS of every batch element: one IoU call for all, the greedy loops in numpy
+    over = (bev_iou(boxes, boxes) > nms_iou).cpu().numpy()
     out = []
     for b in range(B):
-        scores, idx = torch.topk(peaks[b].flatten(), min(top_k, H * W))
-        keep = scores > score_threshold
-        scores, idx = scores[keep], idx[keep]
-        iy, ix = idx // W, idx % W
-        reg = head_out[b, 1:, iy, ix].T  # [K, 8]
-        x = grid.x_range_m[0] + (ix.to(reg.dtype) + 0.5 + reg[:, 0]) * cell
-        y = grid.y_range_m[0] + (iy.to(reg.dtype) + 0.5 + reg[:, 1]) * cell
-        size = torch.exp(reg[:, 3:6])
-        yaw = torch.atan2(reg[:, 6], reg[:, 7])
-        boxes = torch.cat([x[:, None], y[:, None], reg[:, 2:3], size, yaw[:, None]], dim=1)
-        kept = rotated_nms(boxes, scores, nms_iou)
-        out.append(Detections(boxes[kept], scores[kept]))
+        live = torch.nonzero(keep[b]).flatten()  # the peaks above the threshold, in descending score order
+        order = live[torch.argsort(scores[b, live.to(scores.device)].cpu(), descending=True)].numpy()
+        kept = torch.as_tensor(order[greedy_nms(over[b][np.ix_(order, order)])], dtype=torch.long).to(boxes.device)
+        out.append(Detections(boxes[b, kept], scores[b, kept]))
     return out

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import torch
 
-from agcp_mj.perception.ap import frame_ap
+from agcp_mj.perception.ap import frame_aps
 from agcp_mj.perception.detector import decode
 from agcp_mj.perception.fusion import AttentionFusion, warp_to_ego
 from agcp_mj.perception.message import make_message
@@ -184,7 +184,8 @@ def subset_aps(fuser: SubsetFuser, include: torch.Tensor, gt_boxes: torch.Tensor
     gt, aps = gt_boxes.cpu(), []
     for i in range(0, len(rows), chunk):
         heads = fuser.heads(rows[i : i + chunk]).float().cpu()
-        aps += [frame_ap(det.boxes, det.scores, gt) for det in decode(heads, fuser.model.cfg.grid, fuser.model.stride)]
+        dets = decode(heads, fuser.model.cfg.grid, fuser.model.stride)
+        aps += frame_aps([(det.boxes, det.scores) for det in dets], gt)
     return torch.tensor(aps, dtype=torch.float64)[inverse.cpu()]
 
 

@@ -8,7 +8,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from agcp_mj.perception import APAccumulator, bev_corners, bev_iou, frame_ap, rotated_nms, voc_ap
+from agcp_mj.perception import APAccumulator, bev_corners, bev_iou, frame_ap, frame_aps, rotated_nms, voc_ap
 
 
 def box(x, y, length=4.0, width=2.0, yaw=0.0):
@@ -58,6 +58,50 @@ def test_iou_matches_a_monte_carlo_estimate(offset, yaw_a, yaw_b, length, width)
     assert float(bev_iou(a, b)) == pytest.approx(float(bev_iou(b, a)), abs=1e-9)
 
 
+def _clipped_area(a, b):
+    """Exact reference: footprint a clipped by the four edges of footprint b (Sutherland-Hodgman, scalar
+    Python in float64), shoelace area of what is left."""
+    poly = [tuple(p) for p in bev_corners(boxes_t(a))[0].tolist()]
+    cb = [tuple(p) for p in bev_corners(boxes_t(b))[0].tolist()]
+    for (ax, ay), (bx, by) in zip(cb, cb[1:] + cb[:1], strict=True):
+        side = lambda p: (bx - ax) * (p[1] - ay) - (by - ay) * (p[0] - ax)  # noqa: E731, B023
+        out = []
+        for cur, nxt in zip(poly, poly[1:] + poly[:1], strict=True):
+            if side(cur) >= 0:
+                out.append(cur)
+            if (side(cur) >= 0) != (side(nxt) >= 0):
+                t = side(cur) / (side(cur) - side(nxt))
+                out.append((cur[0] + t * (nxt[0] - cur[0]), cur[1] + t * (nxt[1] - cur[1])))
+        poly = out
+        if not poly:
+            return 0.0
+    return 0.5 * abs(sum(x0 * y1 - x1 * y0 for (x0, y0), (x1, y1) in zip(poly, poly[1:] + poly[:1], strict=True)))
+
+
+def test_iou_matches_exact_clipping_in_batches_and_both_precisions():
+    """Random pairs 50 m from the origin (as in the ego frame), plus identical, quarter-turned, nested, corner-
+    and edge-touching pairs, against the scalar reference; float32 within 1e-4 of IoU; a batch of
+    [2, N] x [2, M] boxes equals its rows computed alone."""
+    rng = np.random.default_rng(3)
+    pairs = []
+    for _ in range(300):
+        shape = lambda: (rng.uniform(1, 6), rng.uniform(0.5, 3), rng.uniform(-4, 4))  # noqa: E731
+        a = box(50 + rng.uniform(-1, 1), -20 + rng.uniform(-1, 1), *shape())
+        b = box(a[0] + rng.uniform(-4, 4), a[1] + rng.uniform(-4, 4), *shape())
+        pairs.append((a, b))
+    pairs += [(box(50, 3), box(50, 3)), (box(50, 3), box(50, 3, yaw=math.pi / 2)), (box(50, 3), box(50, 3, 2, 1, 0.3)),
+              (box(0, 0), box(4, 2)), (box(0, 0), box(4, 0)), (box(0, 0), box(0, 2, yaw=math.pi))]  # fmt: skip
+    a, b = boxes_t(*[p[0] for p in pairs]), boxes_t(*[p[1] for p in pairs])
+    iou = bev_iou(a[:, None], b[:, None])[:, 0, 0]
+    for (pa, pb), got in zip(pairs, iou.tolist(), strict=True):
+        inter = _clipped_area(pa, pb)
+        assert got == pytest.approx(inter / (pa[3] * pa[4] + pb[3] * pb[4] - inter), abs=1e-9)
+    assert iou[-6:].tolist() == pytest.approx([1.0, 4 / 12, 2 / 8, 0.0, 0.0, 0.0], abs=1e-9)
+    assert (bev_iou(a[:, None].float(), b[:, None].float())[:, 0, 0].double() - iou).abs().max() < 1e-4
+    batch = bev_iou(a[:20].view(2, 10, 7), b[:30].view(2, 15, 7))
+    assert torch.equal(batch[1], bev_iou(a[10:20], b[15:30]))
+
+
 def test_nms_keeps_the_best_of_overlapping_boxes():
     boxes = boxes_t(box(0, 0), box(0.3, 0), box(20, 0), box(20.2, 0.1, yaw=0.1))
     keep = rotated_nms(boxes, torch.tensor([0.6, 0.9, 0.5, 0.7]), 0.3)
@@ -94,3 +138,17 @@ def test_global_sort_across_frames():
 
 def test_voc_all_point_interpolation():
     assert voc_ap(torch.tensor([0.5, 1.0]), torch.tensor([1.0, 0.5])) == pytest.approx(0.5 + 0.25)
+
+
+def test_frame_aps_of_many_detection_sets_equal_frame_ap_of_each():
+    gt = boxes_t(box(0, 0), box(10, 0), box(20, 5))
+    sets = [
+        (gt.clone(), torch.tensor([0.9, 0.8, 0.7])),
+        (boxes_t(box(0.1, 0), box(0, 0), box(30, 0)), torch.tensor([0.5, 0.9, 0.95])),
+        (torch.zeros(0, 7, dtype=torch.float64), torch.zeros(0)),
+        (boxes_t(box(10.5, 0.2, yaw=0.2)), torch.tensor([0.3])),
+    ]
+    assert frame_aps(sets, gt) == [frame_ap(b, s, gt) for b, s in sets]
+    assert frame_aps(sets, gt)[:3] == pytest.approx([1.0, 1 / 3 * 1 / 2, 0.0])
+    empty = torch.zeros(0, 7, dtype=torch.float64)
+    assert frame_aps(sets, empty) == [0.0, 0.0, 1.0, 0.0]

@@ -33,3 +33,17 @@ def test_decode_recovers_an_encoded_box():
     assert len(det.boxes) == 1
     assert det.boxes[0].tolist() == pytest.approx([-16 + 20.75, -8 + 5.25, 0.8, 4.5, 1.9, 1.6, yaw], abs=1e-5)
     assert float(det.scores[0]) == pytest.approx(float(torch.sigmoid(torch.tensor(4.0))))
+
+
+def test_decoding_a_batch_equals_decoding_each_map_alone():
+    """Random head maps with many overlapping peaks (NMS has work to do), one empty: the batched decoding
+    (one IoU call for every map's NMS) gives each map's detections exactly."""
+    g = torch.Generator().manual_seed(0)
+    head = torch.randn(4, HEAD_CHANNELS, GRID.ny // 2, GRID.nx // 2, generator=g)
+    head[:, 3:6] = head[:, 3:6] * 0.3 + 1.0  # boxes of about e^1 = 2.7 m: neighbours overlap
+    head[2, 0] = -10.0  # no peak above the threshold
+    batch = decode(head, GRID)
+    assert [len(d.boxes) for d in batch][2] == 0 and min(len(d.boxes) for i, d in enumerate(batch) if i != 2) > 5
+    for b, det in enumerate(batch):
+        alone = decode(head[b : b + 1], GRID)[0]
+        assert torch.equal(det.boxes, alone.boxes) and torch.equal(det.scores, alone.scores)
