@@ -16,7 +16,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from agcp_mj.config import LidarCfg
+import torch
+
+from agcp_mj.config import LidarCfg, WorldCfg
 from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
 from agcp_mj.perception.evaluate import PerceptionEvalCfg, evaluate, report_table
 from agcp_mj.perception.model import PerceptionCfg
@@ -35,6 +37,12 @@ class PipelineCfg:
     """Where ``perception_{attention,max}.pt`` (float16) and their evaluations are written."""
     train_episodes: int = 64
     test_episodes: int = 8
+    slots_per_episode: int = 100
+    """Slots simulated per episode (100 = 20 s)."""
+    frame_every: int = 5
+    """A frame is recorded every this many slots."""
+    world: WorldCfg = field(default_factory=WorldCfg)
+    """The scene and its agents (``--world.scene`` for your own MJCF scene; the seed is set per episode)."""
     seed: int = 0
     """Training episodes use seeds seed..; held-out ones test_seed.."""
     test_seed: int = 100_000
@@ -86,6 +94,9 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
                 out=root / f"dataset_{name}",
                 episodes=episodes,
                 seed=seed,
+                slots_per_episode=cfg.slots_per_episode,
+                frame_every=cfg.frame_every,
+                world=cfg.world,
                 lidar=lidar,
                 grid=cfg.model.grid,
                 workers=cfg.workers,
@@ -105,6 +116,8 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
     )
     if not (pre.out / "model.pt").exists():
         train(pre)
+        if torch.cuda.is_available():
+            torch.cuda.empty_cache()  # the cooperative trainings may run as other processes on the same GPU
         if not (pre.out / "model.pt").exists():
             return {}
     done("pretrain")

@@ -203,6 +203,7 @@ def train(cfg: PerceptionTrainCfg) -> Path:
     cfg.out.mkdir(parents=True, exist_ok=True)
     (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
     frames = load_frames(episode_paths(cfg.data), device)
+    print(f"[train] {cfg.out}: {len(frames)} frames on {device} after {time.monotonic() - t0:.0f} s", flush=True)
     torch.manual_seed(cfg.seed)  # parameter initialization
     model = CoopDetector(cfg.model).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)

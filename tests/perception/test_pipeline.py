@@ -1,0 +1,46 @@
+"""The perception recipe end to end on a tiny scene: datasets, pretraining, both cooperative trainings as two
+processes, held-out evaluation, float16 export; a second run finds every stage done."""
+
+import json
+
+from agcp_mj.perception.pipeline import FUSIONS, PipelineCfg, run_pipeline
+from agcp_mj.perception.training import load_model
+from tests.perception.test_dataset import small_cfg
+from tests.perception.test_training_loop import TINY
+
+
+def test_pipeline_trains_both_fusions_in_parallel_evaluates_exports_and_resumes(tmp_path, capsys):
+    world = small_cfg(tmp_path).world
+    cfg = PipelineCfg(
+        root=tmp_path / "run",
+        export=tmp_path / "export",
+        train_episodes=2,
+        test_episodes=1,
+        slots_per_episode=6,
+        frame_every=2,
+        world=world,
+        workers=1,
+        device="cpu",
+        model=TINY,
+        pretrain_steps=6,
+        coop_steps=4,
+        batch_frames=2,
+        parallel=True,
+        progress=False,
+    )
+    results = run_pipeline(cfg)
+    assert set(results) == set(FUSIONS)
+    for fusion in FUSIONS:
+        model = load_model(cfg.export / f"perception_{fusion}.pt")
+        assert model.cfg.fusion == fusion and model.cfg.grid == TINY.grid
+        assert json.loads((cfg.export / f"perception_{fusion}.eval.json").read_text()) == results[fusion]
+        steps = [
+            json.loads(x)["step"] for x in (cfg.root / f"coop_{fusion}" / "metrics.jsonl").read_text().splitlines()
+        ]
+        assert steps[-1] == 4  # the cooperative run: its own steps, from the pretrained weights
+    meta = json.loads((cfg.root / "dataset_train" / "meta.json").read_text())
+    assert meta["config"]["slots_per_episode"] == 6 and meta["config"]["world"]["scene"] == str(world.scene)
+    assert len(list((cfg.root / "dataset_train").glob("episode_*.npz"))) == 2
+    capsys.readouterr()
+    assert run_pipeline(cfg) == results  # every stage found done
+    assert "[train]" not in capsys.readouterr().out
