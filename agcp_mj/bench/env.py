@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 
 from agcp_mj.bench.common import machine, print_table, write_json
-from agcp_mj.config import LidarCfg
+from agcp_mj.config import LidarCfg, check_min
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import load_trace_set, save_trace, synthetic_trace
 from agcp_mj.env.vec_env import AgcpVecEnv
@@ -47,6 +47,9 @@ class EnvBenchCfg:
     live_profile: bool = False
     """After each live measurement, run as many slots again with per-stage timing (``LiveSource.profile``;
     CUDA synchronized at every stage boundary) and report the milliseconds per world-slot of each stage."""
+    live_chunk: int = 16
+    """Subsets decoded per batch in live mode (across the worlds of a process; the APs do not depend on it;
+    ``LiveSource``'s default; the benchmarks before 2026-12-15 ran with 1)."""
     live_ops: bool = False
     """With ``live_profile``, in one process: also count each stage's torch operator calls per world-slot over
     3 more slots under ``torch.profiler`` (top-level calls: on a GPU, what the stage dispatches and launches)."""
@@ -55,6 +58,10 @@ class EnvBenchCfg:
     seed: int = 0
     out: Path = Path("outputs/bench/env.json")
     env: EnvCfg = field(default_factory=EnvCfg)
+
+    def __post_init__(self) -> None:
+        check_min(self, ("decisions", "live_chunk"), 1)
+        check_min(self, ("live_slots",), 0)
 
 
 def _trace_rate(cfg: EnvBenchCfg, traces, num_envs: int) -> dict:
@@ -91,7 +98,7 @@ def _live_rate(cfg: EnvBenchCfg, num_envs: int, workers: int) -> dict:
     env_cfg = EnvCfg(**{**cfg.env.__dict__, "ap_bounds": "anchors"})
     device = "cuda" if cfg.device.startswith("cuda") else "cpu"
     lidar = LidarCfg(device="cuda:0" if device == "cuda" else "cpu")
-    source = live_source(env_cfg, cfg.live_model, num_envs=num_envs, seed=cfg.seed, lidar=lidar, chunk=1,
+    source = live_source(env_cfg, cfg.live_model, num_envs=num_envs, seed=cfg.seed, lidar=lidar, chunk=cfg.live_chunk,
                          workers=workers, device=device, threads=max(cfg.threads, 1))  # fmt: skip
     core = DecisionCore(env_cfg, source)
     policy = FixedRulePolicy("full-coop", env_cfg, source.num_candidates)

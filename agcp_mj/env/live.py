@@ -35,8 +35,8 @@ from agcp_mj.perception.subsets import (
     PartnerMessages,
     SubsetFuser,
     all_subsets,
+    many_subset_aps,
     partner_messages,
-    subset_aps,
     subset_codes,
 )
 from agcp_mj.perception.training import model_from_checkpoint
@@ -365,20 +365,30 @@ class LiveSource:
         """AP of the subsets ``codes`` at env ``env``'s current slot (cached per slot, as is the slot's
         ``SubsetFuser`` per tau). A subset's AP does not depend on which others are asked for with it, so live
         mode and a trace of the same world agree exactly on one device."""
-        slot, tau = self.slots[env], self.tau if tau is None else tau
-        todo = sorted({c for c in codes if (tau, c) not in slot.ap_cache})
+        return self.subset_aps_of({env: codes}, tau)[env]
+
+    def subset_aps_of(self, requests: dict[int, list[int]], tau: int | None = None) -> dict[int, list[float]]:
+        """``subset_ap`` of several envs: {env: subset codes} -> {env: APs}; what no cache holds is decoded
+        for all the envs together (``many_subset_aps``)."""
+        tau = self.tau if tau is None else tau
+        todo = {
+            e: sorted({c for c in codes if (tau, c) not in self.slots[e].ap_cache}) for e, codes in requests.items()
+        }
+        todo = {e: codes for e, codes in todo.items() if codes}
         if todo:
             with self.timer("subset fusion + AP"):
-                if tau not in slot.fusers:
-                    slot.fusers[tau] = SubsetFuser(self.model, slot.messages[tau])
-                subsets = all_subsets(self.num_candidates).to(self.model_device)[todo]
-                aps = subset_aps(slot.fusers[tau], subsets, slot.gt, self.chunk).tolist()
-            slot.ap_cache.update({(tau, c): ap for c, ap in zip(todo, aps, strict=True)})
-        return [slot.ap_cache[(tau, c)] for c in codes]
-
-    def subset_aps_of(self, requests: dict[int, list[int]]) -> dict[int, list[float]]:
-        """``subset_ap`` of several envs: {env: subset codes} -> {env: APs}."""
-        return {e: self.subset_ap(e, codes) for e, codes in requests.items()}
+                jobs = []
+                for e, codes in todo.items():
+                    slot = self.slots[e]
+                    if tau not in slot.fusers:
+                        slot.fusers[tau] = SubsetFuser(self.model, slot.messages[tau])
+                    jobs.append(
+                        (slot.fusers[tau], all_subsets(self.num_candidates).to(self.model_device)[codes], slot.gt)
+                    )
+                aps = many_subset_aps(jobs, self.chunk)
+            for (e, codes), job_aps in zip(todo.items(), aps, strict=True):
+                self.slots[e].ap_cache.update({(tau, c): ap for c, ap in zip(codes, job_aps.tolist(), strict=True)})
+        return {e: [self.slots[e].ap_cache[(tau, c)] for c in codes] for e, codes in requests.items()}
 
     def ap(self, codes: torch.Tensor) -> torch.Tensor:
         aps = self.subset_aps_of({e: [int(c)] for e, c in enumerate(codes.tolist())})

@@ -196,7 +196,9 @@ class ParallelLiveSource(LiveSource):
             for e, local in g:
                 self.slots[e] = answers[w][local]
 
-    def subset_aps_of(self, requests: dict[int, list[int]]) -> dict[int, list[float]]:
+    def subset_aps_of(self, requests: dict[int, list[int]], tau: int | None = None) -> dict[int, list[float]]:
+        if tau is not None and tau != self.tau:
+            raise ValueError("ParallelLiveSource answers at its own operating point only")
         groups = self._split(requests)
         answers = self._ask({w: ("aps", {local: requests[e] for e, local in g}) for w, g in groups.items()})
         return {e: answers[w][local] for w, g in groups.items() for e, local in g}
@@ -212,9 +214,7 @@ class ParallelLiveSource(LiveSource):
         return total
 
     def subset_ap(self, env: int, codes: list[int], tau: int | None = None) -> list[float]:
-        if tau is not None and tau != self.tau:
-            raise ValueError("ParallelLiveSource answers at its own operating point only")
-        return self.subset_aps_of({env: codes})[env]
+        return self.subset_aps_of({env: codes}, tau)[env]
 
 
 def live_source(

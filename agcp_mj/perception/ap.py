@@ -108,21 +108,28 @@ def frame_ap(
 
 
 def frame_aps(
-    detections: list[tuple[torch.Tensor, torch.Tensor]], gt_boxes: torch.Tensor, iou_threshold: float = 0.5
+    detections: list[tuple[torch.Tensor, torch.Tensor]],
+    gt_boxes: torch.Tensor | list[torch.Tensor],
+    iou_threshold: float = 0.5,
 ) -> list[float]:
-    """``frame_ap`` of several detection sets ``(boxes [D_i, 7], scores [D_i])`` of the same frame (the
-    subsets of one slot) against its ground truth [G, 7], their IoUs in one call."""
+    """``frame_ap`` of several detection sets ``(boxes [D_i, 7], scores [D_i])`` against the ground truth
+    [G, 7] of their frame (the subsets of one slot), or against one ground truth each (a list), with the
+    IoUs of all of them in one call."""
     if not detections:
         return []
-    gt = gt_boxes.detach().double()
-    size = max(len(b) for b, _ in detections)
-    padded = torch.zeros(len(detections), size, 7, dtype=torch.float64, device=gt.device)
-    for i, (b, _) in enumerate(detections):
-        padded[i, : len(b)] = b.detach().to(padded)
-    iou = bev_iou(padded, gt).cpu().numpy()  # [B, size, G]
+    gts = [gt_boxes] * len(detections) if isinstance(gt_boxes, torch.Tensor) else list(gt_boxes)
+    if len(gts) != len(detections):
+        raise ValueError(f"frame_aps: {len(detections)} detection sets but {len(gts)} ground truths")
+    pad_d, pad_g = max(len(b) for b, _ in detections), max(len(g) for g in gts)
+    dets = torch.zeros(len(detections), pad_d, 7, dtype=torch.float64)
+    gt = torch.zeros(len(detections), pad_g, 7, dtype=torch.float64)
+    for i, ((b, _), g) in enumerate(zip(detections, gts, strict=True)):
+        dets[i, : len(b)] = b.detach().cpu().double()
+        gt[i, : len(g)] = g.detach().cpu().double()
+    iou = bev_iou(dets, gt).numpy()  # [N, D, G]
     aps = []
-    for i, (b, s) in enumerate(detections):
+    for i, ((b, s), g) in enumerate(zip(detections, gts, strict=True)):
         acc = APAccumulator(iou_thresholds=(iou_threshold,))
-        acc.add(b, s, gt, iou=iou[i, : len(b)])
+        acc.add(b, s, g, iou=iou[i, : len(b), : len(g)])
         aps.append(acc.ap()[iou_threshold])
     return aps

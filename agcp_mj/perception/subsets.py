@@ -178,15 +178,35 @@ def subset_aps(fuser: SubsetFuser, include: torch.Tensor, gt_boxes: torch.Tensor
     time. Subsets that differ only in partners that sent nothing have the same detections and are decoded
     once. Decoding runs on the CPU: its NMS is a sequential loop, which on a GPU would synchronise at every
     box."""
-    effective = subset_codes(include) & fuser.senders
-    unique, inverse = torch.unique(effective, return_inverse=True)
-    rows = all_subsets(fuser.num_partners, unique.device)[unique]
-    gt, aps = gt_boxes.cpu(), []
-    for i in range(0, len(rows), chunk):
-        heads = fuser.heads(rows[i : i + chunk]).float().cpu()
-        dets = decode(heads, fuser.model.cfg.grid, fuser.model.stride)
-        aps += frame_aps([(det.boxes, det.scores) for det in dets], gt)
-    return torch.tensor(aps, dtype=torch.float64)[inverse.cpu()]
+    return many_subset_aps([(fuser, include, gt_boxes)], chunk)[0]
+
+
+@torch.no_grad()
+def many_subset_aps(jobs: list[tuple[SubsetFuser, torch.Tensor, torch.Tensor]], chunk: int = 8) -> list[torch.Tensor]:
+    """``subset_aps`` of several fusers (the slots of several worlds, or several taus) at once: ``jobs`` of
+    (fuser, include [B_j, K], ground truth [G_j, 7]) -> AP@0.5 [B_j] each. The subsets of all jobs are decoded
+    ``chunk`` at a time, so a chunk's NMS and matching are one IoU call each whatever job its subsets come
+    from; a subset's AP does not depend on what it is decoded with."""
+    pairs, inverses = [], []  # (job, subset row) to decode; each job's rows of its unique effective subsets
+    for j, (fuser, include, _) in enumerate(jobs):
+        unique, inverse = torch.unique(subset_codes(include) & fuser.senders, return_inverse=True)
+        rows = all_subsets(fuser.num_partners, unique.device)[unique]
+        pairs += [(j, row) for row in rows]
+        inverses.append(inverse.cpu())
+    gts = [gt.cpu() for _, _, gt in jobs]
+    aps: list[list[float]] = [[] for _ in jobs]
+    for i in range(0, len(pairs), chunk):
+        part = pairs[i : i + chunk]
+        heads, owner = [], []
+        for j in sorted({j for j, _ in part}):
+            rows = torch.stack([row for jj, row in part if jj == j])
+            heads.append(jobs[j][0].heads(rows).float().cpu())
+            owner += [j] * len(rows)
+        fuser = jobs[owner[0]][0]
+        dets = decode(torch.cat(heads), fuser.model.cfg.grid, fuser.model.stride)
+        for j, ap in zip(owner, frame_aps([(d.boxes, d.scores) for d in dets], [gts[j] for j in owner]), strict=True):
+            aps[j].append(ap)
+    return [torch.tensor(a, dtype=torch.float64)[inv] for a, inv in zip(aps, inverses, strict=True)]
 
 
 def subset_codes(mask: torch.Tensor) -> torch.Tensor:

@@ -4,8 +4,9 @@ import pytest
 import torch
 
 from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.detector import decode
 from agcp_mj.perception.model import CoopDetector, PerceptionCfg
-from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets, subset_aps
+from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets, many_subset_aps, subset_aps
 
 GRID = BevGridCfg(x_range_m=(-8.0, 8.0), y_range_m=(-4.0, 4.0), pillar_m=0.5)
 
@@ -87,3 +88,24 @@ def test_the_table_rows_are_every_cell_and_nonzero_submask_of_its_senders_in_ord
     N = len(codes)
     assert torch.equal(index[:, 0], torch.arange(N, dtype=torch.int32))  # submask 0: the cell's base row
     assert torch.equal(index[cells, masks], N + torch.arange(len(cells), dtype=torch.int32))
+
+
+def test_many_fusers_decoded_together_give_each_fusers_aps_alone():
+    """Two worlds' slots (other messages, other ground truth) decoded in shared chunks: every subset's AP as
+    when each fuser is scored alone, whatever the chunk size. The ground truth is taken from some subsets'
+    own detections, so the APs differ between subsets."""
+    fusers, gts = [], []
+    for seed in (0, 1):
+        model, msgs = _setup("attention", 0.3, K=3, seed=seed)
+        model.head.net[-1].bias.data[0] = 2.0  # an untrained head with peaks above the score threshold
+        fuser = SubsetFuser(model, msgs)
+        det = decode(fuser.heads(all_subsets(3)[seed + 5 : seed + 6]), GRID, model.stride)[0]
+        fusers.append(fuser)
+        gts.append(det.boxes[[2, 9, 20]].double())  # not its top three: the rank, hence AP, varies by subset
+    include = [all_subsets(3), all_subsets(3)[[7, 1, 1, 4]]]
+    with torch.no_grad():
+        alone = [subset_aps(f, inc, gt, chunk=8) for f, inc, gt in zip(fusers, include, gts, strict=True)]
+        for chunk in (1, 3, 16):
+            together = many_subset_aps(list(zip(fusers, include, gts, strict=True)), chunk)
+            assert all(torch.equal(a, t) for a, t in zip(alone, together, strict=True))
+    assert len(set(alone[0].tolist())) > 1 and len(gts[0]) == 3
