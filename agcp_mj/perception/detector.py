@@ -124,9 +124,10 @@ def decode(
     size = torch.exp(reg[..., 3:6])
     yaw = torch.atan2(reg[..., 6], reg[..., 7])
     boxes = torch.cat([x[..., None], y[..., None], reg[..., 2:3], size, yaw[..., None]], dim=-1)  # [B, k, 7]
-    keep = (scores > score_threshold).cpu()
-    # NMS of every batch element: one IoU call for all, the greedy loops in numpy
-    over = (bev_iou(boxes, boxes) > nms_iou).cpu().numpy()
+    keep = (scores > score_threshold).cpu()  # a prefix of each row: topk sorts descending
+    # NMS of every batch element: one IoU call for all (over the longest prefix), the greedy loops in numpy
+    longest = int(keep.sum(1).max()) if B else 0
+    over = (bev_iou(boxes[:, :longest], boxes[:, :longest]) > nms_iou).cpu().numpy()
     out = []
     for b in range(B):
         live = torch.nonzero(keep[b]).flatten()  # the peaks above the threshold, in descending score order
