@@ -377,14 +377,12 @@ class LiveSource:
         todo = {e: codes for e, codes in todo.items() if codes}
         if todo:
             with self.timer("subset fusion + AP"):
-                jobs = []
+                jobs, masks = [], all_subsets(self.num_candidates).to(self.model_device)
                 for e, codes in todo.items():
                     slot = self.slots[e]
                     if tau not in slot.fusers:
                         slot.fusers[tau] = SubsetFuser(self.model, slot.messages[tau])
-                    jobs.append(
-                        (slot.fusers[tau], all_subsets(self.num_candidates).to(self.model_device)[codes], slot.gt)
-                    )
+                    jobs.append((slot.fusers[tau], masks[codes], slot.gt))
                 aps = many_subset_aps(jobs, self.chunk)
             for (e, codes), job_aps in zip(todo.items(), aps, strict=True):
                 self.slots[e].ap_cache.update({(tau, c): ap for c, ap in zip(codes, job_aps.tolist(), strict=True)})

@@ -25,21 +25,21 @@ IOU_THRESHOLDS = (0.3, 0.5, 0.7)
 
 
 def match_frame(
-    det_boxes: torch.Tensor, det_scores: torch.Tensor, gt_boxes: torch.Tensor, iou_threshold: float
+    det_boxes: torch.Tensor,
+    det_scores: torch.Tensor,
+    gt_boxes: torch.Tensor,
+    iou_threshold: float,
+    iou: np.ndarray | None = None,
 ) -> torch.Tensor:
-    """True-positive flags [D] of a frame's detections, greedy by descending score, one GT each."""
+    """True-positive flags [D] of a frame's detections, greedy by descending score, one GT each; ``iou``:
+    their BEV IoU [D, G] with the ground truth, if already computed (the greedy loop runs in numpy)."""
+    tp = torch.zeros(len(det_boxes), dtype=torch.bool)
     if len(det_boxes) == 0 or len(gt_boxes) == 0:
-        return torch.zeros(len(det_boxes), dtype=torch.bool)
-    iou = bev_iou(det_boxes.double(), gt_boxes.double()).cpu().numpy()
-    return greedy_match(iou, det_scores, iou_threshold)
-
-
-def greedy_match(iou: np.ndarray, det_scores: torch.Tensor, iou_threshold: float) -> torch.Tensor:
-    """``match_frame`` on the IoU matrix [D, G] of a frame's detections and ground truth (the greedy loop, in
-    numpy)."""
-    tp = torch.zeros(len(iou), dtype=torch.bool)
-    free = np.ones(iou.shape[1], dtype=bool)
-    for d in torch.argsort(det_scores.cpu(), descending=True).tolist():
+        return tp
+    if iou is None:
+        iou = bev_iou(det_boxes.detach().double(), gt_boxes.detach().double()).cpu().numpy()
+    free = np.ones(len(gt_boxes), dtype=bool)
+    for d in torch.argsort(det_scores.detach().cpu(), descending=True).tolist():
         candidates = np.where(free, iou[d], -1.0)
         best = int(np.argmax(candidates))
         if candidates[best] >= iou_threshold:
@@ -72,12 +72,10 @@ class APAccumulator:
         """One frame: detections [D, 7] with scores [D], ground truth [G, 7] (same frame); ``iou``: their
         BEV IoU [D, G], if already computed."""
         self.scores.append(det_scores.detach().cpu().double())
-        matched = len(det_boxes) > 0 and len(gt_boxes) > 0
-        if matched and iou is None:
+        if iou is None and len(det_boxes) > 0 and len(gt_boxes) > 0:  # once for every threshold
             iou = bev_iou(det_boxes.detach().double(), gt_boxes.detach().double()).cpu().numpy()
         for t in self.iou_thresholds:
-            tp = greedy_match(iou, det_scores, t) if matched else torch.zeros(len(det_boxes), dtype=torch.bool)
-            self.tps.setdefault(t, []).append(tp)
+            self.tps.setdefault(t, []).append(match_frame(det_boxes, det_scores, gt_boxes, t, iou))
         self.num_gt += len(gt_boxes)
 
     def ap(self) -> dict[float, float]:

@@ -128,10 +128,10 @@ def decode(
     # NMS of every batch element: one IoU call for all (over the longest prefix), the greedy loops in numpy
     longest = int(keep.sum(1).max()) if B else 0
     over = (bev_iou(boxes[:, :longest], boxes[:, :longest]) > nms_iou).cpu().numpy()
-    out = []
+    out, host_scores = [], scores.cpu()
     for b in range(B):
         live = torch.nonzero(keep[b]).flatten()  # the peaks above the threshold, in descending score order
-        order = live[torch.argsort(scores[b, live.to(scores.device)].cpu(), descending=True)].numpy()
+        order = live[torch.argsort(host_scores[b, live], descending=True)].numpy()
         kept = torch.as_tensor(order[greedy_nms(over[b][np.ix_(order, order)])], dtype=torch.long).to(boxes.device)
         out.append(Detections(boxes[b, kept], scores[b, kept]))
     return out
