@@ -60,6 +60,11 @@ class TraceGenCfg:
     def __post_init__(self) -> None:
         check_min(self, ("episodes", "slots", "chunk", "workers", "threads"), 1)
         check_min(self, ("seed",), 0)
+        if self.env.mask_ratio not in self.mask_ratios:
+            raise ValueError(
+                f"TraceGenCfg: the recording env's mask_ratio {self.env.mask_ratio} must be one of mask_ratios "
+                f"{self.mask_ratios} (pass --env.mask-ratio with one of them)"
+            )
 
 
 def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.ndarray]:

@@ -51,3 +51,13 @@ def test_a_set_must_share_its_layout(tmp_path):
     (tmp_path / "other" / "episode_000000.npz").write_bytes(b"not a zip")
     with pytest.raises(TraceError, match="cannot be read"):
         load_trace_set(tmp_path / "other")
+
+
+def test_recording_needs_its_env_at_a_recorded_operating_point():
+    """The live env that drives a recording runs at one of the recorded mask ratios, else it says which flag to pass."""
+    from agcp_mj.env.config import EnvCfg
+    from agcp_mj.env.record import TraceGenCfg
+
+    with pytest.raises(ValueError, match="--env.mask-ratio"):
+        TraceGenCfg(mask_ratios=(0.0,), env=EnvCfg(mask_ratio=0.98))
+    assert TraceGenCfg(mask_ratios=(0.0,), env=EnvCfg(mask_ratio=0.0)).mask_ratios == (0.0,)
