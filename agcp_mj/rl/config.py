@@ -16,6 +16,7 @@ from agcp_mj.config import _check, check_min
 
 MODELS = "agcp_mj.rl.models"
 DISTRIBUTIONS = "agcp_mj.rl.distributions"
+SCHEDULES = ("fixed", "adaptive", "linear")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -42,19 +43,20 @@ class PPOCfg:
     max_grad_norm: float = 1.0
     """Not in Table II: rsl-rl's default."""
     schedule: str = "fixed"
-    """Learning-rate schedule: ``fixed`` (Table II) or ``adaptive`` (rsl-rl's, beyond the paper: after each
+    """Learning-rate schedule: ``fixed`` (Table II); ``adaptive`` (rsl-rl's, beyond the paper: after each
     minibatch the rate is divided by 1.5 when the policy's KL from the rollout's is above 2 x ``desired_kl``
-    and multiplied by 1.5 when below half of it, within [1e-5, 1e-2])."""
+    and multiplied by 1.5 when below half of it, within [1e-5, 1e-2]); or ``linear`` (beyond the paper, as
+    CleanRL's ``anneal_lr``: iteration i of a run of N uses ``learning_rate`` x (1 - i / N))."""
     desired_kl: float = 0.01
     """KL target of the ``adaptive`` schedule."""
 
     def __post_init__(self) -> None:
         check_min(self, ("learning_rate", "clip_param", "desired_kl"), 0.0, strict=True)
         _check(
-            self.schedule in ("fixed", "adaptive"),
+            self.schedule in SCHEDULES,
             self,
             "schedule",
-            f"must be 'fixed' or 'adaptive', got {self.schedule!r}",
+            f"must be one of {SCHEDULES}, got {self.schedule!r}",
         )
         check_min(self, ("entropy_coef", "value_loss_coef"), 0.0)
         check_min(self, ("num_learning_epochs", "train_batch_size", "minibatch_size", "rollout_fragment_length"), 1)
@@ -72,6 +74,13 @@ class PPOCfg:
             "rollout_fragment_length",
             f"must divide train_batch_size={self.train_batch_size}, got {self.rollout_fragment_length}",
         )
+
+    def rate_at(self, iteration: int, iterations: int) -> float:
+        """The learning rate of ``iteration`` (0-based) of a run of ``iterations`` under the ``linear``
+        schedule; ``learning_rate`` under the others (``adaptive`` adapts it within updates)."""
+        if self.schedule != "linear":
+            return self.learning_rate
+        return self.learning_rate * max(1.0 - iteration / iterations, 0.0)
 
     @property
     def num_envs(self) -> int:
@@ -92,7 +101,7 @@ class PPOCfg:
             "num_mini_batches": self.train_batch_size // self.minibatch_size,
             "max_grad_norm": self.max_grad_norm,
             "use_clipped_value_loss": False,
-            "schedule": self.schedule,
+            "schedule": "adaptive" if self.schedule == "adaptive" else "fixed",  # linear: set by the runner
             "desired_kl": self.desired_kl,
         }
 

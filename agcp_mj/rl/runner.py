@@ -134,6 +134,8 @@ class HierarchicalRunner:
             self.low.broadcast_parameters()
             self.high.broadcast_parameters()
         self.iteration = 0
+        self.planned_iterations = 0
+        """The run's length, for the ``linear`` learning-rate schedule (``agcp_mj.rl.train`` sets it)."""
         self.history: list[dict[str, float]] = []
 
     # ------------------------------------------------------------------ rollout
@@ -252,10 +254,22 @@ class HierarchicalRunner:
         self.high.storage = st
         return self.high.update()
 
+    def _schedule_rates(self) -> None:
+        """Sets both levels' learning rates for this iteration under the ``linear`` schedule."""
+        for algo, cfg in ((self.low, self.cfg.low), (self.high, self.cfg.high)):
+            if cfg.schedule != "linear":
+                continue
+            if self.planned_iterations < 1:
+                raise ValueError("the linear learning-rate schedule needs the run's length: set planned_iterations")
+            algo.learning_rate = cfg.rate_at(self.iteration, self.planned_iterations)
+            for group in algo.optimizer.param_groups:
+                group["lr"] = algo.learning_rate
+
     def learn(self, iterations: int, log_every: int = 1) -> list[dict[str, float]]:
         """Runs ``iterations`` rollouts and updates; returns per-iteration statistics (also kept in
         ``history``): mean slot reward, AP, latency (ms), Tchebycheff distance, high-level decisions."""
         for _ in range(iterations):
+            self._schedule_rates()
             self.low.train_mode()
             self.high.train_mode()
             high, done_high, durations, sums = self._rollout()

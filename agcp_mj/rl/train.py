@@ -169,6 +169,7 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
         # uninterrupted one: the env's generators are not checkpointed)
         env.source.reseed(env_seed + 1_000_003 * runner.iteration)
         env.core.reset(torch.arange(env.num_envs, device=env.device))
+    runner.planned_iterations = cfg.iterations
     todo = max(cfg.iterations - runner.iteration, 0)
     rows = []
     writer = SummaryWriter(str(cfg.out / "tb")) if info.is_main else None

@@ -58,6 +58,6 @@ def test_recording_needs_its_env_at_a_recorded_operating_point():
     from agcp_mj.env.config import EnvCfg
     from agcp_mj.env.record import TraceGenCfg
 
-    with pytest.raises(ValueError, match="--env.mask-ratio"):
+    with pytest.raises(ValueError, match=r"--env\.mask-ratio"):
         TraceGenCfg(mask_ratios=(0.0,), env=EnvCfg(mask_ratio=0.98))
     assert TraceGenCfg(mask_ratios=(0.0,), env=EnvCfg(mask_ratio=0.0)).mask_ratios == (0.0,)

@@ -65,3 +65,27 @@ def test_the_adaptive_schedule_lowers_a_learning_rate_that_moves_the_policy_too_
     assert rates["fixed"] == 1e-2 and rates["adaptive"] < 1e-3
     with pytest.raises(ValueError, match="schedule"):
         PPOCfg(schedule="cosine")
+
+
+def test_linear_schedule_anneals_both_levels_over_the_run(tmp_path):
+    """Under ``linear`` the rate of iteration i of N is lr x (1 - i / N) at both levels; the runner refuses
+    to guess N."""
+    from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
+
+    save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
+    env = AgcpVecEnv.from_traces(load_trace_set(tmp_path), EnvCfg(episode_slots=30), num_envs=4, seed=0)
+    low = PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16, learning_rate=1e-3,
+                 schedule="linear")  # fmt: skip
+    high = PPOCfg(train_batch_size=16, minibatch_size=4, rollout_fragment_length=4, learning_rate=4e-4,
+                  schedule="linear")  # fmt: skip
+    cfg = HppoTrainCfg(low=low, high=high, attention=AttentionCfg(hidden=16, heads=2, layers=1))
+    runner = HierarchicalRunner(env, cfg)
+    with pytest.raises(ValueError, match="planned_iterations"):
+        runner.learn(1, log_every=0)
+    runner.planned_iterations = 4
+    rates = []
+    for _ in range(4):
+        runner.learn(1, log_every=0)
+        rates += [runner.low.optimizer.param_groups[0]["lr"], runner.high.optimizer.param_groups[0]["lr"]]
+    assert rates == pytest.approx([r * f for f in (1.0, 0.75, 0.5, 0.25) for r in (1e-3, 4e-4)])
+    assert low.algorithm()["schedule"] == "fixed"  # rsl-rl itself keeps the rate the runner sets
