@@ -17,7 +17,7 @@ from agcp_mj.bench.subsets import SubsetBenchCfg
 from agcp_mj.bench.train import TrainBenchCfg
 from agcp_mj.config import WorldCfg
 from agcp_mj.demo import DemoCfg
-from agcp_mj.env.record import TraceGenCfg
+from agcp_mj.env.record import TraceGenCfg, TraceMergeCfg
 from agcp_mj.perception.dataset import DatasetCfg as DatasetCfgArg
 from agcp_mj.perception.evaluate import PerceptionEvalCfg
 from agcp_mj.perception.pipeline import PipelineCfg
@@ -156,6 +156,15 @@ def gen_traces(cfg: Annotated[TraceGenCfg, NoPrefix]) -> None:
     print(f"{len(paths)} trace episodes in {cfg.out}")
 
 
+def merge_traces(cfg: Annotated[TraceMergeCfg, NoPrefix]) -> None:
+    """Merge trace sets of the same episodes recorded at different operating points of tau (e.g. a 0 % set
+    made later on another device) into one set with all of them; refuses sets that are not the same episodes."""
+    from agcp_mj.env.record import merge_trace_sets
+
+    paths = merge_trace_sets(cfg)
+    print(f"{len(paths)} merged trace episodes in {cfg.out}")
+
+
 def train(cfg: Annotated[TrainCfg, NoPrefix]) -> None:
     """Train a hierarchical learner (HPPO-AT, HPPO, HPPO-GRU, Fix-Frequency) on traces: progress bar,
     tensorboard, metrics.jsonl, checkpoints; rerun with the same --out to resume."""
@@ -212,6 +221,7 @@ def main(argv: list[str] | None = None) -> None:
             "eval-perception": eval_perception,
             "perception-pipeline": perception_pipeline,
             "gen-traces": gen_traces,
+            "merge-traces": merge_traces,
             "train": train,
             "eval": eval_,
             "export": export,

@@ -4,6 +4,7 @@ subsets at every operating point of tau, the payloads, confidence features, geom
 Seeded (episode e is the world of seed ``seed + e``), resumable (finished episodes are skipped; each is
 written to a temporary file and renamed when complete), with a progress bar. Needs 2^C fusions per slot
 and operating point: on the GPU machine (``--device cuda --lidar.device cuda:0``) for the shipped models.
+Sets of the same episodes recorded at different operating points merge into one (``agcp merge-traces``).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from tqdm import tqdm
 from agcp_mj.config import LidarCfg, WorldCfg, check_min, to_jsonable
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.live import LiveSource, load_model_and_taus, model_taus
-from agcp_mj.env.trace import TRACE_VERSION, file_sha256, save_trace
+from agcp_mj.env.trace import TRACE_VERSION, TraceError, file_sha256, load_trace, merge_traces, save_trace, trace_paths
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import WorldLidar
 from agcp_mj.paths import asset_path
@@ -148,3 +149,42 @@ def _record(job: tuple[TraceGenCfg, Path]) -> int:
     data.update(fusion=np.array(model.cfg.fusion), model_sha256=np.array(file_sha256(cfg.model)))
     save_trace(path, data)
     return 1
+
+
+@dataclass(frozen=True, kw_only=True)
+class TraceMergeCfg:
+    """Trace sets of the same episodes recorded at different operating points, merged (``agcp merge-traces``)."""
+
+    sets: tuple[Path, ...]
+    """Trace folders holding the same episode files (e.g. one recorded at 0.78 and 0.98, one at 0)."""
+    out: Path
+    """Folder of the merged episodes and ``meta.json`` (the sources' folders and ``meta.json`` files)."""
+    conf_atol: float = 1e-3
+    """Tolerance of the confidence summaries (sets recorded on two devices round differently)."""
+
+    def __post_init__(self) -> None:
+        if len(self.sets) < 2:
+            raise ValueError(f"TraceMergeCfg.sets: needs at least two trace folders, got {len(self.sets)}")
+        if self.out.resolve() in {s.resolve() for s in self.sets}:
+            raise ValueError(f"TraceMergeCfg.out: {self.out} is one of the sets; write the merge elsewhere")
+
+
+def merge_trace_sets(cfg: TraceMergeCfg) -> list[Path]:
+    """Merges every episode of ``cfg.sets`` (each set must hold the same episode files) into ``cfg.out``."""
+    names = [[p.name for p in trace_paths(s)] for s in cfg.sets]
+    for s, n in zip(cfg.sets[1:], names[1:], strict=True):
+        if n != names[0]:
+            raise TraceError(f"{s} holds episodes {n}, {cfg.sets[0]} holds {names[0]}: not the same episodes")
+    out = []
+    for name in names[0]:
+        merged = load_trace(cfg.sets[0] / name)
+        for s in cfg.sets[1:]:
+            try:
+                merged = merge_traces(merged, load_trace(s / name), cfg.conf_atol)
+            except TraceError as exc:
+                raise TraceError(f"{s / name}: {exc}") from exc
+        out.append(save_trace(cfg.out / name, merged))
+    metas = [json.loads(m.read_text()) if (m := s / "meta.json").exists() else None for s in cfg.sets]
+    meta = {"trace_version": TRACE_VERSION, "merged_from": [str(s) for s in cfg.sets], "metas": metas}
+    (cfg.out / "meta.json").write_text(json.dumps(meta, indent=2))
+    return out

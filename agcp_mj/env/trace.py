@@ -237,6 +237,40 @@ def load_trace_set(paths: list[Path] | str | Path, device: str | torch.device = 
     )
 
 
+PER_TAU = ("taus", "mask_ratios", "payload_bits", "ap")
+"""Fields with an operating-point axis (axis 0 of taus and mask_ratios, axis 1 of the others)."""
+MODEL_OUTPUTS = ("conf_feat", "conf_peak")
+"""tau-independent fields computed by the perception model: equal up to the rounding of the device."""
+
+
+def merge_traces(first: dict[str, np.ndarray], second: dict[str, np.ndarray], conf_atol: float = 1e-3) -> dict:
+    """One episode recorded twice at different operating points of tau (the same world seed and slots, the
+    same model) as one trace with the union of the operating points, ordered by mask ratio. Every
+    tau-independent field must agree (exactly; the confidence summaries within ``conf_atol``, as recordings
+    on two devices round differently; the first trace's are kept), else ``TraceError`` names the field."""
+    validate(first, "first trace")
+    validate(second, "second trace")
+    for key in FIELDS:
+        if key in PER_TAU:
+            continue
+        a, b = np.asarray(first[key]), np.asarray(second[key])
+        same = a.shape == b.shape and (
+            np.allclose(a, b, rtol=0.0, atol=conf_atol) if key in MODEL_OUTPUTS else np.array_equal(a, b)
+        )
+        if not same:
+            raise TraceError(f"'{key}' differs between the traces: not one episode of one model recorded twice")
+    overlap = set(first["mask_ratios"].tolist()) & set(second["mask_ratios"].tolist())
+    if overlap:
+        raise TraceError(f"both traces record mask ratios {sorted(overlap)}")
+    order = np.argsort(np.concatenate([first["mask_ratios"], second["mask_ratios"]]), kind="stable")
+    merged = dict(first)
+    for key in PER_TAU:
+        axis = 0 if key in ("taus", "mask_ratios") else 1
+        merged[key] = np.take(np.concatenate([first[key], second[key]], axis=axis), order, axis=axis)
+    validate(merged, "merged trace")
+    return merged
+
+
 def synthetic_trace(seed: int = 0, slots: int = 12, candidates: int = 3, taus: int = 2) -> dict[str, np.ndarray]:
     """A valid trace with random contents and plausible geometry (candidates spread along a road, UAVs 30 m
     up): for format and replay-mechanics tests and throughput benchmarks, never for results."""

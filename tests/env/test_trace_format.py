@@ -61,3 +61,67 @@ def test_recording_needs_its_env_at_a_recorded_operating_point():
     with pytest.raises(ValueError, match=r"--env\.mask-ratio"):
         TraceGenCfg(mask_ratios=(0.0,), env=EnvCfg(mask_ratio=0.98))
     assert TraceGenCfg(mask_ratios=(0.0,), env=EnvCfg(mask_ratio=0.0)).mask_ratios == (0.0,)
+
+
+def _split(trace: dict, points: list[int]) -> dict:
+    """The part of a trace at some of its operating points (as if recorded at those only)."""
+    part = dict(trace)
+    for key in ("taus", "mask_ratios"):
+        part[key] = trace[key][points]
+    for key in ("payload_bits", "ap"):
+        part[key] = trace[key][:, points]
+    return part
+
+
+def test_merging_two_recordings_of_an_episode_restores_all_operating_points(tmp_path):
+    """A 3-point episode split into its 0 % point and the other two, then merged (in either order) is the
+    episode again; a folder merge does the same per episode and keeps the sources in its meta.json."""
+    from agcp_mj.env.record import TraceMergeCfg, merge_trace_sets
+    from agcp_mj.env.trace import merge_traces
+
+    full = synthetic_trace(3, taus=3)  # mask ratios 0, 0.49, 0.98
+    zero, rest = _split(full, [0]), _split(full, [1, 2])
+    rest["conf_feat"] = rest["conf_feat"] + 1e-5  # another device's rounding
+    for a, b in ((zero, rest), (rest, zero)):
+        merged = merge_traces(a, b)
+        assert merged["mask_ratios"].tolist() == full["mask_ratios"].tolist()
+        for key in ("taus", "payload_bits", "ap", "pos", "num_gt"):
+            assert np.array_equal(merged[key], full[key]), key
+    for folder, part in (("zero", zero), ("rest", rest)):
+        save_trace(tmp_path / folder / "episode_000003.npz", part)
+    merge_trace_sets(TraceMergeCfg(sets=(tmp_path / "rest", tmp_path / "zero"), out=tmp_path / "all"))
+    traces = load_trace_set(tmp_path / "all")
+    assert traces.tau_index(0.0) == 0 and traces.tau_index(0.98) == 2
+    assert np.array_equal(traces.ap[0].numpy(), full["ap"])
+    assert "merged_from" in (tmp_path / "all" / "meta.json").read_text()
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda d: d.update(pos=d["pos"] + 0.01), "'pos' differs"),
+        (lambda d: d.update(num_gt=d["num_gt"] + 1), "'num_gt' differs"),
+        (lambda d: d.update(conf_feat=d["conf_feat"] + 0.01), "'conf_feat' differs"),
+        (lambda d: d.update(model_sha256=np.array("other")), "'model_sha256' differs"),
+        (lambda d: d.update(mask_ratios=np.array([0.98])), r"both traces record mask ratios \[0\.98\]"),
+    ],
+)
+def test_merging_other_episodes_or_the_same_point_is_refused(change, message):
+    from agcp_mj.env.trace import merge_traces
+
+    full = synthetic_trace(3, taus=3)
+    zero, rest = _split(full, [0]), _split(full, [1, 2])
+    change(zero)
+    with pytest.raises(TraceError, match=message):
+        merge_traces(rest, zero)
+
+
+def test_merging_folders_of_different_episodes_is_refused(tmp_path):
+    from agcp_mj.env.record import TraceMergeCfg, merge_trace_sets
+
+    save_trace(tmp_path / "a" / "episode_000000.npz", synthetic_trace(0))
+    save_trace(tmp_path / "b" / "episode_000001.npz", synthetic_trace(1))
+    with pytest.raises(TraceError, match="not the same episodes"):
+        merge_trace_sets(TraceMergeCfg(sets=(tmp_path / "a", tmp_path / "b"), out=tmp_path / "c"))
+    with pytest.raises(ValueError, match="at least two"):
+        TraceMergeCfg(sets=(tmp_path / "a",), out=tmp_path / "c")
