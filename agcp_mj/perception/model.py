@@ -104,8 +104,14 @@ class CoopDetector(nn.Module):
             )
             for i, canvas in zip(idx, self.encoders[t](torch.cat(clouds), batch, len(idx)), strict=True):
                 canvases[i] = canvas
-        features = self.neck(self.backbone(torch.stack(canvases)))
-        head = self.head(features)
+        stack = torch.stack(canvases)
+        # CPU inference runs the convolutions one agent at a time: oneDNN's batched convolutions on maps that
+        # leave the cache are slower than the same work per agent (406-629 vs 365 ms for 8 agents of the
+        # shipped model); equal up to float rounding (tested). Eval mode only: training's batch norm needs
+        # the whole batch.
+        step = 1 if stack.device.type == "cpu" and not self.training else len(stack)
+        features = torch.cat([self.neck(self.backbone(stack[i : i + step])) for i in range(0, len(stack), step)])
+        head = torch.cat([self.head(features[i : i + step]) for i in range(0, len(features), step)])
         return AgentFeatures(features, head, confidence_map(head[:, :1]))
 
     def fuse(

@@ -65,6 +65,27 @@ def test_encode_and_fuse_shapes_and_absent_partners():
     assert not torch.allclose(with_full, alone, atol=1e-3)
 
 
+def test_cpu_inference_per_agent_equals_the_batched_network():
+    """On the CPU, eval-mode encoding runs the convolutions one agent at a time (faster there); the result
+    is the batched network's up to float rounding (oneDNN may pick another kernel for a batch of one)."""
+    torch.manual_seed(0)
+    model = CoopDetector(TINY).eval()
+    gen = torch.Generator().manual_seed(2)
+    clouds = [
+        torch.cat([torch.rand(400, 2, generator=gen) * 12 - 6, torch.rand(400, 2, generator=gen) - 1], 1)
+    ]  # in the grid
+    clouds = clouds * 4
+    with torch.no_grad():
+        got = model.encode(clouds, ["cav"] * 4)
+        canvases = model.encoders["cav"](torch.cat(clouds), torch.arange(4).repeat_interleave(400), 4)
+        features = model.neck(model.backbone(canvases))
+        head = model.head(features)
+    assert torch.allclose(got.features, features, rtol=0, atol=1e-6) and torch.allclose(
+        got.head, head, rtol=0, atol=1e-6
+    )
+    assert not torch.equal(got.features[0], torch.zeros_like(got.features[0]))
+
+
 def test_max_fusion_variant_and_bad_config():
     model = CoopDetector(PerceptionCfg(**{**TINY.__dict__, "fusion": "max"}))
     assert model.fusion.__class__.__name__ == "MaxFusion"
