@@ -13,6 +13,11 @@ from agcp_mj.config import ComputeCfg, RadioCfg, _check, check_min
 AP_BOUNDS = ("subsets", "anchors")
 
 
+def operating_point(mask_ratios: list[float] | tuple[float, ...], mask_ratio: float) -> int | None:
+    """Index of ``mask_ratio`` among recorded operating points (equal within 1e-9), or None."""
+    return next((i for i, r in enumerate(mask_ratios) if abs(float(r) - mask_ratio) < 1e-9), None)
+
+
 @dataclass(frozen=True, kw_only=True)
 class EnvCfg:
     """The two-level decision problem: intervals, episode, constraints C3-C8, reward weights."""

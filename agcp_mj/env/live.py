@@ -22,7 +22,7 @@ from agcp_mj.comm.rate import TYPE_NAMES
 from agcp_mj.comm.visibility import cav_link_states
 from agcp_mj.compute import count_flops, fusion_flops_table
 from agcp_mj.config import LidarCfg, WorldCfg
-from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.config import EnvCfg, operating_point
 from agcp_mj.env.slot import SlotInputs, link_geometry
 from agcp_mj.env.trace import confidence_features
 from agcp_mj.lidar import WorldLidar
@@ -47,12 +47,13 @@ def model_taus(model_evaluation: dict | None, mask_ratios: tuple[float, ...]) ->
     """{mask ratio: tau} for the wanted mask ratios, from a shipped model's held-out evaluation
     (``tau_for_mask_ratio``)."""
     table = (model_evaluation or {}).get("tau_for_mask_ratio", {})
+    ratios, values = [float(k) for k in table], list(table.values())
     taus = {}
     for r in mask_ratios:
-        match = [v for k, v in table.items() if abs(float(k) - r) < 1e-9]
-        if not match:
+        i = operating_point(ratios, r)
+        if i is None:
             raise ValueError(f"the model's evaluation has no tau for mask ratio {r}; it has {sorted(table)}")
-        taus[float(r)] = float(match[0])
+        taus[float(r)] = float(values[i])
     return taus
 
 
@@ -181,10 +182,9 @@ class LiveSource:
         """The state every live source keeps (also ``agcp_mj.env.live_parallel``'s processes and front)."""
         self.cfg = cfg
         self.mask_ratios, self.taus = list(taus), list(taus.values())
-        match = [i for i, r in enumerate(self.mask_ratios) if abs(r - cfg.mask_ratio) < 1e-9]
-        if not match:
+        self.tau = operating_point(self.mask_ratios, cfg.mask_ratio)
+        if self.tau is None:
             raise ValueError(f"EnvCfg.mask_ratio={cfg.mask_ratio} is not among the operating points {self.mask_ratios}")
-        self.tau = match[0]
         self.num_envs, self.chunk = num_envs, chunk
         self.world_cfg = world or WorldCfg()
         self.lidar_cfg = lidar or LidarCfg()

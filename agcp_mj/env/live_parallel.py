@@ -213,9 +213,6 @@ class ParallelLiveSource(LiveSource):
                 total[name] = total.get(name, 0.0) + seconds
         return total
 
-    def subset_ap(self, env: int, codes: list[int], tau: int | None = None) -> list[float]:
-        return self.subset_aps_of({env: codes}, tau)[env]
-
 
 def live_source(
     cfg: EnvCfg,

@@ -18,7 +18,7 @@ import torch
 from tqdm import tqdm
 
 from agcp_mj.config import LidarCfg, WorldCfg, check_min, to_jsonable
-from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.config import EnvCfg, operating_point
 from agcp_mj.env.live import LiveSource, load_model_and_taus, model_taus
 from agcp_mj.env.trace import TRACE_VERSION, TraceError, file_sha256, load_trace, merge_traces, save_trace, trace_paths
 from agcp_mj.jobs import run_jobs
@@ -61,7 +61,7 @@ class TraceGenCfg:
     def __post_init__(self) -> None:
         check_min(self, ("episodes", "slots", "chunk", "workers", "threads"), 1)
         check_min(self, ("seed",), 0)
-        if self.env.mask_ratio not in self.mask_ratios:
+        if operating_point(self.mask_ratios, self.env.mask_ratio) is None:
             raise ValueError(
                 f"TraceGenCfg: the recording env's mask_ratio {self.env.mask_ratio} must be one of mask_ratios "
                 f"{self.mask_ratios} (pass --env.mask-ratio with one of them)"

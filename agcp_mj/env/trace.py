@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from agcp_mj.env.config import operating_point
 from agcp_mj.paths import episode_files
 
 TRACE_VERSION = 1
@@ -237,8 +238,8 @@ def load_trace_set(paths: list[Path] | str | Path, device: str | torch.device = 
     )
 
 
-PER_TAU = ("taus", "mask_ratios", "payload_bits", "ap")
-"""Fields with an operating-point axis (axis 0 of taus and mask_ratios, axis 1 of the others)."""
+PER_TAU = {name: shape.index("T") for name, (_, shape) in FIELDS.items() if "T" in shape}
+"""Fields with an operating-point axis: {field: that axis}."""
 MODEL_OUTPUTS = ("conf_feat", "conf_peak")
 """tau-independent fields computed by the perception model: equal up to the rounding of the device."""
 
@@ -259,13 +260,12 @@ def merge_traces(first: dict[str, np.ndarray], second: dict[str, np.ndarray], co
         )
         if not same:
             raise TraceError(f"'{key}' differs between the traces: not one episode of one model recorded twice")
-    overlap = set(first["mask_ratios"].tolist()) & set(second["mask_ratios"].tolist())
+    overlap = [r for r in second["mask_ratios"].tolist() if operating_point(first["mask_ratios"], r) is not None]
     if overlap:
         raise TraceError(f"both traces record mask ratios {sorted(overlap)}")
     order = np.argsort(np.concatenate([first["mask_ratios"], second["mask_ratios"]]), kind="stable")
     merged = dict(first)
-    for key in PER_TAU:
-        axis = 0 if key in ("taus", "mask_ratios") else 1
+    for key, axis in PER_TAU.items():
         merged[key] = np.take(np.concatenate([first[key], second[key]], axis=axis), order, axis=axis)
     validate(merged, "merged trace")
     return merged
