@@ -190,10 +190,10 @@ class TraceSet:
 
     def tau_index(self, mask_ratio: float) -> int:
         """The operating point recorded for ``mask_ratio``; ``ValueError`` listing those recorded."""
-        hits = torch.nonzero(torch.isclose(self.mask_ratios, torch.tensor(mask_ratio, dtype=torch.float64)))
-        if len(hits) == 0:
+        index = operating_point(self.mask_ratios.tolist(), mask_ratio)
+        if index is None:
             raise ValueError(f"no operating point for mask ratio {mask_ratio}; recorded: {self.mask_ratios.tolist()}")
-        return int(hits[0])
+        return index
 
 
 def load_trace_set(paths: list[Path] | str | Path, device: str | torch.device = "cpu") -> TraceSet:
