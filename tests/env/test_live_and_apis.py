@@ -158,21 +158,30 @@ def test_the_high_level_history_keeps_the_states_of_past_decision_points(tmp_pat
     assert bool(done.all()) and bool((obs["high_hist"][:, :2] == 0).all())  # a new episode starts empty
 
 
-@pytest.mark.parametrize(
-    "folder, fusion, ratios",
-    [
-        ("attention", "attention", [0.0, 0.78, 0.98]),
-        ("attention_test", "attention", [0.0, 0.78, 0.98]),
-        ("attention_3w", "attention", [0.0, 0.78, 0.98]),
-        ("attention_mr98", "attention", [0.98]),
-        ("attention_8w", "attention", [0.78, 0.98]),
-        ("attention_4w_test", "attention", [0.78, 0.98]),
-        ("max", "max", [0.0, 0.78, 0.98]),
-        ("max_test", "max", [0.0, 0.78, 0.98]),
-        ("max_8w", "max", [0.78, 0.98]),
-        ("max_4w_test", "max", [0.78, 0.98]),
-    ],
-)
+SHIPPED_TRACE_SETS = [
+    ("attention", "attention", [0.0, 0.78, 0.98]),
+    ("attention_test", "attention", [0.0, 0.78, 0.98]),
+    ("attention_3w", "attention", [0.0, 0.78, 0.98]),
+    ("attention_mr98", "attention", [0.98]),
+    ("attention_8w", "attention", [0.78, 0.98]),
+    ("attention_4w_test", "attention", [0.78, 0.98]),
+    ("max", "max", [0.0, 0.78, 0.98]),
+    ("max_test", "max", [0.0, 0.78, 0.98]),
+    ("max_8w", "max", [0.78, 0.98]),
+    ("max_4w_test", "max", [0.78, 0.98]),
+    ("attention_8w_mr0", "attention", [0.0]),
+    ("attention_4w_test_mr0", "attention", [0.0]),
+]
+
+
+def test_the_shipped_trace_sets_are_all_checked():
+    from agcp_mj.paths import asset_path
+
+    shipped = {p.name for p in asset_path("traces").iterdir() if p.is_dir()}
+    assert shipped == {folder for folder, _, _ in SHIPPED_TRACE_SETS}
+
+
+@pytest.mark.parametrize("folder, fusion, ratios", SHIPPED_TRACE_SETS)
 def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(folder, fusion, ratios):
     import numpy as np
 
@@ -186,3 +195,16 @@ def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(f
         assert str(np.load(path)["model_sha256"]) == sha, path.name
     # Cooperation helps: the best subset of a slot beats the ego alone (subset 0) on average.
     assert float(traces.ap.amax(-1).mean()) > float(traces.ap[..., 0].mean()) + 0.05
+
+
+@pytest.mark.parametrize("base", ["attention_8w", "attention_4w_test"])
+def test_the_shipped_zero_percent_sets_merge_with_their_worlds_into_three_operating_points(base, tmp_path):
+    from agcp_mj.env.record import TraceMergeCfg, merge_trace_sets
+    from agcp_mj.paths import asset_path
+
+    merge_trace_sets(
+        TraceMergeCfg(sets=(asset_path("traces", base), asset_path("traces", f"{base}_mr0")), out=tmp_path)
+    )
+    merged, zero = load_trace_set(tmp_path), load_trace_set(asset_path("traces", f"{base}_mr0"))
+    assert merged.mask_ratios.tolist() == [0.0, 0.78, 0.98]
+    assert torch.equal(merged.ap[..., merged.tau_index(0.0), :], zero.ap[..., 0, :])
