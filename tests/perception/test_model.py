@@ -71,10 +71,10 @@ def test_cpu_inference_per_agent_equals_the_batched_network():
     torch.manual_seed(0)
     model = CoopDetector(TINY).eval()
     gen = torch.Generator().manual_seed(2)
-    clouds = [
+    clouds = [  # four different clouds in the grid, so that a mixed-up agent order cannot pass
         torch.cat([torch.rand(400, 2, generator=gen) * 12 - 6, torch.rand(400, 2, generator=gen) - 1], 1)
-    ]  # in the grid
-    clouds = clouds * 4
+        for _ in range(4)
+    ]
     with torch.no_grad():
         got = model.encode(clouds, ["cav"] * 4)
         canvases = model.encoders["cav"](torch.cat(clouds), torch.arange(4).repeat_interleave(400), 4)
@@ -84,6 +84,7 @@ def test_cpu_inference_per_agent_equals_the_batched_network():
         got.head, head, rtol=0, atol=1e-6
     )
     assert not torch.equal(got.features[0], torch.zeros_like(got.features[0]))
+    assert not torch.allclose(got.features[0], got.features[1], rtol=0, atol=1e-3)
 
 
 def test_max_fusion_variant_and_bad_config():
