@@ -58,7 +58,7 @@ def run_perception_bench(cfg: PerceptionBenchCfg) -> dict:
             grid=model.cfg.grid,
             progress=False,
         )
-        frame = load_frames(generate_dataset(data), device)[0]
+        frame = load_frames(generate_dataset(data), device, model.cfg.heights)[0]
     with torch.no_grad():
         times = timing(model, frame, cfg.repeats, device)
     name = device_name(device) if device.type == "cuda" else machine()["cpu"]

@@ -258,7 +258,7 @@ class LiveSource:
                 raws.append(record_frame(world, lidar, model.cfg.grid))
             with stage("frame to tensors"):
                 episode = Episode(episode_arrays([raws[-1]], lidar.agents, world, self.episode_seed[e]))
-                frames.append(episode_frames(episode, self.model_device)[0])
+                frames.append(episode_frames(episode, self.model_device, model.cfg.heights)[0])
         if self.flops is None:
             self.flops = perception_flops(model, frames[0])
         A, n = len(frames[0].types), len(envs)

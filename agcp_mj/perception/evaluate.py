@@ -146,7 +146,7 @@ def evaluate(cfg: PerceptionEvalCfg) -> dict:
     """Runs the evaluation; returns (and optionally writes) the results."""
     device = resolve_device(cfg.device)
     model = load_model(cfg.model, device)
-    frames = load_frames(episode_paths(cfg.data), device)
+    frames = load_frames(episode_paths(cfg.data), device, model.cfg.heights)
     if cfg.max_frames:
         frames = frames[: cfg.max_frames]
     result = {"model": str(cfg.model), "device": device_name(device)}

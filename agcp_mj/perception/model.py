@@ -24,6 +24,11 @@ AGENT_Z_RANGES_M = {"cav": (-3.0, 1.0), "rsu": (-9.0, 1.0), "uav": (-90.0, -20.0
 """Height band of each agent type's encoder in its level frame: a roof LiDAR at ~1.6 m, a pole at 5-8 m, a
 UAV at 30-80 m above the road (vehicles are at most ~4 m tall)."""
 
+GROUND_Z_RANGE_M = (-1.0, 5.0)
+"""Height band of every encoder when heights are measured from the ground (``PerceptionCfg.heights``):
+the road and everything up to a 4 m truck, whatever the agent's own height."""
+HEIGHTS = ("sensor", "ground")
+
 
 @dataclass(frozen=True, kw_only=True)
 class PerceptionCfg:
@@ -44,12 +49,21 @@ class PerceptionCfg:
     """``attention`` (Eq. 3) or ``max`` (the NoFusionAT ablation)."""
     heads: int = 4
     """Attention heads."""
+    heights: str = "ground"
+    """Where point and box heights are measured from: ``ground`` (the ground below the agent, z = 0 of the
+    world, so every agent type sees the road at 0 and vehicles in ``GROUND_Z_RANGE_M``; scenes must have their
+    road at z = 0, as the shipped one does) or ``sensor`` (the agent's LiDAR: the road lies 1.6 m below a CAV
+    and 30-80 m below a UAV, which the UAV's detector cannot learn, docs/perception.md; the shipped
+    checkpoints, trained before this setting). Frames are made to match by
+    ``agcp_mj.perception.samples.episode_frames``."""
 
     def __post_init__(self) -> None:
         if self.fusion not in ("attention", "max"):
             raise ValueError(f"PerceptionCfg.fusion: must be 'attention' or 'max', got {self.fusion!r}")
         if min(self.channels, self.up_channels, self.features, self.depth, *self.widths, 1) < 1:
             raise ValueError("PerceptionCfg: channels, up_channels, features, depth and widths must be >= 1")
+        if self.heights not in HEIGHTS:
+            raise ValueError(f"PerceptionCfg.heights: must be one of {HEIGHTS}, got {self.heights!r}")
         if self.features % self.heads:
             raise ValueError(f"PerceptionCfg.heads: {self.heads} heads do not divide {self.features} features")
         stride = 2 ** len(self.widths)
@@ -83,7 +97,8 @@ class CoopDetector(nn.Module):
     def __init__(self, cfg: PerceptionCfg):
         super().__init__()
         self.cfg = cfg
-        self.grids = {t: dataclasses.replace(cfg.grid, z_range_m=z) for t, z in AGENT_Z_RANGES_M.items()}
+        bands = AGENT_Z_RANGES_M if cfg.heights == "sensor" else dict.fromkeys(AGENT_Z_RANGES_M, GROUND_Z_RANGE_M)
+        self.grids = {t: dataclasses.replace(cfg.grid, z_range_m=z) for t, z in bands.items()}
         self.encoders = nn.ModuleDict({t: PillarEncoder(g, cfg.channels) for t, g in self.grids.items()})
         self.backbone = BevBackbone(cfg.channels, cfg.widths, cfg.depth, cfg.up_channels)
         self.neck = Neck(self.backbone.out_channels, cfg.features)

@@ -17,7 +17,7 @@ from agcp_mj.comm.rate import TYPE_NAMES
 from agcp_mj.config import BevGridCfg
 from agcp_mj.paths import episode_files
 from agcp_mj.perception.dataset import Episode, load_episode
-from agcp_mj.perception.model import level_frame
+from agcp_mj.perception.model import HEIGHTS, level_frame
 from agcp_mj.scene.world import quat_to_mat
 
 
@@ -87,15 +87,24 @@ class Frame:
         return boxes[keep]
 
 
-def episode_frames(ep: Episode, device: torch.device) -> list[Frame]:
-    """The frames of an episode, preprocessed (level-frame points, level poses) on ``device``."""
+def episode_frames(ep: Episode, device: torch.device, heights: str = "sensor") -> list[Frame]:
+    """The frames of an episode, preprocessed (level-frame points, level poses) on ``device``. ``heights``
+    (``PerceptionCfg.heights``): ``sensor`` keeps the level frame's origin at each LiDAR; ``ground`` moves it
+    down to the ground below (world z = 0), so points and boxes carry heights above the ground and the
+    level poses' z is 0."""
+    if heights not in HEIGHTS:
+        raise ValueError(f"heights: must be one of {HEIGHTS}, got {heights!r}")
     d = ep.data
     F, S = ep.num_frames, ep.num_agents
     rot, lev = level_poses(d["poses"].reshape(F * S, 7))
     points = []
     for k in range(F * S):
-        p = torch.from_numpy(ep.points(k // S, k % S))
-        points.append(level_frame(p.double(), rot[k]).float().to(device))
+        p = level_frame(torch.from_numpy(ep.points(k // S, k % S)).double(), rot[k])
+        if heights == "ground":
+            p[:, 2] += lev[k, 2]
+        points.append(p.float().to(device))
+    if heights == "ground":
+        lev[:, 2] = 0.0
     types = [TYPE_NAMES[int(t)] for t in d["agent_types"]]
     vehicles = list(d["vehicle_names"])
     own = torch.tensor(
@@ -119,7 +128,7 @@ def episode_paths(folder: str | Path) -> list[Path]:
     return paths
 
 
-def load_frames(paths: list[Path], device: str | torch.device = "cpu") -> list[Frame]:
-    """Every frame of the episodes ``paths``, preprocessed on ``device``."""
+def load_frames(paths: list[Path], device: str | torch.device = "cpu", heights: str = "sensor") -> list[Frame]:
+    """Every frame of the episodes ``paths``, preprocessed on ``device`` (``heights``: see ``episode_frames``)."""
     device = torch.device(device)
-    return [f for p in paths for f in episode_frames(load_episode(p), device)]
+    return [f for p in paths for f in episode_frames(load_episode(p), device, heights)]

@@ -20,6 +20,7 @@ Reruns on the CPU are bit-identical; on CUDA, cuDNN's kernel choice may differ i
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -173,7 +174,10 @@ def model_from_checkpoint(ckpt: dict, path: str | Path, device: str | torch.devi
     """``load_model`` of a checkpoint already read from ``path``."""
     if ckpt.get("version") != CHECKPOINT_VERSION:
         raise ValueError(f"{path}: checkpoint version {ckpt.get('version')}, this agcp-mj reads {CHECKPOINT_VERSION}")
-    model = CoopDetector(ckpt["model_cfg"])
+    cfg = ckpt["model_cfg"]
+    if "heights" not in vars(cfg):  # written before the setting existed: trained with sensor heights
+        cfg = dataclasses.replace(cfg, heights="sensor")
+    model = CoopDetector(cfg)
     model.load_state_dict({k: v.float() for k, v in ckpt["model"].items()})
     return model.to(device).eval()
 
@@ -202,7 +206,7 @@ def train(cfg: PerceptionTrainCfg) -> Path:
     device = resolve_device(cfg.device)
     cfg.out.mkdir(parents=True, exist_ok=True)
     (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
-    frames = load_frames(episode_paths(cfg.data), device)
+    frames = load_frames(episode_paths(cfg.data), device, cfg.model.heights)
     print(f"[train] {cfg.out}: {len(frames)} frames on {device} after {time.monotonic() - t0:.0f} s", flush=True)
     torch.manual_seed(cfg.seed)  # parameter initialization
     model = CoopDetector(cfg.model).to(device)
@@ -220,6 +224,9 @@ def train(cfg: PerceptionTrainCfg) -> Path:
         step, trained_s = ckpt["step"], ckpt["train_s"]
     elif cfg.init is not None:
         init = torch.load(cfg.init, map_location=device, weights_only=False)
+        init_heights = vars(init["model_cfg"]).get("heights", "sensor")
+        if init_heights != cfg.model.heights:
+            raise ValueError(f"{cfg.init}: trained with {init_heights} heights, this run has {cfg.model.heights}")
         missing, unexpected = model.load_state_dict(
             {k: v.float() for k, v in init["model"].items() if not k.startswith("fusion.")}, strict=False
         )

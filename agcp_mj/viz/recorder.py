@@ -79,8 +79,9 @@ def _quat_xyzw_of_yaw(yaw: np.ndarray) -> np.ndarray:
     return np.stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], axis=-1)
 
 
-def _level_to_world(boxes: np.ndarray, ego_pose: np.ndarray) -> np.ndarray:
-    """Boxes [K, 7] in the ego's level frame (x, y, z, l, w, h, yaw) to the world frame; ``ego_pose`` [7]."""
+def _level_to_world(boxes: np.ndarray, ego_pose: np.ndarray, heights: str = "sensor") -> np.ndarray:
+    """Boxes [K, 7] in the ego's level frame (x, y, z, l, w, h, yaw) to the world frame; ``ego_pose`` [7];
+    ``heights``: the model's ``PerceptionCfg.heights`` (``ground``: z is already the height above z = 0)."""
     rot = quat_to_mat(ego_pose[None, 3:])[0]
     yaw = np.arctan2(rot[1, 0], rot[0, 0])
     c, s = np.cos(yaw), np.sin(yaw)
@@ -88,7 +89,7 @@ def _level_to_world(boxes: np.ndarray, ego_pose: np.ndarray) -> np.ndarray:
     out = boxes.copy()
     out[:, 0] = c * x - s * y + ego_pose[0]
     out[:, 1] = s * x + c * y + ego_pose[1]
-    out[:, 2] = boxes[:, 2] + ego_pose[2]
+    out[:, 2] = boxes[:, 2] + (ego_pose[2] if heights == "sensor" else 0.0)
     out[:, 6] = boxes[:, 6] + yaw
     return out
 
@@ -208,10 +209,10 @@ class EpisodeRecorder:
         boxes, scores = det.boxes[keep], det.scores[keep]
         gt = live.gt.cpu()
         tp = match_frame(boxes, scores, gt, 0.5)
-        ego = raw["poses"][0]
-        rec.log("/world/gt", _boxes(rr, _level_to_world(gt.double().numpy(), ego), (255, 255, 255)))
+        ego, heights = raw["poses"][0], model.cfg.heights
+        rec.log("/world/gt", _boxes(rr, _level_to_world(gt.double().numpy(), ego, heights), (255, 255, 255)))
         colors = [(60, 220, 60) if t else (230, 30, 30) for t in tp.tolist()]
-        rec.log("/world/detections", _boxes(rr, _level_to_world(boxes.double().numpy(), ego), colors,
+        rec.log("/world/detections", _boxes(rr, _level_to_world(boxes.double().numpy(), ego, heights), colors,
                                             [f"{s:.2f}" for s in scores.tolist()]))  # fmt: skip
         rec.log("/metrics/detections/true_positives", rr.Scalars(float(tp.sum())))
         rec.log("/metrics/detections/false_positives", rr.Scalars(float((~tp).sum())))

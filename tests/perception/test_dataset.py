@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import torch
 
 from agcp_mj.config import BevGridCfg, LidarCfg
 from agcp_mj.perception.dataset import DatasetCfg, generate_dataset, load_episode
@@ -89,3 +90,34 @@ def test_bad_files_are_rejected(tmp_path):
         load_episode(tmp_path / "y.npz")
     with pytest.raises(ValueError, match=r"DatasetCfg\.frame_every"):
         DatasetCfg(frame_every=0)
+
+
+def test_ground_heights_put_the_road_at_zero_for_every_agent(tmp_path):
+    """``heights="ground"``: a UAV 30-80 m up, an RSU on its pole and a CAV all see the road at z = 0 and
+    carry box heights above the road; x, y and yaw are unchanged."""
+    from agcp_mj.perception.model import GROUND_Z_RANGE_M, CoopDetector, PerceptionCfg
+    from agcp_mj.perception.samples import load_frames
+
+    data = DatasetCfg(out=tmp_path, episodes=1, slots_per_episode=5, frame_every=5, seed=7, progress=False)
+    paths = generate_dataset(data)
+    sensor, ground = load_frames(paths)[0], load_frames(paths, heights="ground")[0]
+    assert {"cav", "rsu", "uav"} <= set(sensor.types)
+    assert torch.all(ground.poses[:, 2] == 0.0)
+    assert torch.equal(ground.poses[:, [0, 1, 3]], sensor.poses[:, [0, 1, 3]])
+    for s, t in enumerate(sensor.types):
+        height = float(sensor.poses[s, 2])  # the LiDAR above the road
+        assert height > {"cav": 1.0, "rsu": 4.0, "uav": 25.0}[t]
+        low = lambda z: float(torch.quantile(z, 0.02))  # noqa: E731  the road: nothing lies below it
+        assert low(sensor.points[s][:, 2]) == pytest.approx(-height, abs=0.1)
+        assert low(ground.points[s][:, 2]) == pytest.approx(0.0, abs=0.1)
+        assert torch.allclose(ground.points[s][:, :2], sensor.points[s][:, :2])
+        boxes = ground.single_targets(s, data.grid)
+        assert len(boxes) and torch.allclose(boxes[:, 2], sensor.single_targets(s, data.grid)[:, 2] + height)
+        assert torch.all((boxes[:, 2] > 0.3) & (boxes[:, 2] < 2.5))  # box centres half a vehicle above the road
+    cfg = PerceptionCfg(grid=data.grid, channels=8, widths=(8,), up_channels=8, heads=2, heights="ground")
+    model = CoopDetector(cfg)
+    assert {g.z_range_m for g in model.grids.values()} == {GROUND_Z_RANGE_M}
+    with pytest.raises(ValueError, match="heights"):
+        PerceptionCfg(heights="sea level")
+    with pytest.raises(ValueError, match="heights"):
+        load_frames(paths, heights="sea level")

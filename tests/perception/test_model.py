@@ -17,6 +17,7 @@ TINY = PerceptionCfg(
     up_channels=8,
     features=8,
     heads=2,
+    heights="sensor",  # the clouds below are in the sensor's level frame: a UAV's road 50 m down
 )
 
 

@@ -135,6 +135,23 @@ def test_evaluation_reports_ap_mask_ratios_and_timing(tiny_data, tmp_path):
     assert "| cav |" in report_table(single)
 
 
+def test_a_model_with_ground_heights_trains_evaluates_and_keeps_its_setting(tiny_data, tmp_path):
+    ground = PerceptionCfg(**{**TINY.__dict__, "heights": "ground"})
+    cfg = train_cfg(tiny_data, tmp_path / "run", model=ground, pretrain_steps=30, coop_steps=4, lr=3e-3)
+    path = train(cfg)
+    log = [json.loads(line) for line in (cfg.out / "metrics.jsonl").read_text().splitlines()]
+    pre = [r["loss"] for r in log if r["phase"] == "pretrain"]
+    assert pre[-1] < 0.6 * pre[0]
+    assert load_model(path).cfg.heights == load_model(export_model(path, tmp_path / "small.pt")).cfg.heights == "ground"
+    with pytest.raises(ValueError, match="trained with ground heights"):
+        sensor_cfg = PerceptionCfg(**{**TINY.__dict__, "heights": "sensor"})
+        train(train_cfg(tiny_data, tmp_path / "coop", init=path, model=sensor_cfg, pretrain_steps=0, coop_steps=2))
+    single = evaluate(PerceptionEvalCfg(model=path, data=tiny_data, device="cpu", single_agent=True, progress=False))
+    sensor = load_frames(episode_paths(tiny_data))
+    assert single["single_agent"]["cav"]["gt"] == sum(len(f.single_targets(0, GRID)) + len(f.single_targets(1, GRID))
+                                                      for f in sensor)  # fmt: skip
+
+
 def test_the_perception_benchmark_times_every_agent_type_of_the_default_scene(tmp_path):
     out = tmp_path / "bench.json"
     result = run_perception_bench(PerceptionBenchCfg(arch=TINY, device="cpu", slots=1, repeats=1, out=out))
@@ -177,6 +194,7 @@ def test_the_shipped_models_find_the_vehicles_of_an_unseen_live_frame(fusion, tm
 
     model = load_model(asset_path("models", f"perception_{fusion}.pt"))
     assert model.cfg.fusion == fusion and model.cfg.features == 64 and model.cfg.grid.nx == 352
+    assert model.cfg.heights == "sensor"  # checkpoints from before the setting read as what they were trained with
     data = DatasetCfg(out=tmp_path, episodes=1, slots_per_episode=10, frame_every=10, seed=123_456, progress=False)
     frame = load_frames(generate_dataset(data))[0]  # a seed neither training nor evaluation used
     gt = frame.coop_targets(0, list(range(len(frame.types))), model.cfg.grid).float()
