@@ -87,11 +87,11 @@ class Frame:
         return boxes[keep]
 
 
-def episode_frames(ep: Episode, device: torch.device, heights: str = "sensor") -> list[Frame]:
+def episode_frames(ep: Episode, device: torch.device, heights: str = "ground") -> list[Frame]:
     """The frames of an episode, preprocessed (level-frame points, level poses) on ``device``. ``heights``
-    (``PerceptionCfg.heights``): ``sensor`` keeps the level frame's origin at each LiDAR; ``ground`` moves it
-    down to the ground below (world z = 0), so points and boxes carry heights above the ground and the
-    level poses' z is 0."""
+    (``PerceptionCfg.heights``, whose default it shares; pass the model's): ``ground`` moves the level
+    frame's origin down to the ground below each LiDAR (world z = 0), so points and boxes carry heights above
+    the ground and the level poses' z is 0; ``sensor`` keeps it at the LiDAR (the shipped checkpoints)."""
     if heights not in HEIGHTS:
         raise ValueError(f"heights: must be one of {HEIGHTS}, got {heights!r}")
     d = ep.data
@@ -128,7 +128,7 @@ def episode_paths(folder: str | Path) -> list[Path]:
     return paths
 
 
-def load_frames(paths: list[Path], device: str | torch.device = "cpu", heights: str = "sensor") -> list[Frame]:
+def load_frames(paths: list[Path], device: str | torch.device = "cpu", heights: str = "ground") -> list[Frame]:
     """Every frame of the episodes ``paths``, preprocessed on ``device`` (``heights``: see ``episode_frames``)."""
     device = torch.device(device)
     return [f for p in paths for f in episode_frames(load_episode(p), device, heights)]

@@ -100,7 +100,7 @@ def test_ground_heights_put_the_road_at_zero_for_every_agent(tmp_path):
 
     data = DatasetCfg(out=tmp_path, episodes=1, slots_per_episode=5, frame_every=5, seed=7, progress=False)
     paths = generate_dataset(data)
-    sensor, ground = load_frames(paths)[0], load_frames(paths, heights="ground")[0]
+    sensor, ground = load_frames(paths, heights="sensor")[0], load_frames(paths)[0]  # ground: the default
     assert {"cav", "rsu", "uav"} <= set(sensor.types)
     assert torch.all(ground.poses[:, 2] == 0.0)
     assert torch.equal(ground.poses[:, [0, 1, 3]], sensor.poses[:, [0, 1, 3]])

@@ -43,7 +43,7 @@ def train_cfg(data, out, **overrides) -> PerceptionTrainCfg:
 
 
 def test_level_frames_put_the_road_under_a_car_at_its_lidar_height(tiny_data):
-    frame = load_frames(episode_paths(tiny_data)[:1])[0]
+    frame = load_frames(episode_paths(tiny_data)[:1], heights="sensor")[0]
     height = float(frame.poses[0, 2])  # the ego's LiDAR above the road (z = 0)
     pts = frame.points[0]
     ahead = pts[(pts[:, 0] > 5) & (pts[:, 0] < 15) & (pts[:, 1].abs() < 1.0)]
@@ -147,7 +147,7 @@ def test_a_model_with_ground_heights_trains_evaluates_and_keeps_its_setting(tiny
         sensor_cfg = PerceptionCfg(**{**TINY.__dict__, "heights": "sensor"})
         train(train_cfg(tiny_data, tmp_path / "coop", init=path, model=sensor_cfg, pretrain_steps=0, coop_steps=2))
     single = evaluate(PerceptionEvalCfg(model=path, data=tiny_data, device="cpu", single_agent=True, progress=False))
-    sensor = load_frames(episode_paths(tiny_data))
+    sensor = load_frames(episode_paths(tiny_data), heights="sensor")
     assert single["single_agent"]["cav"]["gt"] == sum(len(f.single_targets(0, GRID)) + len(f.single_targets(1, GRID))
                                                       for f in sensor)  # fmt: skip
 
@@ -196,7 +196,7 @@ def test_the_shipped_models_find_the_vehicles_of_an_unseen_live_frame(fusion, tm
     assert model.cfg.fusion == fusion and model.cfg.features == 64 and model.cfg.grid.nx == 352
     assert model.cfg.heights == "sensor"  # checkpoints from before the setting read as what they were trained with
     data = DatasetCfg(out=tmp_path, episodes=1, slots_per_episode=10, frame_every=10, seed=123_456, progress=False)
-    frame = load_frames(generate_dataset(data))[0]  # a seed neither training nor evaluation used
+    frame = load_frames(generate_dataset(data), heights=model.cfg.heights)[0]  # a seed nobody trained on
     gt = frame.coop_targets(0, list(range(len(frame.types))), model.cfg.grid).float()
     with torch.no_grad():
         enc = model.encode(frame.points, frame.types)
