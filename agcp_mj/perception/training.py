@@ -170,14 +170,18 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> CoopDete
     return model_from_checkpoint(torch.load(path, map_location="cpu", weights_only=False), path, device)
 
 
+def checkpoint_model_cfg(ckpt: dict) -> PerceptionCfg:
+    """The model config of a checkpoint; one written before ``PerceptionCfg.heights`` existed was trained
+    with sensor heights."""
+    cfg = ckpt["model_cfg"]
+    return cfg if "heights" in vars(cfg) else dataclasses.replace(cfg, heights="sensor")
+
+
 def model_from_checkpoint(ckpt: dict, path: str | Path, device: str | torch.device = "cpu") -> CoopDetector:
     """``load_model`` of a checkpoint already read from ``path``."""
     if ckpt.get("version") != CHECKPOINT_VERSION:
         raise ValueError(f"{path}: checkpoint version {ckpt.get('version')}, this agcp-mj reads {CHECKPOINT_VERSION}")
-    cfg = ckpt["model_cfg"]
-    if "heights" not in vars(cfg):  # written before the setting existed: trained with sensor heights
-        cfg = dataclasses.replace(cfg, heights="sensor")
-    model = CoopDetector(cfg)
+    model = CoopDetector(checkpoint_model_cfg(ckpt))
     model.load_state_dict({k: v.float() for k, v in ckpt["model"].items()})
     return model.to(device).eval()
 
@@ -224,7 +228,7 @@ def train(cfg: PerceptionTrainCfg) -> Path:
         step, trained_s = ckpt["step"], ckpt["train_s"]
     elif cfg.init is not None:
         init = torch.load(cfg.init, map_location=device, weights_only=False)
-        init_heights = vars(init["model_cfg"]).get("heights", "sensor")
+        init_heights = checkpoint_model_cfg(init).heights
         if init_heights != cfg.model.heights:
             raise ValueError(f"{cfg.init}: trained with {init_heights} heights, this run has {cfg.model.heights}")
         missing, unexpected = model.load_state_dict(

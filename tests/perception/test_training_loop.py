@@ -143,8 +143,8 @@ def test_a_model_with_ground_heights_trains_evaluates_and_keeps_its_setting(tiny
     pre = [r["loss"] for r in log if r["phase"] == "pretrain"]
     assert pre[-1] < 0.6 * pre[0]
     assert load_model(path).cfg.heights == load_model(export_model(path, tmp_path / "small.pt")).cfg.heights == "ground"
+    sensor_cfg = PerceptionCfg(**{**TINY.__dict__, "heights": "sensor"})
     with pytest.raises(ValueError, match="trained with ground heights"):
-        sensor_cfg = PerceptionCfg(**{**TINY.__dict__, "heights": "sensor"})
         train(train_cfg(tiny_data, tmp_path / "coop", init=path, model=sensor_cfg, pretrain_steps=0, coop_steps=2))
     single = evaluate(PerceptionEvalCfg(model=path, data=tiny_data, device="cpu", single_agent=True, progress=False))
     sensor = load_frames(episode_paths(tiny_data), heights="sensor")
