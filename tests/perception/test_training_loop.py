@@ -186,15 +186,25 @@ def test_asking_for_cuda_without_it_is_a_clear_error(tmp_path):
         train(train_cfg(tmp_path, tmp_path / "run", device="cuda"))
 
 
-@pytest.mark.parametrize("fusion", ["attention", "max"])
-def test_the_shipped_models_find_the_vehicles_of_an_unseen_live_frame(fusion, tmp_path):
+SHIPPED_MODELS = [
+    ("perception_attention", "attention", (352, 100), "sensor"),  # checkpoints from before the setting read as
+    ("perception_max", "max", (352, 100), "sensor"),  # what they were trained with
+    ("perception_full_attention", "attention", (704, 200), "ground"),  # the paper's full config (GPU-trained)
+    ("perception_full_max", "max", (704, 200), "ground"),
+]
+
+
+@pytest.mark.parametrize(("name", "fusion", "cells", "heights"), SHIPPED_MODELS)
+def test_the_shipped_models_find_the_vehicles_of_an_unseen_live_frame(name, fusion, cells, heights, tmp_path):
     from agcp_mj.paths import asset_path
     from agcp_mj.perception.ap import match_frame
     from agcp_mj.perception.evaluate import fused_detections, partners_of
 
-    model = load_model(asset_path("models", f"perception_{fusion}.pt"))
-    assert model.cfg.fusion == fusion and model.cfg.features == 64 and model.cfg.grid.nx == 352
-    assert model.cfg.heights == "sensor"  # checkpoints from before the setting read as what they were trained with
+    path = asset_path("models", f"{name}.pt")
+    assert path.stat().st_size <= 5e6  # the limit per shipped checkpoint
+    model = load_model(path)
+    assert model.cfg.fusion == fusion and model.cfg.features == 64 and (model.cfg.grid.nx, model.cfg.grid.ny) == cells
+    assert model.cfg.heights == heights
     data = DatasetCfg(out=tmp_path, episodes=1, slots_per_episode=10, frame_every=10, seed=123_456, progress=False)
     frame = load_frames(generate_dataset(data), heights=model.cfg.heights)[0]  # a seed nobody trained on
     gt = frame.coop_targets(0, list(range(len(frame.types))), model.cfg.grid).float()
