@@ -22,7 +22,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from agcp_mj.config import to_jsonable
+from agcp_mj.config import BevGridCfg, to_jsonable
 from agcp_mj.paths import asset_path
 from agcp_mj.perception.ap import APAccumulator
 from agcp_mj.perception.detector import decode
@@ -84,6 +84,13 @@ def tau_for_mask_ratio(confidence: torch.Tensor, ratio: float) -> float:
     if abs(below - ratio) < abs(above - ratio) and below > 0:
         return float(v[(v < at).sum() - 1])  # the largest value under ``at``
     return float(at)
+
+
+def footprint_fraction(boxes: torch.Tensor, grid: BevGridCfg) -> float:
+    """Share of the BEV grid's area that the footprints (l x w) of ``boxes`` [G, 7] cover: how much of a
+    partner's map the vehicles need, against which a mask ratio is measured (vehicles do not overlap)."""
+    area = (grid.x_range_m[1] - grid.x_range_m[0]) * (grid.y_range_m[1] - grid.y_range_m[0])
+    return float((boxes[:, 3] * boxes[:, 4]).sum()) / area
 
 
 def partners_of(frame: Frame, types: tuple[str, ...], ego: int = 0) -> list[int]:
@@ -190,6 +197,7 @@ def _cooperative_results(
             sweep[t]["bits"] += [float(m.bits[0]) for m in msgs]
     return {
         "gt_per_frame": sum(len(g) for g in gts) / max(len(gts), 1),
+        "gt_footprint_fraction": sum(footprint_fraction(g, grid) for g in gts) / max(len(gts), 1),
         "config": to_jsonable(asdict(cfg)),
         "partner_sets": {name: {f"ap@{k}": v for k, v in acc.ap().items()} for name, acc in sets.items()},
         "tau_for_mask_ratio": {str(r): t for r, t in tau_for.items()},
@@ -218,7 +226,14 @@ def report_table(result: dict) -> str:
     timing_lines += [f"| {k} | {v:.2f} |" for k, v in result["timing"].items() if k.endswith("_ms")]
     if "partner_sets" not in result:
         return "\n".join(timing_lines)
-    lines = ["| partners | AP@0.3 | AP@0.5 | AP@0.7 |", "|---|---|---|---|"]
+    lines = []
+    if "gt_footprint_fraction" in result:  # evaluations written before it lack it
+        lines += [
+            f"{result['frames']} frames, {result['gt_per_frame']:.1f} ground-truth vehicles per frame covering "
+            f"{result['gt_footprint_fraction'] * 100:.2f} % of the grid",
+            "",
+        ]
+    lines += ["| partners | AP@0.3 | AP@0.5 | AP@0.7 |", "|---|---|---|---|"]
     for name, ap in result["partner_sets"].items():
         lines.append(f"| {name} | {ap['ap@0.3']:.3f} | {ap['ap@0.5']:.3f} | {ap['ap@0.7']:.3f} |")
     lines += ["", "| tau | mask ratio | payload (Mbit / partner) | AP@0.5 | AP@0.7 |", "|---|---|---|---|---|"]

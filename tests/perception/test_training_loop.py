@@ -9,7 +9,13 @@ import torch
 from agcp_mj.bench.perception import PerceptionBenchCfg, run_perception_bench
 from agcp_mj.config import BevGridCfg
 from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
-from agcp_mj.perception.evaluate import PerceptionEvalCfg, evaluate, report_table, tau_for_mask_ratio
+from agcp_mj.perception.evaluate import (
+    PerceptionEvalCfg,
+    evaluate,
+    footprint_fraction,
+    report_table,
+    tau_for_mask_ratio,
+)
 from agcp_mj.perception.model import PerceptionCfg
 from agcp_mj.perception.samples import boxes_in_level_frame, episode_paths, load_frames, relative_poses
 from agcp_mj.perception.training import PerceptionTrainCfg, export_model, load_model, train
@@ -128,6 +134,7 @@ def test_evaluation_reports_ap_mask_ratios_and_timing(tiny_data, tmp_path):
         achieved = next(r for r in rows if r["tau"] == tau)["mask_ratio"]
         assert all(abs(achieved - float(target)) <= abs(r["mask_ratio"] - float(target)) + 0.01 for r in rows)
     assert result["timing"]["encode_cav_ms"] > 0 and "| ego only |" in report_table(result)
+    assert 0.0 < result["gt_footprint_fraction"] < 0.2 and "% of the grid" in report_table(result)
     timing = evaluate(PerceptionEvalCfg(model=path, data=tiny_data, device="cpu", timing_only=True, progress=False))
     assert set(timing) == {"model", "device", "timing"}
     single = evaluate(PerceptionEvalCfg(model=path, data=tiny_data, device="cpu", single_agent=True, progress=False))
@@ -158,6 +165,13 @@ def test_the_perception_benchmark_times_every_agent_type_of_the_default_scene(tm
     assert set(result["points_per_agent"]) == {"cav", "uav", "rsu"}
     assert all(result["timing_ms"][f"encode_{t}_ms"] > 0 for t in ("cav", "uav", "rsu"))
     assert result["timing_ms"]["fuse_partners"] == 7 and json.loads(out.read_text())["timing_ms"]
+
+
+def test_footprint_fraction_is_the_vehicles_share_of_the_grid_area():
+    grid = BevGridCfg(x_range_m=(-5.0, 5.0), y_range_m=(-5.0, 5.0), pillar_m=0.5)  # 100 m2
+    boxes = torch.tensor([[0.0, 0.0, 0.8, 4.0, 2.0, 1.5, 0.3], [3.0, -2.0, 0.8, 5.0, 2.0, 1.5, 1.0]])
+    assert footprint_fraction(boxes, grid) == pytest.approx(18.0 / 100.0)  # yaw does not change an area
+    assert footprint_fraction(boxes[:0], grid) == 0.0
 
 
 def test_thresholds_for_wanted_mask_ratios():
