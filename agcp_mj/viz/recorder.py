@@ -79,7 +79,7 @@ def _quat_xyzw_of_yaw(yaw: np.ndarray) -> np.ndarray:
     return np.stack([np.zeros_like(yaw), np.zeros_like(yaw), np.sin(yaw / 2), np.cos(yaw / 2)], axis=-1)
 
 
-def _level_to_world(boxes: np.ndarray, ego_pose: np.ndarray, heights: str = "sensor") -> np.ndarray:
+def _level_to_world(boxes: np.ndarray, ego_pose: np.ndarray, heights: str) -> np.ndarray:
     """Boxes [K, 7] in the ego's level frame (x, y, z, l, w, h, yaw) to the world frame; ``ego_pose`` [7];
     ``heights``: the model's ``PerceptionCfg.heights`` (``ground``: z is already the height above z = 0)."""
     rot = quat_to_mat(ego_pose[None, 3:])[0]
