@@ -19,6 +19,13 @@ AGENT_TYPES = ("cav", "uav", "rsu")
 UAV_MODES = ("escort", "patrol")
 """UAV trajectory kinds: ``escort`` hovers above the ego-CAV, ``patrol`` flies back and forth on a route."""
 
+PRESET_NAMES = ("expressway", "expressway-dense", "urban")
+"""Named worlds (``agcp_mj.presets``): a scene with its traffic, agents and signal settings."""
+
+CAV_PLACEMENTS = ("window", "network")
+"""How the other CAVs start: ``window`` near the ego on lanes of its direction, ``network`` anywhere on the
+road network at a distance from the ego."""
+
 
 def to_jsonable(obj: object) -> object:
     """A config (as ``dataclasses.asdict``) or summary made JSON-serializable: paths and numpy scalars to
@@ -114,14 +121,37 @@ class TrafficCfg:
     min_spawn_gap_m: float = 10.0
     """Minimum bumper-to-bumper gap between vehicles of one lane at spawn."""
     recycle_background: bool = True
-    """Background vehicles that reach the end of their lane re-enter at its start when it is clear."""
+    """Background vehicles that reach the end of a lane leading nowhere (a map exit) re-enter where the network
+    begins (the start of their own lane, or of a lane nothing leads into) when there is room."""
+    cav_placement: str = "window"
+    """Where the other CAVs start (``CAV_PLACEMENTS``): ``window``, on lanes of the ego's direction within
+    ``cav_window_m`` of it; ``network``, on any lane outside the junctions at a straight-line distance in
+    ``cav_distance_m`` from the ego."""
+    cav_distance_m: tuple[float, float] = (50.0, 250.0)
+    """Distance range from the ego of the other CAVs with ``cav_placement="network"``."""
+    num_parked: int = 0
+    """Parked cars and trucks on the scene's parking rows (``parking:<id>``): static occluders and detection
+    targets."""
+    parked_truck_fraction: float = 0.2
+    """Share of parked vehicles that are trucks."""
+    parked_gap_m: float = 1.0
+    """Minimum bumper-to-bumper gap between parked vehicles of one row."""
 
     def __post_init__(self) -> None:
         _check(self.num_cavs >= 1, self, "num_cavs", f"needs >= 1 (the ego), got {self.num_cavs}")
         _check(self.num_background >= 0, self, "num_background", f"must be >= 0, got {self.num_background}")
+        _check(self.num_parked >= 0, self, "num_parked", f"must be >= 0, got {self.num_parked}")
+        for name in ("truck_fraction", "parked_truck_fraction"):
+            value = getattr(self, name)
+            _check(0.0 <= value <= 1.0, self, name, f"must be in [0, 1], got {value}")
         _check(
-            0.0 <= self.truck_fraction <= 1.0, self, "truck_fraction", f"must be in [0, 1], got {self.truck_fraction}"
+            self.cav_placement in CAV_PLACEMENTS,
+            self,
+            "cav_placement",
+            f"must be one of {', '.join(CAV_PLACEMENTS)}, got {self.cav_placement!r}",
         )
+        _check_range(self, "cav_distance_m")
+        _check(self.parked_gap_m >= 0.2, self, "parked_gap_m", f"must be >= 0.2, got {self.parked_gap_m}")
         _check(self.cav_window_m > 0, self, "cav_window_m", f"must be > 0, got {self.cav_window_m}")
         _check(self.min_spawn_gap_m >= 2.0, self, "min_spawn_gap_m", f"must be >= 2, got {self.min_spawn_gap_m}")
         _check_range(self, "ego_start_s_m")
@@ -184,6 +214,12 @@ class VehicleControlCfg:
     """Integral gain on the cross-track error [rad / (m s)], removes the steady offset on curves."""
     yaw_rate_damping_s: float = 0.1
     """Damping of the yaw rate error against the path's yaw rate (v * curvature) [s]."""
+    curvature_feedforward: float = 1.0
+    """Weight of the curvature feed-forward atan(L kappa) in the steering angle. The Stanley law tracks the
+    front axle, whose heading error already supplies the turn in steady state, so the feed-forward offsets
+    the vehicle by about (v + v_soft) / k * tan(atan(L kappa)) until the integral removes it: negligible on
+    the expressway's gentle curves (where 1 is the shipped setting), 0.4-1.1 m in a 12 m junction turn,
+    where 0 keeps it under 0.15 m."""
     idm_accel_mps2: float = 1.5
     """IDM maximum acceleration a."""
     idm_brake_mps2: float = 2.5
@@ -203,6 +239,15 @@ class VehicleControlCfg:
     merge_horizon_m: float = 80.0
     """Vehicles on merging lanes within this distance of the merge point are mapped onto one another's
     path (zipper merge)."""
+    curve_decel_mps2: float = 1.5
+    """Deceleration planned ahead of a lane with a lower speed limit (a turn through a junction), so that a
+    vehicle enters it at its limit."""
+    stop_decision_mps2: float = 3.0
+    """Stop lines: a vehicle that at the onset of yellow would need more than this deceleration to stop
+    before the line goes on; every other vehicle stops. Also the deceleration of the safe speed at which
+    a vehicle is placed in front of a stop line."""
+    stop_line_gap_m: float = 1.5
+    """Bumper-to-line distance at which a vehicle stops in front of a closed stop line."""
 
     def __post_init__(self) -> None:
         check_min(
@@ -218,11 +263,61 @@ class VehicleControlCfg:
                 "speed_gain_per_s",
                 "lookahead_leader_m",
                 "merge_horizon_m",
+                "curve_decel_mps2",
+                "stop_decision_mps2",
             ),
             0,
             strict=True,
         )
-        check_min(self, ("lateral_integral_gain", "yaw_rate_damping_s", "speed_integral_gain_per_s2"), 0)
+        check_min(
+            self,
+            (
+                "lateral_integral_gain",
+                "yaw_rate_damping_s",
+                "curvature_feedforward",
+                "speed_integral_gain_per_s2",
+                "stop_line_gap_m",
+            ),
+            0,
+        )
+
+
+SIGNAL_OFFSETS = ("scene", "random")
+"""Where each junction's cycle offset comes from: the scene file (``offset_s``) or the world's seed."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class SignalCfg:
+    """Fixed-time traffic signals at the scene's junctions: protected phases, one approach after another.
+
+    A junction with P phases (``signal=<junction>/<phase>`` on its approach lanes) runs a cycle of P x
+    (green + yellow + all-red); phase p is green from ``offset + p * (green + yellow + all-red)``. During
+    all-red no approach may enter, so the junction clears before the next phase."""
+
+    green_s: float = 12.0
+    """Green time of each phase."""
+    yellow_s: float = 4.0
+    """Yellow time after each green (vehicles that can no longer stop comfortably go on)."""
+    all_red_s: float = 2.0
+    """All-red clearance after each yellow."""
+    offsets: str = "scene"
+    """Cycle offsets of the junctions (``SIGNAL_OFFSETS``): ``scene`` reads ``offset_s`` of each
+    ``junction:<id>`` text (0 without one), ``random`` draws them from the world's seed."""
+
+    def __post_init__(self) -> None:
+        check_min(self, ("green_s", "yellow_s"), 0, strict=True)
+        check_min(self, ("all_red_s",), 0)
+        _check(
+            self.offsets in SIGNAL_OFFSETS,
+            self,
+            "offsets",
+            f"must be one of {', '.join(SIGNAL_OFFSETS)}, got {self.offsets!r}",
+        )
+
+    @property
+    def phase_s(self) -> float:
+        """One phase: green, yellow and all-red."""
+        return self.green_s + self.yellow_s + self.all_red_s
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -250,8 +345,14 @@ class QuadControlCfg:
 
 @dataclass(frozen=True, kw_only=True)
 class WorldCfg:
-    """A whole simulated world: scene, agents, physics and controllers."""
+    """A whole simulated world: scene, agents, physics and controllers. The defaults are the ``expressway``
+    preset; ``agcp_mj.presets.world_preset(name)`` (or ``--world.preset NAME`` on the command line) starts
+    from another one."""
 
+    preset: str = "expressway"
+    """The preset (``PRESET_NAMES``) these settings start from, recorded with every run's config. Setting
+    it here changes nothing else: on the command line ``--world.preset NAME`` makes the preset's values the
+    defaults of every other ``--world.*`` option; in Python use ``agcp_mj.presets.world_preset(NAME, ...)``."""
     scene: Path = field(default_factory=lambda: asset_path("scenes", "expressway.xml"))
     """Scene MJCF (see docs/scene-authoring.md)."""
     seed: int = 0
@@ -262,9 +363,16 @@ class WorldCfg:
     rsu: RsuCfg = field(default_factory=RsuCfg)
     vehicle_control: VehicleControlCfg = field(default_factory=VehicleControlCfg)
     quad_control: QuadControlCfg = field(default_factory=QuadControlCfg)
+    signals: SignalCfg = field(default_factory=SignalCfg)
 
     def __post_init__(self) -> None:
         _check(self.seed >= 0, self, "seed", f"must be >= 0, got {self.seed}")
+        _check(
+            self.preset in PRESET_NAMES,
+            self,
+            "preset",
+            f"unknown preset {self.preset!r}; known: {', '.join(PRESET_NAMES)}",
+        )
         object.__setattr__(self, "scene", Path(self.scene))
 
     def replace(self, **changes: object) -> WorldCfg:

@@ -80,6 +80,8 @@ class LidarCaster:
         patterns: scan pattern (name or ``ScanPattern``) of each of the S sensors.
         nworld: number of worlds B scanned together.
         seed: seed of range noise and dropout (the run's seed); each scan draws fresh noise.
+        vehicle_roots: root bodies welded to the world that still count as vehicles, not static structure,
+            in segment queries (parked cars: a link they block is NLoSv, not NLoS).
     """
 
     def __init__(
@@ -89,6 +91,7 @@ class LidarCaster:
         patterns: Sequence[str | ScanPattern],
         nworld: int = 1,
         seed: int = 0,
+        vehicle_roots: Sequence[int] = (),
     ):
         if nworld < 1:
             raise ValueError(f"nworld must be >= 1, got {nworld}")
@@ -98,6 +101,7 @@ class LidarCaster:
         self.cfg = cfg
         self.nworld = nworld
         self.seed = seed
+        self.vehicle_roots = np.asarray(vehicle_roots, dtype=int)
         self._scans = 0
         self.device = wp.get_device(cfg.device)
         self.patterns = [p if isinstance(p, ScanPattern) else get_pattern(p) for p in patterns]
@@ -144,7 +148,9 @@ class LidarCaster:
         scene.geom_dataid = arr(np.maximum(m.geom_dataid, 0).astype(np.int32), int)
         scene.geom_root = arr(m.body_rootid[m.geom_bodyid].astype(np.int32), int)
         scene.geom_body = arr(m.geom_bodyid.astype(np.int32), int)
-        scene.geom_static = arr((m.body_weldid[m.geom_bodyid] == 0).astype(np.int32), int)
+        welded = m.body_weldid[m.geom_bodyid] == 0
+        static = welded & ~np.isin(m.body_rootid[m.geom_bodyid], self.vehicle_roots)
+        scene.geom_static = arr(static.astype(np.int32), int)
         scene.geom_reflectivity = arr(reflectivity(m), float)
         self.scene = scene
         self.geom_aabb = arr(m.geom_aabb.reshape(-1, 2, 3).astype(np.float32), wp.vec3)
@@ -397,7 +403,14 @@ class WorldLidar:
         self.world = world
         self.agents = world.agents()
         patterns = [cfg.pattern_of(a.type) for a in self.agents]
-        self.caster = LidarCaster(world.model, cfg, patterns, nworld=1, seed=world.cfg.seed if seed is None else seed)
+        self.caster = LidarCaster(
+            world.model,
+            cfg,
+            patterns,
+            nworld=1,
+            seed=world.cfg.seed if seed is None else seed,
+            vehicle_roots=world.vehicle_body[world.num_moving :],
+        )
         self.exclude_root = self.caster.root_of([a.body_id for a in self.agents])[None]
 
     def scan(self) -> Scan:

@@ -35,7 +35,7 @@ class Scene:
     geom_dataid: wp.array(dtype=int)  # [ngeom] mesh id for meshes
     geom_root: wp.array(dtype=int)  # [ngeom] root body
     geom_body: wp.array(dtype=int)  # [ngeom] body
-    geom_static: wp.array(dtype=int)  # [ngeom] 1 where the body is welded to the world
+    geom_static: wp.array(dtype=int)  # [ngeom] 1 for static structure (welded to the world, not a vehicle)
     geom_reflectivity: wp.array(dtype=float)  # [ngeom]
     mesh_ids: wp.array(dtype=wp.uint64)  # [nmesh] wp.Mesh ids (geom frame vertices)
     world_root: wp.array(dtype=int)  # [B] BVH group root of each world
@@ -150,7 +150,7 @@ def hit_bvh(
     static_only: int,
 ) -> Hit:
     """Closest hit through the world's BVH, pruned by the best distance so far; geoms whose root body is
-    excluded are skipped, and with ``static_only`` every geom not welded to the world."""
+    excluded are skipped, and with ``static_only`` every geom that is not static structure."""
     out = hit
     ngeom = scene.bvh_geom.shape[0]
     if ngeom == 0:

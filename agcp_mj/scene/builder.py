@@ -1,8 +1,10 @@
 """Composing a world with ``mujoco.MjSpec``: the scene file plus, from config, CAVs (one the ego), UAVs,
-RSUs and background cars and trucks, spawned on the scene's lanes from the run's seed."""
+RSUs, background cars and trucks spawned on the scene's lanes and parked ones on its parking rows, all from
+the run's seed."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -12,6 +14,7 @@ import numpy as np
 
 from agcp_mj.config import WorldCfg
 from agcp_mj.paths import asset_path
+from agcp_mj.scene.junctions import Topology
 from agcp_mj.scene.lanes import LaneNetwork
 from agcp_mj.scene.scenefile import Place, SceneError, SceneInfo
 
@@ -63,15 +66,27 @@ def _asset_box(model: mujoco.MjModel, data: mujoco.MjData, root: int) -> tuple[n
     return 0.5 * (low + high), 0.5 * (high - low)
 
 
+def _strip_dynamics(spec: mujoco.MjSpec) -> mujoco.MjSpec:
+    """The asset without joints and actuators: its bodies are welded to whatever it is attached to."""
+    for actuator in list(spec.actuators):
+        spec.delete(actuator)
+    for joint in list(spec.joints):
+        spec.delete(joint)
+    return spec
+
+
 @lru_cache(maxsize=16)
-def load_agent_asset(path: str | Path, root: str) -> AgentAsset:
-    """Loads an agent asset and checks its conventions (root body ``root`` with a site named ``lidar``)."""
+def load_agent_asset(path: str | Path, root: str, static: bool = False) -> AgentAsset:
+    """Loads an agent asset and checks its conventions (root body ``root`` with a site named ``lidar``);
+    ``static`` strips its joints and actuators (a parked vehicle)."""
     path = Path(path)
     spec = mujoco.MjSpec.from_file(str(path))
     if spec.body(root) is None:
         raise SceneError(f"{path}: agent asset has no body '{root}'")
     if spec.site("lidar") is None:
         raise SceneError(f"{path}: agent asset has no LiDAR site 'lidar'")
+    if static:
+        spec = _strip_dynamics(spec)
     model = spec.copy().compile()
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
@@ -80,11 +95,15 @@ def load_agent_asset(path: str | Path, root: str) -> AgentAsset:
 
 
 def agent_assets() -> dict[str, AgentAsset]:
-    """The shipped agent assets by kind: car, truck, quadrotor, rsu."""
-    return {
-        kind: load_agent_asset(str(asset_path("mjcf", f"{name}.xml")), name)
-        for kind, name in (("car", "car"), ("truck", "truck"), ("quadrotor", "quadrotor"), ("rsu", "rsu"))
+    """The shipped agent assets by kind: car, truck, quadrotor, rsu, and the parked (static) car and
+    truck, ``parked_car`` and ``parked_truck``."""
+    assets = {
+        kind: load_agent_asset(str(asset_path("mjcf", f"{kind}.xml")), kind)
+        for kind in ("car", "truck", "quadrotor", "rsu")
     }
+    for kind in ("car", "truck"):
+        assets[f"parked_{kind}"] = load_agent_asset(str(asset_path("mjcf", f"{kind}.xml")), kind, static=True)
+    return assets
 
 
 @dataclass(frozen=True)
@@ -93,12 +112,15 @@ class VehiclePlan:
     kind: str
     """``car`` or ``truck``."""
     role: str
-    """``ego``, ``cav`` or ``background``."""
+    """``ego``, ``cav``, ``background`` or ``parked``."""
     lane: str
+    """Lane (or, for a parked vehicle, parking row) it starts on."""
     s_m: float
     speed_mps: float
-    """Desired speed; also the speed at spawn."""
+    """Desired speed (0 for a parked vehicle)."""
     rgba: tuple[float, float, float, float]
+    start_speed_mps: float | None = None
+    """Speed at spawn when lower than the desired one (in front of a stop line), else ``None``."""
 
 
 @dataclass(frozen=True)
@@ -119,6 +141,7 @@ class RsuPlan:
 @dataclass(frozen=True)
 class ScenePlan:
     vehicles: list[VehiclePlan]
+    """Moving vehicles first (the ego, the other CAVs, background traffic), then parked ones."""
     uavs: list[UavPlan]
     rsus: list[RsuPlan]
 
@@ -190,15 +213,62 @@ def _spawn_range(network: LaneNetwork, lane: int) -> tuple[float, float]:
     return 5.0, max(5.0, length - LANE_END_MARGIN_M)
 
 
-def plan_agents(info: SceneInfo, network: LaneNetwork, cfg: WorldCfg, rng: np.random.Generator) -> ScenePlan:
-    """Where every agent starts and how it moves, drawn from ``rng``."""
+def safe_start_speed(
+    network: LaneNetwork, topology: Topology, lane: int, s_m: float, speed_mps: float, decel_mps2: float
+) -> float:
+    """The speed at which a vehicle placed at ``s_m`` on ``lane`` can still stop with ``decel_mps2`` in front
+    of the lane's stop line (``speed_mps`` where the lane has none)."""
+    if topology.signal_junction[lane] < 0:
+        return speed_mps
+    room = float(network.length_m[lane]) - s_m - LANE_END_MARGIN_M / 4
+    return min(speed_mps, float(np.sqrt(2.0 * decel_mps2 * max(room, 0.0))))
+
+
+def _ego_lane_names(network: LaneNetwork, topology: Topology) -> str:
+    names = [n for i, n in enumerate(network.index) if not topology.is_connector[i]]
+    return ", ".join(names[:12]) + (f", ... ({len(names)} lanes)" if len(names) > 12 else "")
+
+
+def _cav_spots_network(
+    network: LaneNetwork, topology: Topology, ego_xy: np.ndarray, distance_m: tuple[float, float]
+) -> tuple[list[int], list[tuple[float, float]]]:
+    """Lanes outside the junctions, not leading only to map exits (where a CAV would end up standing), and,
+    for each, the arc-length range whose points lie at a straight-line distance in ``distance_m`` from the
+    ego."""
+    lanes, ranges = [], []
+    avoid = topology.dead if not topology.dead.all() else np.zeros(len(network.lanes), dtype=bool)
+    for i, lane in enumerate(network.lanes):
+        if topology.is_connector[i] or avoid[i]:
+            continue
+        lo, hi = _spawn_range(network, i)
+        s = np.arange(len(lane.points)) * lane.spacing_m
+        d = np.linalg.norm(lane.points - ego_xy, axis=1)
+        ok = (d >= distance_m[0]) & (d <= distance_m[1]) & (s >= lo) & (s <= hi)
+        if ok.sum() < 2:
+            continue
+        lanes.append(i)
+        ranges.append((float(s[ok].min()), float(s[ok].max())))
+    return lanes, ranges
+
+
+def plan_agents(
+    info: SceneInfo,
+    network: LaneNetwork,
+    cfg: WorldCfg,
+    rng: np.random.Generator,
+    topology: Topology | None = None,
+) -> ScenePlan:
+    """Where every agent starts and how it moves, drawn from ``rng`` (``topology``: the network's lane graph,
+    built when omitted)."""
     traffic, assets = cfg.traffic, agent_assets()
-    if traffic.ego_lane not in network.index:
+    topology = Topology(network) if topology is None else topology
+    if traffic.ego_lane not in network.index or topology.is_connector[network.index[traffic.ego_lane]]:
         raise ValueError(
-            f"TrafficCfg.ego_lane: scene {info.path.name} has no lane '{traffic.ego_lane}' "
-            f"(lanes: {', '.join(network.index)})"
+            f"TrafficCfg.ego_lane: scene {info.path.name} has no lane '{traffic.ego_lane}' outside its junctions "
+            f"(lanes: {_ego_lane_names(network, topology)})"
         )
     spawner = _Spawner(network, traffic.min_spawn_gap_m)
+    parked = _plan_parked(info, traffic, rng, spawner) if traffic.num_parked else []
     vehicles: list[VehiclePlan] = []
     car_half = assets["car"].half_size_m
 
@@ -209,25 +279,29 @@ def plan_agents(info: SceneInfo, network: LaneNetwork, cfg: WorldCfg, rng: np.ra
     vehicles.append(
         VehiclePlan("ego", "car", "ego", traffic.ego_lane, ego_s, float(rng.uniform(*traffic.cav_speed_mps)), EGO_RGBA)
     )
-    # Other CAVs: lanes of the ego's direction near the ego, within the CAV window.
     ego_xy, ego_yaw = network.position(np.array([ego_lane]), np.array([ego_s]))
-    near_lanes, near_ranges = [], []
-    for i, _lane in enumerate(network.lanes):
-        proj = network.project(np.array([i]), ego_xy)
-        heading_ok = abs((proj.heading[0] - ego_yaw[0] + np.pi) % (2 * np.pi) - np.pi) < SAME_DIRECTION_RAD
-        if heading_ok and abs(proj.lateral_m[0]) < NEARBY_LANE_M:
-            lo, hi = _spawn_range(network, i)
-            s_lo, s_hi = max(lo, proj.s_m[0] - traffic.cav_window_m), min(hi, proj.s_m[0] + traffic.cav_window_m)
-            if s_hi > s_lo:
-                near_lanes.append(i)
-                near_ranges.append((s_lo, s_hi))
+    if traffic.cav_placement == "network":
+        near_lanes, near_ranges = _cav_spots_network(network, topology, ego_xy[0], traffic.cav_distance_m)
+        where = f"cav_distance_m={traffic.cav_distance_m} from the ego"
+    else:  # other CAVs: lanes of the ego's direction near the ego, within the CAV window
+        near_lanes, near_ranges = [], []
+        for i, _lane in enumerate(network.lanes):
+            proj = network.project(np.array([i]), ego_xy)
+            heading_ok = abs((proj.heading[0] - ego_yaw[0] + np.pi) % (2 * np.pi) - np.pi) < SAME_DIRECTION_RAD
+            if heading_ok and abs(proj.lateral_m[0]) < NEARBY_LANE_M and not topology.is_connector[i]:
+                lo, hi = _spawn_range(network, i)
+                s_lo = max(lo, proj.s_m[0] - traffic.cav_window_m)
+                s_hi = min(hi, proj.s_m[0] + traffic.cav_window_m)
+                if s_hi > s_lo:
+                    near_lanes.append(i)
+                    near_ranges.append((s_lo, s_hi))
+        where = f"cav_window_m={traffic.cav_window_m} of the ego"
     for k in range(1, traffic.num_cavs):
         spot = spawner.sample(rng, near_lanes, near_ranges, car_half)
         if spot is None:
             raise ValueError(
-                f"TrafficCfg.num_cavs: could not place {traffic.num_cavs} CAVs within "
-                f"cav_window_m={traffic.cav_window_m} of the ego with min_spawn_gap_m="
-                f"{traffic.min_spawn_gap_m}"
+                f"TrafficCfg.num_cavs: could not place {traffic.num_cavs} CAVs within {where} "
+                f"with min_spawn_gap_m={traffic.min_spawn_gap_m}"
             )
         vehicles.append(
             VehiclePlan(
@@ -240,7 +314,7 @@ def plan_agents(info: SceneInfo, network: LaneNetwork, cfg: WorldCfg, rng: np.ra
                 CAV_RGBA,
             )
         )
-    all_lanes = list(range(len(network.lanes)))
+    all_lanes = [i for i in range(len(network.lanes)) if not topology.is_connector[i]]
     all_ranges = [_spawn_range(network, i) for i in all_lanes]
     for k in range(traffic.num_background):
         kind = "truck" if rng.random() < traffic.truck_fraction else "car"
@@ -263,6 +337,7 @@ def plan_agents(info: SceneInfo, network: LaneNetwork, cfg: WorldCfg, rng: np.ra
                 rgba,
             )
         )
+    vehicles = [_start_speed(v, network, topology, cfg) for v in vehicles] + parked
 
     uav_cfg = cfg.uav
     uavs = []
@@ -285,6 +360,45 @@ def plan_agents(info: SceneInfo, network: LaneNetwork, cfg: WorldCfg, rng: np.ra
     return ScenePlan(vehicles, uavs, rsus)
 
 
+def _start_speed(v: VehiclePlan, network: LaneNetwork, topology: Topology, cfg: WorldCfg) -> VehiclePlan:
+    lane = network.index[v.lane]
+    start = safe_start_speed(network, topology, lane, v.s_m, v.speed_mps, cfg.vehicle_control.stop_decision_mps2)
+    if start >= v.speed_mps:
+        return v
+    return dataclasses.replace(v, start_speed_mps=start)
+
+
+def _plan_parked(info: SceneInfo, traffic, rng: np.random.Generator, lanes_spawner: _Spawner) -> list[VehiclePlan]:
+    """Parked vehicles on the parking rows, ``parked_gap_m`` apart; their footprints are added to the lanes'
+    spawner so that no moving vehicle starts on top of one."""
+    if not info.parking:
+        raise ValueError(
+            f"TrafficCfg.num_parked: scene {info.path.name} has no parking row "
+            f'(<numeric name="parking:<id>" .../>); set num_parked=0'
+        )
+    rows = LaneNetwork(info.parking)
+    spawner = _Spawner(rows, traffic.parked_gap_m)
+    assets = agent_assets()
+    order = list(range(len(rows.lanes)))
+    ranges = [(0.0, float(rows.length_m[i])) for i in order]
+    out = []
+    for k in range(traffic.num_parked):
+        kind = "truck" if rng.random() < traffic.parked_truck_fraction else "car"
+        half = assets[kind].half_size_m
+        inner = [(lo + half[0], hi - half[0]) if hi - lo > 2 * half[0] else (lo, lo) for lo, hi in ranges]
+        spot = spawner.sample(rng, order, inner, half)
+        if spot is None:
+            raise ValueError(
+                f"TrafficCfg.num_parked: could not park {traffic.num_parked} vehicles on the "
+                f"{len(rows.lanes)} parking rows of {info.path.name} with parked_gap_m={traffic.parked_gap_m}"
+            )
+        xy, yaw = rows.position(np.array([spot[0]]), np.array([spot[1]]))
+        lanes_spawner.placed.append((-1, 0.0, float(half[0]), _footprint(xy[0], float(yaw[0]), half + 0.5)))
+        rgba = BACKGROUND_RGBA[int(rng.integers(len(BACKGROUND_RGBA)))]
+        out.append(VehiclePlan(f"parked_{k:03d}", kind, "parked", rows.lanes[spot[0]].name, spot[1], 0.0, rgba))
+    return out
+
+
 def _attach(spec: mujoco.MjSpec, asset: AgentAsset, prefix: str, pos, quat) -> None:
     frame = spec.worldbody.add_frame(pos=list(pos), quat=list(quat))
     spec.attach(asset.spec.copy(), prefix=prefix, frame=frame)
@@ -295,18 +409,24 @@ def _yaw_quat(yaw: float) -> list[float]:
 
 
 def compose(
-    spec: mujoco.MjSpec, network: LaneNetwork, plan: ScenePlan, cfg: WorldCfg, uav_start: dict[str, np.ndarray]
+    spec: mujoco.MjSpec,
+    network: LaneNetwork,
+    plan: ScenePlan,
+    cfg: WorldCfg,
+    uav_start: dict[str, np.ndarray],
+    parking: LaneNetwork | None = None,
 ) -> mujoco.MjSpec:
-    """Attaches the planned agents to the scene ``spec`` (in place) and returns it.
+    """Attaches the planned agents to the scene ``spec`` (in place) and returns it; parked vehicles stand on
+    the rows of ``parking``, without joints (welded to the world).
 
     Agent elements are prefixed with the agent's name: ``ego/car``, ``bg_03/wheel_fl``, ``uav_0/lidar``.
     """
     assets = agent_assets()
     spec.option.timestep = cfg.physics.timestep_s
     for v in plan.vehicles:
-        lane = network.index[v.lane]
-        xy, yaw = network.position(np.array([lane]), np.array([v.s_m]))
-        _attach(spec, assets[v.kind], f"{v.name}/", [xy[0, 0], xy[0, 1], SPAWN_LIFT_M], _yaw_quat(float(yaw[0])))
+        rows, kind, lift = (parking, f"parked_{v.kind}", 0.0) if v.role == "parked" else (network, v.kind, SPAWN_LIFT_M)
+        xy, yaw = rows.position(np.array([rows.index[v.lane]]), np.array([v.s_m]))
+        _attach(spec, assets[kind], f"{v.name}/", [xy[0, 0], xy[0, 1], lift], _yaw_quat(float(yaw[0])))
         spec.material(f"{v.name}/vehicle_paint").rgba = list(v.rgba)
     for u in plan.uavs:
         _attach(spec, assets["quadrotor"], f"{u.name}/", uav_start[u.name], [1.0, 0.0, 0.0, 0.0])

@@ -57,6 +57,10 @@ class Lane:
         closed: whether the lane is a loop (arc length wraps).
         speed_limit_mps: the lane's speed limit; vehicles drive at min(desired speed, limit).
         merge_into: name of the lane this one ends into, or ``None``.
+        successors: lanes that start where this one ends (a vehicle continues on one of them: through a junction,
+            on a connector); empty for a lane that ends (a map exit) or merges.
+        signal: ``(junction, phase)`` of the signal whose stop line is this lane's end, or ``None``.
+        junction: the junction this lane (a connector) crosses, or ``None``.
     """
 
     name: str
@@ -67,6 +71,9 @@ class Lane:
     closed: bool
     speed_limit_mps: float
     merge_into: str | None
+    successors: tuple[str, ...] = ()
+    signal: tuple[str, int] | None = None
+    junction: str | None = None
 
     @staticmethod
     def from_polyline(
@@ -76,6 +83,9 @@ class Lane:
         closed: bool = False,
         speed_limit_mps: float = 27.8,
         merge_into: str | None = None,
+        successors: tuple[str, ...] = (),
+        signal: tuple[str, int] | None = None,
+        junction: str | None = None,
     ) -> Lane:
         """Builds a lane along ``vertices`` [P, 2], corners rounded over ``CORNER_SMOOTHING_M``."""
         vertices = np.asarray(vertices, dtype=float)
@@ -98,7 +108,17 @@ class Lane:
         padded = np.pad(curvature, 4, mode="wrap" if closed else "edge")
         curvature = np.convolve(padded, kernel, mode="valid")
         return Lane(
-            name, points, np.angle(np.exp(1j * heading)), curvature, length, closed, speed_limit_mps, merge_into
+            name,
+            points,
+            np.angle(np.exp(1j * heading)),
+            curvature,
+            length,
+            closed,
+            speed_limit_mps,
+            merge_into,
+            tuple(successors),
+            signal,
+            junction,
         )
 
     @property

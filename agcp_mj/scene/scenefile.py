@@ -4,7 +4,12 @@ The naming conventions (see docs/scene-authoring.md):
 
 - ``<numeric name="lane:<id>" data="x0 y0 x1 y1 ...">``: a lane centre line (world frame, metres, >= 2
   vertices, in driving direction). Optional ``<text name="lane:<id>" data="key=value ...">`` with keys
-  ``speed_limit_mps``, ``merge_into`` (the lane it ends into) and ``closed`` (1 for a loop).
+  ``speed_limit_mps``, ``merge_into`` (the lane it ends into), ``closed`` (1 for a loop), ``next`` (the
+  lanes, comma-separated, that start where it ends), ``signal`` (``<junction>/<phase>``: its end is that
+  signal's stop line) and ``junction`` (it is a connector through that junction).
+- ``<text name="junction:<id>" data="offset_s=...">``: optional settings of a signalled junction.
+- ``<numeric name="parking:<id>" data="x0 y0 x1 y1 ...">``: a parking row along a curb (vehicles face its
+  direction).
 - ``<numeric name="route:<id>" data="x0 y0 x1 y1 ...">``: a UAV patrol route (flown at the UAV's altitude).
 - geoms named ``road:<id>`` (boxes or planes): the drivable surface; every lane must lie on one.
 - sites named ``mount:rsu:<k>``: where the builder places RSUs (x axis towards the road).
@@ -15,7 +20,7 @@ Every problem raises ``SceneError`` naming the element, before MuJoCo is asked t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
@@ -24,12 +29,17 @@ import numpy as np
 from agcp_mj.config import AGENT_TYPES
 from agcp_mj.scene.lanes import Lane
 
-LANE_KEYS = {"speed_limit_mps": float, "merge_into": str, "closed": int}
+LANE_KEYS = {"speed_limit_mps": float, "merge_into": str, "closed": int, "next": str, "signal": str, "junction": str}
+JUNCTION_KEYS = {"offset_s": float}
 MOUNT_TYPES = ("rsu",)
 """Agent types the builder places on ``mount:<type>:<k>`` sites."""
 STATIC_AGENT_TYPES = ("rsu",)
 """Agent types that a scene may contain as hand-built bodies (``agent:<type>:<id>``)."""
 ROAD_TOLERANCE_M = 0.25
+JOINT_TOLERANCE_M = 0.5
+"""A lane's successors must start within this distance of its end ..."""
+JOINT_TOLERANCE_DEG = 10.0
+"""... and within this angle of its end heading."""
 
 
 class SceneError(ValueError):
@@ -75,24 +85,26 @@ class SceneInfo:
     roads: list[RoadPatch]
     rsu_places: list[Place]
     """Hand-built RSUs first (by name), then mounts in the order of their index."""
+    parking: list[Lane] = field(default_factory=list)
+    """Parking rows (``parking:<id>``), as lanes in the direction parked vehicles face."""
+    junctions: dict[str, float] = field(default_factory=dict)
+    """Signalled junctions (named by a ``signal`` of some lane) and their cycle offsets [s]."""
 
 
 def _fail(path: Path, message: str) -> SceneError:
     return SceneError(f"{path}: {message}")
 
 
-def _parse_meta(path: Path, name: str, text: str) -> dict:
+def _parse_meta(path: Path, element: str, text: str, keys: dict) -> dict:
     meta = {}
     for token in text.split():
         key, sep, value = token.partition("=")
-        if not sep or key not in LANE_KEYS:
-            raise _fail(
-                path, f"text 'lane:{name}': bad entry {token!r}; expected key=value with key in {sorted(LANE_KEYS)}"
-            )
+        if not sep or key not in keys:
+            raise _fail(path, f"text '{element}': bad entry {token!r}; expected key=value with key in {sorted(keys)}")
         try:
-            meta[key] = LANE_KEYS[key](value)
+            meta[key] = keys[key](value)
         except ValueError as exc:
-            raise _fail(path, f"text 'lane:{name}': {key}={value!r} is not a {LANE_KEYS[key].__name__}") from exc
+            raise _fail(path, f"text '{element}': {key}={value!r} is not a {keys[key].__name__}") from exc
     return meta
 
 
@@ -108,8 +120,17 @@ def _polyline(path: Path, element: str, data: np.ndarray) -> np.ndarray:
     return pts
 
 
+def _signal(path: Path, name: str, value: str | None) -> tuple[str, int] | None:
+    if value is None:
+        return None
+    junction, sep, phase = value.partition("/")
+    if not sep or not junction or not phase.isdigit():
+        raise _fail(path, f"lane '{name}': signal={value!r} must be <junction>/<phase>, e.g. signal=j0/2")
+    return junction, int(phase)
+
+
 def _lanes(path: Path, spec: mujoco.MjSpec) -> list[Lane]:
-    metas = {t.name[5:]: _parse_meta(path, t.name[5:], t.data) for t in spec.texts if t.name.startswith("lane:")}
+    metas = {t.name[5:]: _parse_meta(path, t.name, t.data, LANE_KEYS) for t in spec.texts if t.name.startswith("lane:")}
     raw = {n.name[5:]: _polyline(path, n.name, n.data) for n in spec.numerics if n.name.startswith("lane:")}
     if not raw:
         raise _fail(path, 'no lane: add at least one <numeric name="lane:<id>" data="x0 y0 x1 y1 ..."/>')
@@ -127,11 +148,85 @@ def _lanes(path: Path, spec: mujoco.MjSpec) -> list[Lane]:
         closed = bool(meta.get("closed", 0))
         if closed and target is not None:
             raise _fail(path, f"lane '{name}': a closed lane cannot merge into another")
+        successors = tuple(n for n in meta.get("next", "").split(",") if n)
+        for other in successors:
+            if other not in raw:
+                raise _fail(path, f"lane '{name}' continues into missing lane '{other}'")
+        if successors and (closed or target is not None):
+            raise _fail(path, f"lane '{name}': next= excludes closed=1 and merge_into=")
+        signal = _signal(path, name, meta.get("signal"))
+        if signal is not None and not successors:
+            raise _fail(path, f"lane '{name}': a signal's stop line must lead somewhere (add next=...)")
         speed = meta.get("speed_limit_mps", 27.8)
         if speed <= 0:
             raise _fail(path, f"lane '{name}': speed_limit_mps must be > 0, got {speed}")
-        lanes.append(Lane.from_polyline(name, pts, closed=closed, speed_limit_mps=speed, merge_into=target))
+        lanes.append(
+            Lane.from_polyline(
+                name,
+                pts,
+                closed=closed,
+                speed_limit_mps=speed,
+                merge_into=target,
+                successors=successors,
+                signal=signal,
+                junction=meta.get("junction"),
+            )
+        )
+    _check_joints(path, {lane.name: lane for lane in lanes})
     return lanes
+
+
+def _check_joints(path: Path, lanes: dict[str, Lane]) -> None:
+    """Every successor starts where its lane ends, in the direction the lane ends in."""
+    for lane in lanes.values():
+        for name in lane.successors:
+            other = lanes[name]
+            gap = float(np.linalg.norm(other.points[0] - lane.points[-1]))
+            if gap > JOINT_TOLERANCE_M:
+                raise _fail(
+                    path,
+                    f"lane '{lane.name}' continues into '{name}', which starts {gap:.2f} m from where "
+                    f"'{lane.name}' ends (at most {JOINT_TOLERANCE_M} m)",
+                )
+            turn = abs(np.degrees(np.angle(np.exp(1j * (other.heading[0] - lane.heading[-1])))))
+            if turn > JOINT_TOLERANCE_DEG:
+                raise _fail(
+                    path,
+                    f"lane '{lane.name}' continues into '{name}' with a {turn:.0f} deg kink "
+                    f"(at most {JOINT_TOLERANCE_DEG:.0f} deg)",
+                )
+
+
+def _junctions(path: Path, spec: mujoco.MjSpec, lanes: list[Lane]) -> dict[str, float]:
+    """Signalled junctions and their offsets; every junction's phases 0..P-1 each hold a lane."""
+    phases: dict[str, set[int]] = {}
+    for lane in lanes:
+        if lane.signal is not None:
+            phases.setdefault(lane.signal[0], set()).add(lane.signal[1])
+    offsets = {}
+    for t in spec.texts:
+        if not t.name.startswith("junction:"):
+            continue
+        name = t.name[9:]
+        meta = _parse_meta(path, t.name, t.data, JUNCTION_KEYS)
+        if name not in phases:
+            raise _fail(path, f"text 'junction:{name}' describes a junction no lane signals (no signal={name}/...)")
+        offsets[name] = meta.get("offset_s", 0.0)
+    for name, used in sorted(phases.items()):
+        missing = sorted(set(range(max(used) + 1)) - used)
+        if missing:
+            raise _fail(
+                path, f"junction '{name}': no lane has the signal of phase {missing[0]} (phases 0..{max(used)})"
+            )
+    return {name: offsets.get(name, 0.0) for name in sorted(phases)}
+
+
+def _parking(path: Path, spec: mujoco.MjSpec) -> list[Lane]:
+    rows = []
+    for n in spec.numerics:
+        if n.name.startswith("parking:"):
+            rows.append(Lane.from_polyline(n.name[8:], _polyline(path, n.name, n.data)))
+    return rows
 
 
 def _roads(model: mujoco.MjModel, data: mujoco.MjData) -> list[RoadPatch]:
@@ -153,7 +248,7 @@ def _roads(model: mujoco.MjModel, data: mujoco.MjData) -> list[RoadPatch]:
     return roads
 
 
-def _check_lanes_on_road(path: Path, lanes: list[Lane], roads: list[RoadPatch]) -> None:
+def _check_lanes_on_road(path: Path, lanes: list[Lane], roads: list[RoadPatch], what: str = "lane") -> None:
     if not roads:
         raise _fail(path, "no road surface: name the drivable geoms 'road:<id>' (boxes or planes)")
     for lane in lanes:
@@ -164,7 +259,8 @@ def _check_lanes_on_road(path: Path, lanes: list[Lane], roads: list[RoadPatch]) 
         if not on.all():
             x, y = pts[np.argmin(on)]
             raise _fail(
-                path, f"lane '{lane.name}' leaves the road at (x, y) = ({x:.1f}, {y:.1f}) m: no 'road:*' geom under it"
+                path,
+                f"{what} '{lane.name}' leaves the road at (x, y) = ({x:.1f}, {y:.1f}) m: no 'road:*' geom under it",
             )
 
 
@@ -224,10 +320,13 @@ def load_scene_spec(path: str | Path) -> mujoco.MjSpec:
 
 
 def read_scene(path: str | Path, spec: mujoco.MjSpec | None = None) -> SceneInfo:
-    """Validates a scene file and reads its lanes, routes, road surfaces and RSU places."""
+    """Validates a scene file and reads its lanes, junctions, parking rows, routes, road surfaces and RSU
+    places."""
     path = Path(path)
     spec = load_scene_spec(path) if spec is None else spec
     lanes = _lanes(path, spec)
+    junctions = _junctions(path, spec, lanes)
+    parking = _parking(path, spec)
     routes = {n.name[6:]: _polyline(path, n.name, n.data) for n in spec.numerics if n.name.startswith("route:")}
     try:
         model = spec.copy().compile()
@@ -237,4 +336,5 @@ def read_scene(path: str | Path, spec: mujoco.MjSpec | None = None) -> SceneInfo
     mujoco.mj_kinematics(model, data)
     roads = _roads(model, data)
     _check_lanes_on_road(path, lanes, roads)
-    return SceneInfo(path, lanes, routes, roads, _rsu_places(path, model, data))
+    _check_lanes_on_road(path, parking, roads, what="parking row")
+    return SceneInfo(path, lanes, routes, roads, _rsu_places(path, model, data), parking, junctions)

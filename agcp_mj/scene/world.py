@@ -9,7 +9,8 @@ import mujoco
 import numpy as np
 
 from agcp_mj.config import WorldCfg
-from agcp_mj.scene.builder import ScenePlan, agent_assets, compose, plan_agents
+from agcp_mj.scene.builder import LANE_END_MARGIN_M, ScenePlan, agent_assets, compose, plan_agents, safe_start_speed
+from agcp_mj.scene.junctions import Signals, Topology
 from agcp_mj.scene.lanes import LaneNetwork
 from agcp_mj.scene.quad_control import QuadController
 from agcp_mj.scene.scenefile import SceneError, SceneInfo, load_scene_spec, read_scene
@@ -19,6 +20,8 @@ from agcp_mj.scene.vehicle_control import VehicleController, VehicleParams
 WHEELS = ("fl", "fr", "rl", "rr")
 RECYCLE_ZONE_M = 15.0
 RECYCLE_SLOTS_M = np.arange(5.0, 105.0, 5.0)
+STILL_MPS = 0.5
+"""A vehicle slower than this is standing (for ``standing_s``)."""
 PENETRATION_M = 1e-3
 PHYSICS_STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 """Everything mj_step reads: time, qpos, qvel, act, warm start, controls, applied forces, mocap."""
@@ -73,11 +76,14 @@ class World:
         self.cfg = cfg
         self.info = info
         self.network = LaneNetwork(info.lanes)
+        self.parking = LaneNetwork(info.parking) if info.parking else None
+        self.topology = Topology(self.network)
+        self.signals = self._make_signals()
         rng = np.random.default_rng(cfg.seed)
-        self.plan: ScenePlan = plan_agents(info, self.network, cfg, rng)
+        self.plan: ScenePlan = plan_agents(info, self.network, cfg, rng, self.topology)
         self._init_uav_trajectories()
         start = {u.name: self._uav_reference(i, 0.0).pos for i, u in enumerate(self.plan.uavs)}
-        self.spec = compose(spec, self.network, self.plan, cfg, start)
+        self.spec = compose(spec, self.network, self.plan, cfg, start, self.parking)
         try:
             self.model = self.spec.compile()
         except ValueError as exc:
@@ -102,13 +108,33 @@ class World:
         cfg = WorldCfg() if cfg is None else cfg
         return cls.from_mjcf(cfg.scene, cfg)
 
+    def _make_signals(self) -> Signals:
+        names = list(self.info.junctions)
+        phases = np.ones(len(names), dtype=int)
+        for lane in self.info.lanes:
+            if lane.signal is not None:
+                k = names.index(lane.signal[0])
+                phases[k] = max(phases[k], lane.signal[1] + 1)
+        self.topology.bind_signals(self.network, names)
+        cfg = self.cfg.signals
+        if cfg.offsets == "random":  # a stream of its own: the agents' draws stay those of the seed
+            offsets = np.random.default_rng((self.cfg.seed, 1)).uniform(0.0, phases * cfg.phase_s)
+        else:
+            offsets = np.array([self.info.junctions[n] for n in names], dtype=float)
+        return Signals(names, offsets, phases, cfg)
+
     def _bind_vehicles(self) -> None:
         m = self.model
         assets = agent_assets()
-        vs = self.plan.vehicles
-        self.vehicle_names = [v.name for v in vs]
-        self.vehicle_body = np.array([m.body(f"{v.name}/{v.kind}").id for v in vs], dtype=int)
-        jnt = m.body_jntadr[self.vehicle_body]
+        self.vehicle_names = [v.name for v in self.plan.vehicles]
+        self.vehicle_body = np.array([m.body(f"{v.name}/{v.kind}").id for v in self.plan.vehicles], dtype=int)
+        """Root body of every vehicle [V], moving ones first, then parked ones."""
+        vs = [v for v in self.plan.vehicles if v.role != "parked"]
+        self.num_moving = len(vs)
+        self.box_center = np.array([assets[v.kind].box_center_m for v in self.plan.vehicles]).reshape(-1, 3)
+        self.box_half = np.array([assets[v.kind].half_size_m for v in self.plan.vehicles]).reshape(-1, 3)
+        moving_body = self.vehicle_body[: self.num_moving]
+        jnt = m.body_jntadr[moving_body]
         self.vehicle_qpos = m.jnt_qposadr[jnt]
         self.vehicle_dof = m.jnt_dofadr[jnt]
         act = lambda v, n: m.actuator(f"{v.name}/{n}").id  # noqa: E731
@@ -118,15 +144,13 @@ class World:
             [[m.jnt_dofadr[m.joint(f"{v.name}/wheel_{w}").id] for w in WHEELS] for v in vs], dtype=int
         ).reshape(-1, 4)
         body_x = lambda v, n: m.body_pos[m.body(f"{v.name}/{n}").id]  # noqa: E731
-        self.box_center = np.array([assets[v.kind].box_center_m for v in vs]).reshape(-1, 3)
-        self.box_half = np.array([assets[v.kind].half_size_m for v in vs]).reshape(-1, 3)
         params = VehicleParams(
             wheelbase_m=np.array([body_x(v, "steer_fl")[0] - body_x(v, "wheel_rl")[0] for v in vs]),
             track_m=np.array([body_x(v, "steer_fl")[1] - body_x(v, "steer_fr")[1] for v in vs]),
             front_axle_m=np.array([body_x(v, "steer_fl")[0] for v in vs]),
             wheel_radius_m=np.array([m.geom_size[m.geom(f"{v.name}/wheel_fl").id, 0] for v in vs]),
-            half_length_m=self.box_half[:, 0].copy(),
-            mass_kg=m.body_subtreemass[self.vehicle_body].copy(),
+            half_length_m=self.box_half[: self.num_moving, 0].copy(),
+            mass_kg=m.body_subtreemass[moving_body].copy(),
             max_torque_nm=m.actuator_ctrlrange[self.drive_act[:, 0], 1].copy() if vs else np.zeros(0),
             max_steer_rad=m.actuator_ctrlrange[self.steer_act[:, 0], 1].copy() if vs else np.zeros(0),
             desired_speed_mps=np.array([v.speed_mps for v in vs]),
@@ -134,6 +158,8 @@ class World:
         self.vehicle_params = params
         self.vehicle_lane0 = np.array([self.network.index[v.lane] for v in vs], dtype=int)
         self.is_background = np.array([v.role == "background" for v in vs], dtype=bool)
+        """[M] over the moving vehicles."""
+        self.start_speed_mps = np.array([v.speed_mps if v.start_speed_mps is None else v.start_speed_mps for v in vs])
 
     def _bind_uavs(self) -> None:
         m = self.model
@@ -168,10 +194,14 @@ class World:
             self.vehicle_lane0,
             self.cfg.vehicle_control,
             stop_at_lane_end=~self.is_background | (not self.cfg.traffic.recycle_background),
+            topology=self.topology,
+            signals=self.signals,
+            avoid_dead=~self.is_background,
+            route_seed=self.cfg.seed,
         )
-        speed = self.vehicle_params.desired_speed_mps
+        speed = self.start_speed_mps
         yaw = self._vehicle_state()[1]  # at the spawn state (qpos0)
-        for i in range(len(self.vehicle_body)):
+        for i in range(self.num_moving):
             dof = self.vehicle_dof[i]
             d.qvel[dof : dof + 2] = speed[i] * np.array([np.cos(yaw[i]), np.sin(yaw[i])])
             d.qvel[self.wheel_dof[i]] = speed[i] / self.vehicle_params.wheel_radius_m[i]
@@ -181,6 +211,10 @@ class World:
         mujoco.mj_forward(m, d)
         self.odometer_m = np.zeros(len(self.vehicle_body))
         self.recycled = np.zeros(len(self.vehicle_body), dtype=int)
+        self.standing_s = np.zeros(self.num_moving)
+        """How long each moving vehicle has been standing (slower than ``STILL_MPS``) without a break [M]."""
+        self.max_standing_s = np.zeros(self.num_moving)
+        """The longest such stand of each moving vehicle since the reset [M]."""
         self._uav_sq_error = np.zeros(len(self.uav_body))
         self._uav_samples = 0
 
@@ -220,7 +254,7 @@ class World:
         """Position [V, 2], yaw, forward speed and yaw rate [V], read from qpos/qvel (the current state:
         ``xpos`` after ``mj_step`` still describes the state before the step's integration)."""
         d = self.data
-        q = d.qpos[self.vehicle_qpos[:, None] + np.arange(7)]
+        q = d.qpos[self.vehicle_qpos[:, None] + np.arange(7)].reshape(-1, 7)
         rot = quat_to_mat(q[:, 3:])
         yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])
         lin = d.qvel[self.vehicle_dof[:, None] + np.arange(3)]
@@ -251,13 +285,13 @@ class World:
     def _physics_step(self) -> None:
         m, d, dt = self.model, self.data, self.cfg.physics.timestep_s
         every = self.cfg.physics.vehicle_control_every
-        if len(self.vehicle_body) and self._steps % every == 0:
+        if self.num_moving and self._steps % every == 0:
             pos, yaw, speed, yaw_rate = self._vehicle_state()
-            left, right, torque = self.controller.update(pos, yaw, speed, yaw_rate, dt * every)
+            left, right, torque = self.controller.update(pos, yaw, speed, yaw_rate, dt * every, d.time)
             d.ctrl[self.steer_act[:, 0]] = left
             d.ctrl[self.steer_act[:, 1]] = right
             d.ctrl[self.drive_act] = torque[:, None]
-            self.odometer_m += np.abs(speed) * dt * every
+            self.odometer_m[: self.num_moving] += np.abs(speed) * dt * every
         self._steps += 1
         for i, ctrl in enumerate(self.uav_controllers):
             ref = self._uav_reference(i, d.time)
@@ -281,29 +315,52 @@ class World:
                 }
             )
             raise SimulationError(f"slot {self.slot}: non-finite state in bodies {bad}")
+        if self.num_moving:
+            still = np.abs(self._vehicle_state()[2]) < STILL_MPS
+            self.standing_s = np.where(still, self.standing_s + self.cfg.physics.slot_s, 0.0)
+            self.max_standing_s = np.maximum(self.max_standing_s, self.standing_s)
         if self.cfg.traffic.recycle_background:
             self._recycle()
         self.slot += 1
         self.time_s = self.slot * self.cfg.physics.slot_s
 
     def _recycle(self) -> None:
-        """Background vehicles at the end of an open lane re-enter near its start where there is room."""
-        ctrl, net = self.controller, self.network
+        """Background vehicles at the end of a lane leading nowhere re-enter where the network begins: near
+        the start of their own lane when nothing leads into it, else of a lane nothing leads into (drawn
+        from the seed), where there is room."""
+        ctrl, net, topo = self.controller, self.network, self.topology
         lane = ctrl.lane_idx
-        at_end = (
-            self.is_background
-            & ~net.closed[lane]
-            & (ctrl.merge_target[lane] < 0)
-            & (ctrl.s_m > net.length_m[lane] - RECYCLE_ZONE_M)
-        )
+        at_end = self.is_background & topo.is_exit[lane] & (ctrl.s_m > net.length_m[lane] - RECYCLE_ZONE_M)
+        if not at_end.any():
+            return
         _, _, speed, _ = self._vehicle_state()
+        entries = np.flatnonzero(topo.is_entry & ~net.closed)
         for i in np.flatnonzero(at_end):
-            same = np.flatnonzero((lane == lane[i]) & (np.arange(len(lane)) != i))
-            need = self.box_half[same, 0] + self.box_half[i, 0] + self.cfg.traffic.min_spawn_gap_m + max(speed[i], 0)
-            for s_new in RECYCLE_SLOTS_M:
-                if np.all(np.abs(ctrl.s_m[same] - s_new) >= need):
-                    self._teleport(i, lane[i], s_new, max(speed[i], 0.0))
+            if topo.is_entry[lane[i]]:
+                candidates = [int(lane[i])]
+            else:
+                order = np.random.default_rng((self.cfg.seed, i, int(self.recycled[i]), 2)).permutation(len(entries))
+                candidates = [int(entries[k]) for k in order]
+            for target in candidates:
+                s_new = self._free_slot(i, target, max(speed[i], 0.0))
+                if s_new is not None:
+                    v = safe_start_speed(
+                        net, topo, target, s_new, max(speed[i], 0.0), self.cfg.vehicle_control.stop_decision_mps2
+                    )
+                    self._teleport(i, target, s_new, v)
                     break
+
+    def _free_slot(self, i: int, lane: int, speed: float) -> float | None:
+        """The first of ``RECYCLE_SLOTS_M`` on ``lane`` with room for vehicle ``i`` at ``speed``, or ``None``."""
+        ctrl = self.controller
+        same = np.flatnonzero((ctrl.lane_idx == lane) & (np.arange(self.num_moving) != i))
+        need = self.box_half[same, 0] + self.box_half[i, 0] + self.cfg.traffic.min_spawn_gap_m + speed
+        for s_new in RECYCLE_SLOTS_M:
+            if s_new > self.network.length_m[lane] - LANE_END_MARGIN_M and not self.network.closed[lane]:
+                break
+            if np.all(np.abs(ctrl.s_m[same] - s_new) >= need):
+                return float(s_new)
+        return None
 
     def _teleport(self, i: int, lane: int, s_m: float, speed: float) -> None:
         d = self.data
@@ -333,7 +390,7 @@ class World:
             out.append(Agent(name, kind, is_ego, body, site, d.site_xpos[site].copy(), quat))
 
         for i, v in enumerate(self.plan.vehicles):
-            if v.role != "background":
+            if v.role in ("ego", "cav"):
                 add(v.name, "cav", int(self.vehicle_body[i]), f"{v.name}/lidar", v.role == "ego")
         for u, b in zip(self.plan.uavs, self.uav_body, strict=True):
             add(u.name, "uav", int(b), f"{u.name}/lidar")
@@ -378,6 +435,8 @@ class World:
             "qpos": d.qpos.copy(),
             "odometer_m": self.odometer_m.copy(),
             "recycled": self.recycled.copy(),
+            "standing_s": self.standing_s.copy(),
+            "max_standing_s": self.max_standing_s.copy(),
             "uav_sq_error": self._uav_sq_error.copy(),
             "uav_samples": np.array(self._uav_samples),
             "boxes": self.boxes(),
@@ -390,6 +449,7 @@ class World:
         self.time_s, self.slot, self._steps = float(state["time_s"]), int(state["slot"]), int(state["steps"])
         mujoco.mj_setState(self.model, d, state["physics"], PHYSICS_STATE)
         self.odometer_m, self.recycled = state["odometer_m"].copy(), state["recycled"].copy()
+        self.standing_s, self.max_standing_s = state["standing_s"].copy(), state["max_standing_s"].copy()
         self._uav_sq_error, self._uav_samples = state["uav_sq_error"].copy(), int(state["uav_samples"])
         self.controller.load_state_dict({k[11:]: v for k, v in state.items() if k.startswith("controller/")})
         mujoco.mj_forward(self.model, d)

@@ -11,6 +11,7 @@
     <material name="asphalt" texture="tex_asphalt" texrepeat="60 4" rgba="0.2 0.2 0.21 1"/>
     <material name="lane_paint" rgba="0.95 0.95 0.9 1" emission="0.2"/>
     <material name="median" rgba="0.62 0.62 0.6 1"/>
+    <material name="sidewalk" rgba="0.58 0.57 0.55 1"/>
     <material name="building_concrete" rgba="0.66 0.63 0.58 1"/>
     <material name="building_glass" rgba="0.35 0.45 0.55 1" reflectance="0.3" specular="0.8"/>
     <material name="building_brick" rgba="0.55 0.32 0.25 1"/>

@@ -1,0 +1,74 @@
+"""Named worlds: a scene with its traffic, agents and signals, picked by one setting.
+
+- ``expressway``: the paper's scene and Table I's agents (the ``WorldCfg`` defaults); every shipped model,
+  trace set and table was made on it.
+- ``expressway-dense``: the same road with four times the background traffic (96 vehicles), 40 % of it
+  trucks (what hides vehicles on a highway), and the other CAVs spread over about 250 m around the ego.
+- ``urban``: the 4 x 4 street grid of ``assets/scenes/urban.xml`` (3 x 3 blocks lined with 10-60 m
+  buildings, 16 signalled four-way junctions, parked cars and trucks along the curbs), the other CAVs on
+  streets 50-250 m from the ego, one RSU at the junction the ego drives towards, an escort UAV and a patrol
+  UAV above the street. Signal offsets are drawn from each world's seed.
+
+Every preset keeps Table I's agent counts (5 CAVs, 2 UAVs, 1 RSU), so the decision env's candidates are
+the same on all of them. On the command line, ``--world.preset NAME`` makes the preset's values the defaults
+of every other ``--world.*`` option (``agcp demo --world.preset urban --world.traffic.num-parked 100``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+from agcp_mj.config import PRESET_NAMES, SignalCfg, TrafficCfg, UavCfg, VehicleControlCfg, WorldCfg
+from agcp_mj.paths import asset_path
+
+
+def _expressway() -> WorldCfg:
+    return WorldCfg()
+
+
+def _expressway_dense() -> WorldCfg:
+    return WorldCfg(
+        preset="expressway-dense",
+        traffic=TrafficCfg(num_background=96, truck_fraction=0.4, cav_window_m=125.0),
+    )
+
+
+def _urban() -> WorldCfg:
+    return WorldCfg(
+        preset="urban",
+        scene=asset_path("scenes", "urban.xml"),
+        traffic=TrafficCfg(
+            num_background=120,
+            truck_fraction=0.3,
+            ego_lane="ew1_1_e0",
+            ego_start_s_m=(5.0, 30.0),
+            cav_placement="network",
+            cav_distance_m=(50.0, 250.0),
+            cav_speed_mps=(10.0, 13.9),
+            car_speed_mps=(9.0, 13.9),
+            truck_speed_mps=(8.0, 12.0),
+            min_spawn_gap_m=6.0,
+            num_parked=220,
+            parked_truck_fraction=0.3,
+        ),
+        uav=UavCfg(patrol_route="patrol_0"),
+        vehicle_control=VehicleControlCfg(curvature_feedforward=0.0),
+        signals=SignalCfg(green_s=15.0, yellow_s=3.0, all_red_s=2.0, offsets="random"),
+    )
+
+
+PRESETS: dict[str, Callable[[], WorldCfg]] = {
+    "expressway": _expressway,
+    "expressway-dense": _expressway_dense,
+    "urban": _urban,
+}
+"""Preset name -> the function that makes its settings."""
+assert tuple(PRESETS) == PRESET_NAMES, "agcp_mj.config.PRESET_NAMES lists the presets of this module"
+
+
+def world_preset(name: str, **changes: object) -> WorldCfg:
+    """The settings of preset ``name`` with some top-level fields changed (``seed=3``, ``traffic=...``)."""
+    if name not in PRESETS:
+        raise ValueError(f"WorldCfg.preset: unknown preset {name!r}; known: {', '.join(PRESETS)}")
+    return dataclasses.replace(PRESETS[name](), **changes)
