@@ -5,15 +5,16 @@ out, so that the numbers below can be changed and the scene regenerated:
 
     python tools/gen_urban.py            # rewrites assets/scenes/urban.xml
 
-Layout (world frame, metres, x east, y north, right-hand traffic): a grid of 4 x 4 streets 120 m apart
-(3 x 3 inner blocks of 88 m between building lines), every street two 3.5 m lanes each way with a 2.5 m
-parking strip and a 4.5 m sidewalk on both sides, extended 80 m beyond the outer junctions to the map
-edge. Each of the 16 four-way junctions has a connector lane for every movement (left from the inner
-lane, straight from both, right from the outer lane) with continuous curvature, stop lines 20 m from its
-centre and two signal phases (east-west, then north-south; a left turn gives way to oncoming traffic). Buildings 10-60 m tall line every block face from
-16 m off the street centre line, so a vehicle sees into a cross street only once it is at the junction;
-parking rows run along 70 % of the curbs; an RSU mount stands at a corner of every junction (mount 0 at
-the junction the ego drives towards); two UAV patrol routes follow the streets the ego starts on.
+Layout (world frame, metres, x east, y north, right-hand traffic): a grid of 4 x 4 streets 100 m apart
+(3 x 3 inner blocks), every street two 3.5 m lanes each way with a 2.5 m parking strip and a 3 m sidewalk on
+both sides, extended 80 m beyond the outer junctions to the map edge. Each of the 16 four-way junctions has
+a connector lane for every movement (left from the inner lane, straight from both, right from the outer
+lane) with continuous curvature, stop lines 20 m from its centre and two signal phases (east-west, then
+north-south; a left turn gives way to oncoming traffic). Buildings 10-60 m tall (at most 25 m at the
+corners) line every block face from the back of the sidewalk, 12.5 m off the street centre line, so a
+vehicle at a stop line does not see into the cross street; parking rows run along 70 % of the curbs; an
+RSU mount stands at a corner of every junction (mount 0 at the junction the ego drives towards); two UAV
+patrol routes follow the streets the ego starts on.
 """
 
 from __future__ import annotations
