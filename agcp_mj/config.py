@@ -171,6 +171,11 @@ class UavCfg:
     """Altitude range above the ground of escorting UAVs, sampled per UAV."""
     escort_lead_m: float = 15.0
     """How far ahead of the ego an escorting UAV holds (along the ego's heading)."""
+    escort_turn_rate: bool = False
+    """Add the ego's turn rate to the escort's reference velocity (the point ahead of a turning ego swings
+    sideways at yaw rate x lead): without it an escort lags up to about 7 m behind its point through a
+    junction turn. Off on the expressway presets, whose gentle curves need none and whose shipped results
+    it would change; on in ``urban``."""
     patrol_altitude_m: tuple[float, float] = (40.0, 80.0)
     """Altitude range of patrolling UAVs, sampled per UAV."""
     patrol_speed_mps: float = 12.0

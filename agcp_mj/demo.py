@@ -165,6 +165,7 @@ def run_demo(cfg: DemoCfg) -> dict:
     odo = world.odometer_m
     agents = world.agents()
     summary = {
+        "preset": cfg.world.preset,
         "scene": str(cfg.world.scene),
         "seed": cfg.world.seed,
         "slots": cfg.slots,
@@ -172,7 +173,11 @@ def run_demo(cfg: DemoCfg) -> dict:
         "agents": {k: sum(a.type == k for a in agents) for k in ("cav", "uav", "rsu")},
         "background_vehicles": {
             "cars": sum(v.kind == "car" and v.role == "background" for v in world.plan.vehicles),
-            "trucks": sum(v.kind == "truck" for v in world.plan.vehicles),
+            "trucks": sum(v.kind == "truck" and v.role == "background" for v in world.plan.vehicles),
+        },
+        "parked_vehicles": {
+            "cars": sum(v.kind == "car" and v.role == "parked" for v in world.plan.vehicles),
+            "trucks": sum(v.kind == "truck" and v.role == "parked" for v in world.plan.vehicles),
         },
         "distance_m": {
             "ego": float(odo[roles == "ego"].sum()),
@@ -207,10 +212,15 @@ def run_demo(cfg: DemoCfg) -> dict:
 
 
 def _print_summary(s: dict, agents, cfg: DemoCfg) -> None:
-    print(f"agcp demo: {Path(s['scene']).name}, seed {s['seed']}, {s['slots']} slots = {s['simulated_s']:.1f} s")
+    print(
+        f"agcp demo: {s['preset']} preset ({Path(s['scene']).name}), seed {s['seed']}, {s['slots']} slots = "
+        f"{s['simulated_s']:.1f} s"
+    )
+    parked = s["parked_vehicles"]
     print(
         f"  agents: {s['agents']['cav']} CAVs (ego included), {s['agents']['uav']} UAVs, {s['agents']['rsu']} RSUs; "
         f"background: {s['background_vehicles']['cars']} cars, {s['background_vehicles']['trucks']} trucks"
+        + (f"; parked: {parked['cars']} cars, {parked['trucks']} trucks" if parked["cars"] + parked["trucks"] else "")
     )
     for a in agents:
         tag = " (ego)" if a.is_ego else ""

@@ -52,7 +52,7 @@ def _urban() -> WorldCfg:
             num_parked=220,
             parked_truck_fraction=0.3,
         ),
-        uav=UavCfg(patrol_route="patrol_0"),
+        uav=UavCfg(patrol_route="patrol_0", escort_turn_rate=True),
         vehicle_control=VehicleControlCfg(curvature_feedforward=0.0),
         signals=SignalCfg(green_s=15.0, yellow_s=3.0, all_red_s=2.0, offsets="random"),
     )

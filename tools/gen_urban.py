@@ -4,6 +4,7 @@ The XML is the shipped artifact (users read and copy it); this script records ho
 out, so that the numbers below can be changed and the scene regenerated:
 
     python tools/gen_urban.py            # rewrites assets/scenes/urban.xml
+    python tools/gen_urban.py OUT.xml    # writes it elsewhere
 
 Layout (world frame, metres, x east, y north, right-hand traffic): a grid of 4 x 4 streets 100 m apart
 (3 x 3 inner blocks), every street two 3.5 m lanes each way with a 2.5 m parking strip and a 3 m sidewalk on
@@ -20,9 +21,12 @@ patrol routes follow the streets the ego starts on.
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
+
+from agcp_mj.scene.lanes import connector_polyline
 
 STREETS = 4
 SPACING_M = 100.0
@@ -45,8 +49,6 @@ BUILDING_HEIGHT_M = (10.0, 60.0)
 SPEED_LIMIT_MPS = 13.9  # 50 km/h
 TURN_LATERAL_ACCEL_MPS2 = 2.5
 """Connector speed limits: lateral acceleration at the tightest point of the turn."""
-TURN_RAMP = 0.2
-"""Share of a turn's length over which its curvature rises from 0 (and falls back at its end)."""
 PARKING_CLEAR_M = 4.0
 """Parking rows stop this far from stop lines and from where exit lanes begin."""
 PARKING_SHARE = 0.7
@@ -127,41 +129,12 @@ def departure(c: int, r: int, d: str, k: int) -> str:
     return lane_name(c, r, d, k)
 
 
-def unit_turn(n: int = 400) -> tuple[np.ndarray, float]:
-    """A 90 degree left turn of unit forward displacement: points [n, 2] (x forward, y left) and its peak
-    curvature. Curvature rises as (1 - cos) over ``TURN_RAMP`` of the length, holds, and falls back: it is
-    continuous, so the steering never jumps."""
-    u = np.linspace(0.0, 1.0, 20001)
-    w = np.ones_like(u)
-    a, b = u < TURN_RAMP, u > 1.0 - TURN_RAMP
-    w[a] = 0.5 * (1.0 - np.cos(np.pi * u[a] / TURN_RAMP))
-    w[b] = 0.5 * (1.0 - np.cos(np.pi * (1.0 - u[b]) / TURN_RAMP))
-    heading = 0.5 * np.pi * np.cumsum(w) / np.sum(w)
-    du = u[1] - u[0]
-    xy = np.stack([np.cumsum(np.cos(heading)), np.cumsum(np.sin(heading))], axis=1) * du
-    xy -= xy[0]
-    scale = 1.0 / xy[-1, 0]
-    peak = 0.5 * np.pi / (np.mean(w) * scale)  # peak curvature of the scaled curve
-    idx = np.linspace(0, len(u) - 1, n).astype(int)
-    return xy[idx] * scale, peak
-
-
-def connector(p0: np.ndarray, p1: np.ndarray, d_in: str, d_out: str) -> tuple[np.ndarray, float]:
-    """Centre line [P, 2] from the stop line p0 (heading d_in) to the exit lane's start p1 (heading d_out)
-    and its speed limit."""
-    if d_in == d_out:
-        return np.stack([p0, p1]), SPEED_LIMIT_MPS
-    fwd = np.array(HEADINGS[d_in])
-    left = np.array([-fwd[1], fwd[0]])
-    delta = p1 - p0
-    f, lat = float(delta @ fwd), float(delta @ left)
-    assert abs(abs(f) - abs(lat)) < 1e-6, "turns must be symmetric"
-    shape, peak = unit_turn(max(int(f * 1.6 / 0.5), 40))
-    shape = shape * f
-    shape[:, 1] *= np.sign(lat)
-    pts = p0 + shape[:, :1] * fwd + shape[:, 1:] * left
-    pts[-1] = p1
-    limit = min(SPEED_LIMIT_MPS, math.sqrt(TURN_LATERAL_ACCEL_MPS2 * f / peak))
+def connector(p0: np.ndarray, p1: np.ndarray, d_in: str) -> tuple[np.ndarray, float]:
+    """Centre line [P, 2] from the stop line p0 (heading d_in) to the exit lane's start p1, and its speed
+    limit (``TURN_LATERAL_ACCEL_MPS2`` at the tightest point of a turn)."""
+    hx, hy = HEADINGS[d_in]
+    pts, peak = connector_polyline(p0, p1, math.atan2(hy, hx))
+    limit = SPEED_LIMIT_MPS if peak == 0 else min(SPEED_LIMIT_MPS, math.sqrt(TURN_LATERAL_ACCEL_MPS2 / peak))
     return pts, limit
 
 
@@ -191,7 +164,7 @@ def lanes_xml() -> list[str]:
                         src, dst = approach(c, r, d, k), departure(c, r, d_out, k)
                         p0 = _named_points(src)[-1]
                         p1 = _named_points(dst)[0]
-                        pts, limit = connector(p0, p1, d, d_out)
+                        pts, limit = connector(p0, p1, d)
                         name = f"j{c}{r}_{d}{k}{m}"
                         out.append(f'    <numeric name="lane:{name}" data="{fmt(pts)}"/>')
                         attrs = f"speed_limit_mps={limit:.3g} next={dst} junction=j{c}{r}"
@@ -425,7 +398,8 @@ def main() -> None:
         "  </custom>",
         "</mujoco>",
     ]
-    path = Path(__file__).resolve().parents[1] / "assets" / "scenes" / "urban.xml"
+    default = Path(__file__).resolve().parents[1] / "assets" / "scenes" / "urban.xml"
+    path = Path(sys.argv[1]) if len(sys.argv) > 1 else default
     path.write_text("\n".join(lines) + "\n")
     print(f"wrote {path}")
 

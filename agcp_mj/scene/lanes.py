@@ -10,6 +10,9 @@ LANE_SPACING_M = 0.5
 """Arc-length spacing of a lane's resampled points."""
 
 
+TURN_RAMP = 0.2
+"""Share of a connector turn's length over which its curvature rises from 0 (and falls back at its end)."""
+
 CORNER_SMOOTHING_M = 20.0
 """Corners of a lane polyline are rounded by a moving average over at most this length (and at most twice
 the median vertex spacing, so that a densely sampled curve keeps its radius); straight runs stay straight."""
@@ -42,6 +45,52 @@ def _resample(points: np.ndarray, closed: bool, spacing: float) -> tuple[np.ndar
     n = max(round(length / spacing), 1)
     s = np.linspace(0.0, length, n, endpoint=not closed) if closed else np.linspace(0.0, length, n + 1)
     return np.stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])], axis=1), length
+
+
+def _unit_turn(samples: int) -> tuple[np.ndarray, float]:
+    """A 90 degree left turn of unit forward displacement: points [samples, 2] (x forward, y left) and its
+    peak curvature."""
+    u = np.linspace(0.0, 1.0, 20001)
+    w = np.ones_like(u)
+    a, b = u < TURN_RAMP, u > 1.0 - TURN_RAMP
+    w[a] = 0.5 * (1.0 - np.cos(np.pi * u[a] / TURN_RAMP))
+    w[b] = 0.5 * (1.0 - np.cos(np.pi * (1.0 - u[b]) / TURN_RAMP))
+    heading = 0.5 * np.pi * np.cumsum(w) / np.sum(w)
+    du = u[1] - u[0]
+    xy = np.stack([np.cumsum(np.cos(heading)), np.cumsum(np.sin(heading))], axis=1) * du
+    xy -= xy[0]
+    scale = 1.0 / xy[-1, 0]
+    peak = 0.5 * np.pi / (np.mean(w) * scale)
+    idx = np.linspace(0, len(u) - 1, samples).astype(int)
+    return xy[idx] * scale, peak
+
+
+def connector_polyline(start: np.ndarray, end: np.ndarray, heading_rad: float) -> tuple[np.ndarray, float]:
+    """Centre line [P, 2] of a junction connector from ``start`` (driving at ``heading_rad``) to ``end``, and
+    its peak curvature [1/m].
+
+    Straight when ``end`` lies straight ahead; otherwise a 90 degree turn, which needs ``end`` as far ahead
+    as to the side (as between lanes at equal distances from the junction's centre). The curvature of a turn
+    rises as (1 - cos) over ``TURN_RAMP`` of its length, holds and falls back: continuous, so the steering
+    never jumps. Points are 0.5 m apart, so ``Lane.from_polyline`` keeps the shape."""
+    start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
+    fwd = np.array([np.cos(heading_rad), np.sin(heading_rad)])
+    left = np.array([-fwd[1], fwd[0]])
+    ahead, side = float((end - start) @ fwd), float((end - start) @ left)
+    if ahead <= 0:
+        raise ValueError(f"connector_polyline: the end lies {ahead:.2f} m ahead of the start; it must be ahead")
+    if abs(side) < 1e-6 * max(ahead, 1.0):
+        return np.stack([start, end]), 0.0
+    if abs(abs(side) - ahead) > 1e-6 * ahead:
+        raise ValueError(
+            f"connector_polyline: a turn needs its end as far ahead as to the side, got {ahead:.3f} m ahead "
+            f"and {side:.3f} m to the side"
+        )
+    shape, peak = _unit_turn(max(int(ahead * 1.6 / LANE_SPACING_M), 40))
+    shape = shape * ahead
+    pts = start + shape[:, :1] * fwd + np.sign(side) * shape[:, 1:] * left
+    pts[-1] = end
+    return pts, peak / ahead
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,8 @@ import mujoco
 import numpy as np
 
 from agcp_mj.config import AGENT_TYPES
-from agcp_mj.scene.lanes import Lane
+from agcp_mj.scene.junctions import Topology
+from agcp_mj.scene.lanes import Lane, LaneNetwork
 
 LANE_KEYS = {"speed_limit_mps": float, "merge_into": str, "closed": int, "next": str, "signal": str, "junction": str}
 JUNCTION_KEYS = {"offset_s": float}
@@ -326,6 +327,12 @@ def read_scene(path: str | Path, spec: mujoco.MjSpec | None = None) -> SceneInfo
     spec = load_scene_spec(path) if spec is None else spec
     lanes = _lanes(path, spec)
     junctions = _junctions(path, spec, lanes)
+    if junctions:  # conflicting connectors that get green together must be able to give way
+        network = LaneNetwork(lanes)
+        try:
+            Topology(network).bind_signals(network, list(junctions))
+        except ValueError as exc:
+            raise _fail(path, str(exc)) from exc
     parking = _parking(path, spec)
     routes = {n.name[6:]: _polyline(path, n.name, n.data) for n in spec.numerics if n.name.startswith("route:")}
     try:

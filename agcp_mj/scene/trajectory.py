@@ -68,9 +68,20 @@ def patrol(route_xy: np.ndarray, altitude_m: float, speed_mps: float) -> Waypoin
     return WaypointTrajectory(np.concatenate([there, back]), speed_mps, loop=True)
 
 
-def escort(ego_pos: np.ndarray, ego_vel: np.ndarray, ego_yaw: float, altitude_m: float, lead_m: float) -> Reference:
-    """Holds ``lead_m`` ahead of the ego (along its heading) at ``altitude_m`` above the ground."""
+def escort(
+    ego_pos: np.ndarray,
+    ego_vel: np.ndarray,
+    ego_yaw: float,
+    altitude_m: float,
+    lead_m: float,
+    ego_yaw_rate: float = 0.0,
+) -> Reference:
+    """Holds ``lead_m`` ahead of the ego (along its heading) at ``altitude_m`` above the ground. The reference
+    velocity is the ego's, plus, when ``ego_yaw_rate`` is given, the sideways swing of the point ahead of a
+    turning ego (yaw rate x lead)."""
     fwd = np.array([np.cos(ego_yaw), np.sin(ego_yaw), 0.0])
     pos = np.array([ego_pos[0], ego_pos[1], altitude_m]) + lead_m * fwd
     vel = np.array([ego_vel[0], ego_vel[1], 0.0])
+    if ego_yaw_rate:
+        vel = vel + ego_yaw_rate * lead_m * np.array([-fwd[1], fwd[0], 0.0])
     return Reference(pos, vel, np.zeros(3), np.asarray(ego_yaw))

@@ -268,19 +268,21 @@ class World:
         if u.mode == "patrol":
             traj = self._patrols[i]
             return traj(t + u.phase_s * traj.period_s)
-        ego = 0
+        ego, yaw_rate = 0, 0.0
         if hasattr(self, "data"):
             d = self.data
             q = d.qpos[self.vehicle_qpos[ego] : self.vehicle_qpos[ego] + 7]
             pos, vel = q[:3], d.qvel[self.vehicle_dof[ego] : self.vehicle_dof[ego] + 3]
             rot = quat_to_mat(q[None, 3:])[0]
             yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
+            if self.cfg.uav.escort_turn_rate:
+                yaw_rate = float(rot[:, 2] @ d.qvel[self.vehicle_dof[ego] + 3 : self.vehicle_dof[ego] + 6])
         else:  # before the model exists: the ego's spawn point on its lane
             v = self.plan.vehicles[ego]
             xy, heading = self.network.position(np.array([self.network.index[v.lane]]), np.array([v.s_m]))
             pos, yaw = np.array([xy[0, 0], xy[0, 1], 0.0]), float(heading[0])
             vel = v.speed_mps * np.array([np.cos(yaw), np.sin(yaw), 0.0])
-        return escort(pos, vel, yaw, u.altitude_m, self.cfg.uav.escort_lead_m)
+        return escort(pos, vel, yaw, u.altitude_m, self.cfg.uav.escort_lead_m, yaw_rate)
 
     def _physics_step(self) -> None:
         m, d, dt = self.model, self.data, self.cfg.physics.timestep_s

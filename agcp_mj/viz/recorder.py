@@ -5,7 +5,7 @@ links, the metrics of every slot and a text log of the decisions, with a default
 Entities (world frame, Z up, metres; timelines ``slot`` (sequence) and ``sim_time`` (duration)):
 
 - ``/world/scene`` (static): the scene's fixed boxes (road, buildings, poles);
-- ``/world/vehicles``: every vehicle's box (ego green, CAVs blue, background grey); ``/world/uavs``;
+- ``/world/vehicles``: every vehicle's box (ego green, CAVs blue, background grey, parked brown); ``/world/uavs``;
   ``/world/rsus``;
 - ``/world/points/<agent>``: each agent's LiDAR returns (every ``decimate``-th), coloured by agent type;
 - ``/world/gt``: the cooperative ground truth (white); ``/world/detections``: the ego's fused detections at
@@ -39,7 +39,7 @@ from agcp_mj.scene.world import quat_to_mat
 
 TYPE_COLORS = {"cav": (40, 110, 255), "uav": (255, 150, 0), "rsu": (230, 40, 40)}
 """Agent-type colours of point clouds and links (the paper's Fig. 1: UAV orange, CAV blue, RSU red)."""
-ROLE_COLORS = {"ego": (40, 200, 80), "cav": (40, 110, 255), "background": (150, 150, 150)}
+ROLE_COLORS = {"ego": (40, 200, 80), "cav": (40, 110, 255), "background": (150, 150, 150), "parked": (140, 100, 60)}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -145,8 +145,12 @@ class EpisodeRecorder:
     def _log_scene(self) -> None:
         m, d = self.world.model, self.world.data
         centers, halves, quats = [], [], []
+        vehicles = set(self.world.vehicle_body.tolist())  # parked vehicles are welded too: drawn as vehicles
         for g in range(m.ngeom):
-            if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX or m.body_weldid[m.geom_bodyid[g]] != 0:
+            body = m.geom_bodyid[g]
+            if m.geom_type[g] != mujoco.mjtGeom.mjGEOM_BOX or m.body_weldid[body] != 0:
+                continue
+            if m.body_rootid[body] in vehicles:
                 continue
             centers.append(d.geom_xpos[g].copy())
             halves.append(m.geom_size[g].copy())

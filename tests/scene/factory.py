@@ -72,3 +72,45 @@ def world_cfg(
         rsu=RsuCfg(**({"num_rsus": 0} | (rsu or {}))),
         **overrides,
     )
+
+
+HEADINGS = {"e": 0.0, "n": np.pi / 2, "w": np.pi, "s": -np.pi / 2}
+LEFT_OF = {"e": "n", "n": "w", "w": "s", "s": "e"}
+RIGHT_OF = {v: k for k, v in LEFT_OF.items()}
+
+
+def plus_junction_lanes(
+    *, arm_m: float = 100.0, stop_m: float = 20.0, phases: dict[str, int] | None = None, speed_mps: float = 12.0
+) -> dict[str, tuple[np.ndarray, str]]:
+    """Lanes of one four-way junction at the origin, one lane each way (right-hand traffic, 1.75 m off the
+    centre lines): ``in_<d>`` ends at the stop line ``stop_m`` before the centre (driving in direction d),
+    ``out_<d>`` starts ``stop_m`` past it, connectors ``j_<d>_<s|l|r>`` (straight, left, right) between them.
+    ``phases``: the signal phase of each approach (``{"e": 0, "w": 0, "n": 1, "s": 1}``); none: no signals."""
+    from agcp_mj.scene.lanes import connector_polyline
+
+    def ends(d: str, start: float, end: float) -> np.ndarray:
+        h = HEADINGS[d]
+        fwd, right = np.array([np.cos(h), np.sin(h)]), np.array([np.sin(h), -np.cos(h)])
+        return np.stack([fwd * start + right * 1.75, fwd * end + right * 1.75])
+
+    lanes = {}
+    for d in HEADINGS:
+        moves = {"s": d, "l": LEFT_OF[d], "r": RIGHT_OF[d]}
+        meta = f"speed_limit_mps={speed_mps} next=" + ",".join(f"j_{d}_{m}" for m in moves)
+        if phases is not None:
+            meta += f" signal=j/{phases[d]}"
+        lanes[f"in_{d}"] = (ends(d, -stop_m - arm_m, -stop_m), meta)
+        lanes[f"out_{d}"] = (ends(d, stop_m, stop_m + arm_m), f"speed_limit_mps={speed_mps}")
+    for d in HEADINGS:
+        for m, d_out in (("s", d), ("l", LEFT_OF[d]), ("r", RIGHT_OF[d])):
+            pts, peak = connector_polyline(lanes[f"in_{d}"][0][-1], lanes[f"out_{d_out}"][0][0], HEADINGS[d])
+            limit = speed_mps if peak == 0 else min(speed_mps, float(np.sqrt(2.5 / peak)))
+            lanes[f"j_{d}_{m}"] = (pts, f"speed_limit_mps={limit:.3g} next=out_{d_out} junction=j")
+    return lanes
+
+
+PLUS_ROADS = (
+    '<geom name="road:ew" type="box" size="130 8 0.01" pos="0 0 0.01" contype="0" conaffinity="0" group="2"/>'
+    '<geom name="road:ns" type="box" size="8 130 0.01" pos="0 0 0.01" contype="0" conaffinity="0" group="2"/>'
+)
+"""Road surfaces under ``plus_junction_lanes`` (arms up to 120 m from the centre)."""

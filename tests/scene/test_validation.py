@@ -180,3 +180,77 @@ def test_every_subcommand_has_help(command, capsys):
         main([*command, "--help"])
     assert exit_info.value.code == 0
     assert "usage:" in capsys.readouterr().out
+
+
+def _junction_scene(tmp_path, lanes: dict, custom: str = "", body: str = ""):
+    from tests.scene.factory import PLUS_ROADS
+
+    return write_scene(tmp_path, scene_xml(lanes, road=PLUS_ROADS, custom=custom, body=body))
+
+
+def _plus(**phases):
+    from tests.scene.factory import plus_junction_lanes
+
+    return plus_junction_lanes(phases={"e": 0, "w": 0, "n": 1, "s": 1} | phases)
+
+
+def _with_meta(lanes: dict, name: str, meta: str) -> dict:
+    return lanes | {name: (lanes[name][0], meta)}
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda L: _with_meta(L, "in_e", "next=nowhere"), "lane 'in_e' continues into missing lane 'nowhere'"),
+        (lambda L: _with_meta(L, "in_e", "next=out_w"), "lane 'in_e' continues into 'out_w', which starts"),
+        (lambda L: _with_meta(L, "in_e", "next=j_e_s signal=j"), "signal='j' must be <junction>/<phase>"),
+        (lambda L: _with_meta(L, "out_e", "signal=j/0"), "a signal's stop line must lead somewhere"),
+        (lambda L: _with_meta(L, "in_e", "next=j_e_s merge_into=out_e"), "next= excludes closed=1 and merge_into="),
+        (lambda L: _plus(n=2, s=2), "junction 'j': no lane has the signal of phase 1 (phases 0..2)"),
+        (lambda L: _plus(n=0, s=0), "connectors 'j_e_s' and 'j_n_s' cross and get green together"),
+    ],
+)
+def test_broken_junctions_are_named(tmp_path, change, message):
+    path = _junction_scene(tmp_path, change(_plus()))
+    with pytest.raises(SceneError) as info:
+        read_scene(path)
+    assert message in str(info.value)
+
+
+def test_a_kinked_joint_is_refused(tmp_path):
+    lanes = _plus()
+    pts = lanes["j_e_s"][0]  # a straight connector; bent 45 degrees at its start:
+    kinked = lanes | {"j_e_s": (np.array([pts[0], pts[0] + [5.0, 5.0], pts[-1]]), lanes["j_e_s"][1])}
+    with pytest.raises(SceneError, match=r"lane 'in_e' continues into 'j_e_s' with a 4\d deg kink"):
+        read_scene(_junction_scene(tmp_path, kinked))
+
+
+def test_junction_text_without_signals_and_parking_off_road(tmp_path):
+    with pytest.raises(SceneError, match="text 'junction:k' describes a junction no lane signals"):
+        read_scene(_junction_scene(tmp_path, _plus(), custom='<text name="junction:k" data="offset_s=3"/>'))
+    stray = '<numeric name="parking:p" data="30 30 60 30"/>'
+    with pytest.raises(SceneError, match="parking row 'p' leaves the road at"):
+        read_scene(_junction_scene(tmp_path, _plus(), custom=stray))
+
+
+def test_parking_and_cav_settings_the_scene_cannot_meet(tmp_path):
+    path = _junction_scene(tmp_path, _plus())
+    with pytest.raises(ValueError, match="TrafficCfg.num_parked: scene scene.xml has no parking row"):
+        World.from_mjcf(path, world_cfg(path, traffic={"ego_lane": "in_e", "num_parked": 2}))
+    with pytest.raises(ValueError, match="TrafficCfg.ego_lane: scene scene.xml has no lane 'j_e_s' outside"):
+        World.from_mjcf(path, world_cfg(path, traffic={"ego_lane": "j_e_s"}))
+    with pytest.raises(ValueError, match="TrafficCfg.cav_placement: must be one of window, network"):
+        TrafficCfg(cav_placement="anywhere")
+    with pytest.raises(ValueError, match="SignalCfg.offsets: must be one of scene, random"):
+        from agcp_mj.config import SignalCfg
+
+        SignalCfg(offsets="later")
+    with pytest.raises(ValueError, match="WorldCfg.preset: unknown preset 'mars'"):
+        WorldCfg(preset="mars")
+
+
+def test_validate_summarizes_the_urban_scene(capsys):
+    main(["validate", str(asset_path("scenes", "urban.xml")), "--no-build"])
+    out = capsys.readouterr().out
+    assert "160 lanes (" in out and "256 connectors through 16 junctions" in out
+    assert "16 signalled junctions" in out and "16 RSU places" in out
