@@ -17,7 +17,7 @@ from pathlib import Path
 import torch
 
 from agcp_mj.bench.common import machine, print_table, write_json
-from agcp_mj.config import LidarCfg, check_min
+from agcp_mj.config import LidarCfg, WorldCfg, check_min
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import load_trace_set, save_trace, synthetic_trace
 from agcp_mj.env.vec_env import AgcpVecEnv
@@ -58,6 +58,8 @@ class EnvBenchCfg:
     seed: int = 0
     out: Path = Path("outputs/bench/env.json")
     env: EnvCfg = field(default_factory=EnvCfg)
+    world: WorldCfg = field(default_factory=WorldCfg)
+    """The live worlds (seeds from ``seed``); ``--world.preset`` picks a preset."""
 
     def __post_init__(self) -> None:
         check_min(self, ("decisions", "live_chunk"), 1)
@@ -98,8 +100,8 @@ def _live_rate(cfg: EnvBenchCfg, num_envs: int, workers: int) -> dict:
     env_cfg = EnvCfg(**{**cfg.env.__dict__, "ap_bounds": "anchors"})
     device = "cuda" if cfg.device.startswith("cuda") else "cpu"
     lidar = LidarCfg(device="cuda:0" if device == "cuda" else "cpu")
-    source = live_source(env_cfg, cfg.live_model, num_envs=num_envs, seed=cfg.seed, lidar=lidar, chunk=cfg.live_chunk,
-                         workers=workers, device=device, threads=max(cfg.threads, 1))  # fmt: skip
+    source = live_source(env_cfg, cfg.live_model, num_envs=num_envs, seed=cfg.seed, world=cfg.world, lidar=lidar,
+                         chunk=cfg.live_chunk, workers=workers, device=device, threads=max(cfg.threads, 1))  # fmt: skip
     core = DecisionCore(env_cfg, source)
     policy = FixedRulePolicy("full-coop", env_cfg, source.num_candidates)
     core.step(*policy(core.observe()))

@@ -44,8 +44,10 @@ class LidarBenchCfg:
     register caps (auto, 64, 80) and block sizes (128, 256) (``LidarCfg.ray_tile``, ``cuda_max_registers``,
     ``cuda_block_dim``): for tuning on a GPU."""
     warmup_slots: int = 5
-    """Slots the default world is stepped before the scans (traffic in motion)."""
+    """Slots the world is stepped before the scans (traffic in motion)."""
     seed: int = 0
+    world: WorldCfg = field(default_factory=WorldCfg)
+    """The scanned world (its seed is replaced by ``seed``); ``--world.preset`` picks a preset."""
     out: Path = Path("outputs/bench/lidar.json")
     lidar: LidarCfg = field(default_factory=LidarCfg)
     """Caster settings (``device`` is overridden by the field above)."""
@@ -187,7 +189,7 @@ def _sweep(world: World, cfg: LidarBenchCfg, nworld: int, sync) -> list[dict]:
 
 
 def run_lidar_bench(cfg: LidarBenchCfg) -> dict:
-    world = World.build(WorldCfg(seed=cfg.seed))
+    world = World.build(cfg.world.replace(seed=cfg.seed))
     for _ in range(cfg.warmup_slots):
         world.step_slot()
     device = wp.get_device(cfg.device)

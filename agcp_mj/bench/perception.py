@@ -1,5 +1,5 @@
 """Perception benchmark: time to encode one agent's scan (per agent type), all agents of a frame, and to
-fuse and decode at the ego with every partner, on one live frame of the default scene.
+fuse and decode at the ego with every partner, on one live frame of the world (``--world.preset``).
 
 Without ``--model`` the detector is an untrained one of ``--arch`` (seeded): the convolutions, warps and
 attention cost the same whatever the weights; only decoding's NMS sees fewer boxes than a trained model's.
@@ -14,7 +14,7 @@ from pathlib import Path
 import torch
 
 from agcp_mj.bench.common import machine, print_table, write_json
-from agcp_mj.config import LidarCfg, to_jsonable
+from agcp_mj.config import LidarCfg, WorldCfg, to_jsonable
 from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
 from agcp_mj.perception.evaluate import timing
 from agcp_mj.perception.model import CoopDetector, PerceptionCfg
@@ -37,6 +37,8 @@ class PerceptionBenchCfg:
     """Slots simulated before the frame is scanned."""
     repeats: int = 10
     seed: int = 0
+    world: WorldCfg = field(default_factory=WorldCfg)
+    """The world of the frame (its seed: ``seed``); ``--world.preset`` picks a preset."""
     out: Path = Path("outputs/bench/perception.json")
 
 
@@ -54,6 +56,7 @@ def run_perception_bench(cfg: PerceptionBenchCfg) -> dict:
             slots_per_episode=cfg.slots,
             frame_every=cfg.slots,
             seed=cfg.seed,
+            world=cfg.world,
             lidar=LidarCfg(device=cfg.lidar_device),
             grid=model.cfg.grid,
             progress=False,

@@ -11,7 +11,7 @@ from pathlib import Path
 import torch
 
 from agcp_mj.bench.common import machine, print_table, write_json
-from agcp_mj.config import LidarCfg, to_jsonable
+from agcp_mj.config import LidarCfg, WorldCfg, to_jsonable
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.live import LiveSource, load_model_and_taus
 from agcp_mj.paths import asset_path
@@ -29,6 +29,8 @@ class SubsetBenchCfg:
     mask_ratios: tuple[float, ...] = (0.98, 0.78, 0.0)
     """Operating points timed (each its tau from the model's evaluation)."""
     world_seed: int = 7
+    world: WorldCfg = field(default_factory=WorldCfg)
+    """The world (its seed: ``world_seed``); ``--world.preset`` picks a preset."""
     slots: int = 3
     """Slots simulated before the timed one."""
     anchor: bool = True
@@ -66,7 +68,12 @@ def run_subset_bench(cfg: SubsetBenchCfg) -> dict:
     device = resolve_device(cfg.device)
     model, taus = load_model_and_taus(cfg.model, cfg.mask_ratios, device)
     source = LiveSource(
-        EnvCfg(mask_ratio=cfg.mask_ratios[0]), model, taus, seed=cfg.world_seed, lidar=LidarCfg(device=cfg.lidar_device)
+        EnvCfg(mask_ratio=cfg.mask_ratios[0]),
+        model,
+        taus,
+        seed=cfg.world_seed,
+        world=cfg.world,
+        lidar=LidarCfg(device=cfg.lidar_device),
     )
     for _ in range(cfg.slots):
         source.advance(torch.ones(1, dtype=torch.bool))
