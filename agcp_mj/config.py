@@ -287,8 +287,9 @@ class VehicleControlCfg:
         )
 
 
-SIGNAL_OFFSETS = ("scene", "random")
-"""Where each junction's cycle offset comes from: the scene file (``offset_s``) or the world's seed."""
+SIGNAL_OFFSETS = ("scene", "shifted", "random")
+"""Where each junction's cycle offset comes from: the scene file (``offset_s``), the scene file shifted by
+one draw from the world's seed, or a draw per junction."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -307,7 +308,9 @@ class SignalCfg:
     """All-red clearance after each yellow."""
     offsets: str = "scene"
     """Cycle offsets of the junctions (``SIGNAL_OFFSETS``): ``scene`` reads ``offset_s`` of each
-    ``junction:<id>`` text (0 without one), ``random`` draws them from the world's seed."""
+    ``junction:<id>`` text (0 without one); ``shifted`` adds one offset drawn from the world's seed to all of
+    them (the scene's coordination kept, the phase at the start varies); ``random`` draws each junction's
+    from the seed (uncoordinated: queues spill back more)."""
 
     def __post_init__(self) -> None:
         check_min(self, ("green_s", "yellow_s"), 0, strict=True)

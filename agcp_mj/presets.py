@@ -7,7 +7,8 @@
 - ``urban``: the 4 x 4 street grid of ``assets/scenes/urban.xml`` (3 x 3 blocks lined with 10-60 m
   buildings, 16 signalled four-way junctions, parked cars and trucks along the curbs), the other CAVs on
   streets 50-250 m from the ego, one RSU at the junction the ego drives towards, an escort UAV and a patrol
-  UAV above the street. Signal offsets are drawn from each world's seed.
+  UAV above the street. Signals run in step at every junction (the scene's offsets), shifted as a whole by
+  a draw from each world's seed.
 
 Every preset keeps Table I's agent counts (5 CAVs, 2 UAVs, 1 RSU), so the decision env's candidates are
 the same on all of them. On the command line, ``--world.preset NAME`` makes the preset's values the defaults
@@ -50,11 +51,11 @@ def _urban() -> WorldCfg:
             truck_speed_mps=(8.0, 12.0),
             min_spawn_gap_m=6.0,
             num_parked=220,
-            parked_truck_fraction=0.3,
+            parked_truck_fraction=0.35,
         ),
         uav=UavCfg(patrol_route="patrol_0", escort_turn_rate=True),
         vehicle_control=VehicleControlCfg(curvature_feedforward=0.0),
-        signals=SignalCfg(green_s=15.0, yellow_s=3.0, all_red_s=2.0, offsets="random"),
+        signals=SignalCfg(green_s=15.0, yellow_s=3.0, all_red_s=2.0, offsets="shifted"),
     )
 
 

@@ -35,10 +35,9 @@ from agcp_mj.comm.visibility import cav_link_states
 from agcp_mj.config import PRESET_NAMES, BevGridCfg, LidarCfg, check_min, to_jsonable
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import WorldLidar
-from agcp_mj.perception.dataset import vehicle_hits
+from agcp_mj.perception.dataset import in_ego_grid, vehicle_hits
 from agcp_mj.presets import world_preset
 from agcp_mj.scene import World
-from agcp_mj.scene.world import quat_to_mat
 
 STATS_VERSION = 1
 
@@ -81,15 +80,7 @@ def frame_counts(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict[str,
     agents = lidar.agents
     hits = vehicle_hits(world, scan) > 0  # [S, V]
     types = np.array([a.type for a in agents])
-    ego = agents[0]
-    boxes = world.boxes()
-    local = (boxes[:, :3] - ego.pos) @ quat_to_mat(ego.quat[None])[0]
-    in_grid = (
-        (local[:, 0] >= grid.x_range_m[0])
-        & (local[:, 0] < grid.x_range_m[1])
-        & (local[:, 1] >= grid.y_range_m[0])
-        & (local[:, 1] < grid.y_range_m[1])
-    )
+    in_grid = in_ego_grid(world.boxes(), agents[0].pose, grid)
     in_grid[0] = False  # the ego (vehicle 0)
     coop = in_grid & hits.any(0)
     by_cav, by_uav, by_rsu = (hits[types == t].any(0) for t in ("cav", "uav", "rsu"))

@@ -1,5 +1,7 @@
 """Scene statistics: what the ego, the partners and the air see, counted on a scene with a known answer."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -49,5 +51,5 @@ def test_summary_pools_frames_per_seed_and_averages_seeds():
 
 
 def test_stats_config_refuses_unknown_presets():
-    with pytest.raises(ValueError, match="ScenarioStatsCfg.presets: unknown preset 'mars'"):
+    with pytest.raises(ValueError, match=re.escape("ScenarioStatsCfg.presets: unknown preset 'mars'")):
         ScenarioStatsCfg(presets=("mars",))

@@ -11,11 +11,11 @@ Layout (world frame, metres, x east, y north, right-hand traffic): a grid of 4 x
 both sides, extended 80 m beyond the outer junctions to the map edge. Each of the 16 four-way junctions has
 a connector lane for every movement (left from the inner lane, straight from both, right from the outer
 lane) with continuous curvature, stop lines 20 m from its centre and two signal phases (east-west, then
-north-south; a left turn gives way to oncoming traffic). Buildings 10-60 m tall (at most 25 m at the
-corners) line every block face from the back of the sidewalk, 12.5 m off the street centre line, so a
-vehicle at a stop line does not see into the cross street; parking rows run along 70 % of the curbs; an
-RSU mount stands at a corner of every junction (mount 0 at the junction the ego drives towards); two UAV
-patrol routes follow the streets the ego starts on.
+north-south, in step at every junction; a left turn gives way to oncoming traffic). Buildings 10-60 m tall
+(at most 25 m at the corners) line every block face from the back of the sidewalk, 12.5 m off the street
+centre line, so a vehicle at a stop line does not see into the cross street; parking rows run along 70 % of
+the curbs; an RSU mount stands at a corner of every junction (mount 0 at the junction the ego drives
+towards); two UAV patrol routes follow the streets the ego starts on.
 """
 
 from __future__ import annotations
@@ -52,8 +52,6 @@ TURN_LATERAL_ACCEL_MPS2 = 2.5
 PARKING_CLEAR_M = 4.0
 """Parking rows stop this far from stop lines and from where exit lanes begin."""
 PARKING_SHARE = 0.7
-SIGNAL_PHASE_S = 20.0
-"""Green + yellow + all-red of the urban preset's signals: the scene's offsets make a green wave along x."""
 SEED = 11
 
 CENTRES = (np.arange(STREETS) - (STREETS - 1) / 2) * SPACING_M
@@ -357,12 +355,9 @@ def routes_xml() -> list[str]:
 
 
 def junctions_xml() -> list[str]:
-    """Offsets of a green wave along x: each junction one phase later than its western neighbour."""
-    return [
-        f'    <text name="junction:j{c}{r}" data="offset_s={(c * SIGNAL_PHASE_S) % (2 * SIGNAL_PHASE_S):g}"/>'
-        for c in range(STREETS)
-        for r in range(STREETS)
-    ]
+    """Simultaneous offsets (every junction's east-west phase green at once): on blocks this short, queues
+    then clear at the same time as the ones behind them, and none spills back into the junction before."""
+    return [f'    <text name="junction:j{c}{r}" data="offset_s=0"/>' for c in range(STREETS) for r in range(STREETS)]
 
 
 def main() -> None:

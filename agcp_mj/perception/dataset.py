@@ -78,6 +78,18 @@ def vehicle_hits(world: World, scan: Scan) -> np.ndarray:
     return hits
 
 
+def in_ego_grid(boxes: np.ndarray, ego_pose: np.ndarray, grid: BevGridCfg) -> np.ndarray:
+    """Whether each box centre [V, 7] lies in the ego's BEV grid, taken in the ego's sensor frame (pose [7],
+    position and quaternion wxyz): [V] bool."""
+    local = (boxes[:, :3] - ego_pose[:3]) @ quat_to_mat(ego_pose[None, 3:])[0]
+    return (
+        (local[:, 0] >= grid.x_range_m[0])
+        & (local[:, 0] < grid.x_range_m[1])
+        & (local[:, 1] >= grid.y_range_m[0])
+        & (local[:, 1] < grid.y_range_m[1])
+    )
+
+
 def record_frame(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict:
     """Scans every agent of the world's current state: the arrays of one dataset frame."""
     scan = lidar.scan()
@@ -92,16 +104,7 @@ def record_frame(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict:
     hits = vehicle_hits(world, scan)
     poses = np.array([a.pose for a in agents])
     boxes = world.boxes().astype(np.float32)
-    # cooperative ground truth, in the ego sensor frame
-    ego = poses[0]
-    rot = quat_to_mat(ego[None, 3:])[0]
-    local = (boxes[:, :3] - ego[:3]) @ rot
-    in_grid = (
-        (local[:, 0] >= grid.x_range_m[0])
-        & (local[:, 0] < grid.x_range_m[1])
-        & (local[:, 1] >= grid.y_range_m[0])
-        & (local[:, 1] < grid.y_range_m[1])
-    )
+    in_grid = in_ego_grid(boxes, poses[0], grid)  # cooperative ground truth, in the ego sensor frame
     is_ego = np.array([v.role == "ego" for v in world.plan.vehicles])
     coop = in_grid & (hits.sum(0) > 0) & ~is_ego
     return {

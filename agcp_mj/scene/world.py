@@ -117,10 +117,12 @@ class World:
                 phases[k] = max(phases[k], lane.signal[1] + 1)
         self.topology.bind_signals(self.network, names)
         cfg = self.cfg.signals
-        if cfg.offsets == "random":  # a stream of its own: the agents' draws stay those of the seed
-            offsets = np.random.default_rng((self.cfg.seed, 1)).uniform(0.0, phases * cfg.phase_s)
-        else:
-            offsets = np.array([self.info.junctions[n] for n in names], dtype=float)
+        offsets = np.array([self.info.junctions[n] for n in names], dtype=float)
+        rng = np.random.default_rng((self.cfg.seed, 1))  # a stream of its own: the agents' draws stay the seed's
+        if cfg.offsets == "random":
+            offsets = rng.uniform(0.0, phases * cfg.phase_s)
+        elif cfg.offsets == "shifted" and len(names):
+            offsets = offsets + rng.uniform(0.0, phases.max() * cfg.phase_s)
         return Signals(names, offsets, phases, cfg)
 
     def _bind_vehicles(self) -> None:

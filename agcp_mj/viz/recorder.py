@@ -7,6 +7,7 @@ Entities (world frame, Z up, metres; timelines ``slot`` (sequence) and ``sim_tim
 - ``/world/scene`` (static): the scene's fixed boxes (road, buildings, poles);
 - ``/world/vehicles``: every vehicle's box (ego green, CAVs blue, background grey, parked brown); ``/world/uavs``;
   ``/world/rsus``;
+- ``/world/signals``: a light over every signalled stop line, green, yellow or red;
 - ``/world/points/<agent>``: each agent's LiDAR returns (every ``decimate``-th), coloured by agent type;
 - ``/world/gt``: the cooperative ground truth (white); ``/world/detections``: the ego's fused detections at
   score >= ``score_min``, true positives (IoU >= 0.5 with a GT box) green, false positives red;
@@ -35,10 +36,14 @@ from agcp_mj.paths import asset_path
 from agcp_mj.perception.ap import match_frame
 from agcp_mj.perception.detector import decode
 from agcp_mj.perception.subsets import SubsetFuser
+from agcp_mj.scene.junctions import GREEN, RED, YELLOW
 from agcp_mj.scene.world import quat_to_mat
 
 TYPE_COLORS = {"cav": (40, 110, 255), "uav": (255, 150, 0), "rsu": (230, 40, 40)}
 """Agent-type colours of point clouds and links (the paper's Fig. 1: UAV orange, CAV blue, RSU red)."""
+SIGNAL_COLORS = {GREEN: (40, 200, 60), YELLOW: (240, 200, 0), RED: (220, 30, 30)}
+SIGNAL_HEIGHT_M = 5.0
+"""Height of the drawn signal lights above their stop lines."""
 ROLE_COLORS = {"ego": (40, 200, 80), "cav": (40, 110, 255), "background": (150, 150, 150), "parked": (140, 100, 60)}
 
 
@@ -97,6 +102,16 @@ def _level_to_world(boxes: np.ndarray, ego_pose: np.ndarray, heights: str) -> np
 def _boxes(rr, boxes: np.ndarray, colors, labels=None):
     return rr.Boxes3D(centers=boxes[:, :3], half_sizes=boxes[:, 3:6] / 2, quaternions=_quat_xyzw_of_yaw(boxes[:, 6]),
                       colors=colors, labels=labels)  # fmt: skip
+
+
+def signal_lights(world) -> tuple[np.ndarray, np.ndarray]:
+    """Positions [N, 3] (``SIGNAL_HEIGHT_M`` over the end of every signalled lane) and states [N] (``GREEN``,
+    ``YELLOW``, ``RED``) of a world's signals now."""
+    lanes = np.flatnonzero(world.topology.signal_junction >= 0)
+    net = world.network
+    xy = net.points[lanes, net.count[lanes] - 1]
+    pos = np.concatenate([xy, np.full((len(lanes), 1), SIGNAL_HEIGHT_M)], axis=1)
+    return pos, world.controller.stop_lines.lane_state(world.data.time, lanes)
 
 
 def _image(a: torch.Tensor) -> np.ndarray:
@@ -176,6 +191,7 @@ class EpisodeRecorder:
             roles = [v.role for v in self.world.plan.vehicles]
             boxes = _boxes(rr, raw["boxes"], [ROLE_COLORS[r] for r in roles], list(self.world.vehicle_names))
             rec.log("/world/vehicles", boxes)
+            self._log_signals()
             self._log_points(raw)
             self._log_perception(entry, live, raw)
         else:
@@ -193,6 +209,12 @@ class EpisodeRecorder:
         self._log_links(entry, pos)
         self._log_metrics(entry)
         self.slot += 1
+
+    def _log_signals(self) -> None:
+        pos, state = signal_lights(self.world)
+        if len(pos):
+            colors = [SIGNAL_COLORS[int(x)] for x in state]
+            self.rec.log("/world/signals", self.rr.Points3D(pos, colors=colors, radii=0.8))
 
     def _log_points(self, raw) -> None:
         poses = raw["poses"]

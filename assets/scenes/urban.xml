@@ -1291,18 +1291,18 @@
     <text name="junction:j01" data="offset_s=0"/>
     <text name="junction:j02" data="offset_s=0"/>
     <text name="junction:j03" data="offset_s=0"/>
-    <text name="junction:j10" data="offset_s=20"/>
-    <text name="junction:j11" data="offset_s=20"/>
-    <text name="junction:j12" data="offset_s=20"/>
-    <text name="junction:j13" data="offset_s=20"/>
+    <text name="junction:j10" data="offset_s=0"/>
+    <text name="junction:j11" data="offset_s=0"/>
+    <text name="junction:j12" data="offset_s=0"/>
+    <text name="junction:j13" data="offset_s=0"/>
     <text name="junction:j20" data="offset_s=0"/>
     <text name="junction:j21" data="offset_s=0"/>
     <text name="junction:j22" data="offset_s=0"/>
     <text name="junction:j23" data="offset_s=0"/>
-    <text name="junction:j30" data="offset_s=20"/>
-    <text name="junction:j31" data="offset_s=20"/>
-    <text name="junction:j32" data="offset_s=20"/>
-    <text name="junction:j33" data="offset_s=20"/>
+    <text name="junction:j30" data="offset_s=0"/>
+    <text name="junction:j31" data="offset_s=0"/>
+    <text name="junction:j32" data="offset_s=0"/>
+    <text name="junction:j33" data="offset_s=0"/>
     <numeric name="parking:ew0_0_e" data="-240 -158.25 -174 -158.25"/>
     <numeric name="parking:ew0_1_e" data="-126 -158.25 -74 -158.25"/>
     <numeric name="parking:ew0_2_e" data="-26 -158.25 26 -158.25"/>

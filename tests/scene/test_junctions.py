@@ -89,7 +89,7 @@ def test_a_car_stops_at_red_and_drives_on_at_green(tmp_path):
         if lane != "in_e" and crossed_at is None:
             crossed_at = world.time_s
     assert stood_at, "the ego never stopped at the red light"
-    assert 0.5 < min(stood_at) and max(stood_at) < 3.0  # standing just before the line
+    assert min(stood_at) > 0.5 and max(stood_at) < 3.0  # standing just before the line
     assert crossed_at is not None and 15.0 <= crossed_at < 22.0  # went when it turned green
     assert world.controller.stop_lines.red_crossings == []
 

@@ -45,8 +45,10 @@ def test_urban_grid_has_junctions_with_every_movement_buildings_and_parking():
     assert len(info.parking) > 40
     spec = mujoco.MjSpec.from_file(str(asset_path("scenes", "urban.xml")))
     model = spec.compile()
-    heights = np.array([2 * model.geom_size[g, 2] for g in range(model.ngeom) if model.geom(g).name.startswith("building:")])
-    assert len(heights) > 100 and 10.0 <= heights.min() and heights.max() <= 60.0 and heights.max() > 40.0
+    heights = np.array(
+        [2 * model.geom_size[g, 2] for g in range(model.ngeom) if model.geom(g).name.startswith("building:")]
+    )
+    assert len(heights) > 100 and heights.min() >= 10.0 and heights.max() <= 60.0 and heights.max() > 40.0
 
 
 def test_presets_share_table_one_agents_and_the_expressway_is_the_default():
@@ -88,7 +90,7 @@ def test_urban_cavs_start_on_other_streets_and_parked_vehicles_are_static_target
     assert (hits[:, parked].sum(0) > 0).sum() >= 5  # the agents' LiDARs see parked vehicles
     # a segment through a parked truck is blocked by a vehicle (NLoSv), not by static structure (NLoS)
     truck = next(i for i in parked if world.plan.vehicles[i].kind == "truck")
-    x, y, z, length, width, _, yaw = world.boxes()[truck]
+    x, y, _, _, width, _, yaw = world.boxes()[truck]
     side = np.array([-np.sin(yaw), np.cos(yaw), 0.0]) * (width / 2 + 0.5)
     a, b = np.array([x, y, 1.5]) - side, np.array([x, y, 1.5]) + side
     seg = lidar.caster.segment_hits(a[None, None], b[None, None])

@@ -235,17 +235,17 @@ def test_junction_text_without_signals_and_parking_off_road(tmp_path):
 
 def test_parking_and_cav_settings_the_scene_cannot_meet(tmp_path):
     path = _junction_scene(tmp_path, _plus())
-    with pytest.raises(ValueError, match="TrafficCfg.num_parked: scene scene.xml has no parking row"):
+    with pytest.raises(ValueError, match=re.escape("TrafficCfg.num_parked: scene scene.xml has no parking row")):
         World.from_mjcf(path, world_cfg(path, traffic={"ego_lane": "in_e", "num_parked": 2}))
-    with pytest.raises(ValueError, match="TrafficCfg.ego_lane: scene scene.xml has no lane 'j_e_s' outside"):
+    with pytest.raises(ValueError, match=re.escape("TrafficCfg.ego_lane: scene scene.xml has no lane 'j_e_s' outside")):
         World.from_mjcf(path, world_cfg(path, traffic={"ego_lane": "j_e_s"}))
-    with pytest.raises(ValueError, match="TrafficCfg.cav_placement: must be one of window, network"):
+    with pytest.raises(ValueError, match=re.escape("TrafficCfg.cav_placement: must be one of window, network")):
         TrafficCfg(cav_placement="anywhere")
-    with pytest.raises(ValueError, match="SignalCfg.offsets: must be one of scene, random"):
+    with pytest.raises(ValueError, match=re.escape("SignalCfg.offsets: must be one of scene, shifted, random")):
         from agcp_mj.config import SignalCfg
 
         SignalCfg(offsets="later")
-    with pytest.raises(ValueError, match="WorldCfg.preset: unknown preset 'mars'"):
+    with pytest.raises(ValueError, match=re.escape("WorldCfg.preset: unknown preset 'mars'")):
         WorldCfg(preset="mars")
 
 

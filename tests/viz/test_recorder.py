@@ -78,3 +78,25 @@ def test_a_trace_replay_records_agents_links_and_metrics(tmp_path):
     assert [len(c) for c in _rows(store, "/world/uavs", "Boxes3D:centers")] == [2] * 5
     logged = [v[0] for v in _rows(store, "/metrics/tchebycheff", "Scalars:scalars")]
     assert logged == pytest.approx([float(e["tchebycheff"][0]) for e in log]) and len(logged) == 5
+
+
+def test_signal_lights_stand_over_the_stop_lines_and_change_with_the_phases(tmp_path):
+    from agcp_mj import World
+    from agcp_mj.config import SignalCfg
+    from agcp_mj.scene.junctions import GREEN, RED
+    from agcp_mj.viz.recorder import signal_lights
+    from tests.scene.factory import PLUS_ROADS, plus_junction_lanes, scene_xml, world_cfg, write_scene
+
+    lanes = plus_junction_lanes(phases={"e": 0, "w": 0, "n": 1, "s": 1})
+    path = write_scene(tmp_path, scene_xml(lanes, road=PLUS_ROADS))
+    cfg = world_cfg(path, traffic={"ego_lane": "in_e"}, signals=SignalCfg(green_s=10.0, yellow_s=3.0, all_red_s=2.0))
+    world = World.from_mjcf(path, cfg)
+    pos, state = signal_lights(world)
+    assert len(pos) == 4 and np.allclose(np.sort(np.abs(pos[:, :2]).max(1)), 20.0)  # 20 m from the centre
+    east = [i for i, p in enumerate(pos) if p[0] < -19]  # the stop line of in_e
+    north = [i for i, p in enumerate(pos) if p[1] < -19]  # of in_n (driving north)
+    assert state[east[0]] == GREEN and state[north[0]] == RED
+    for _ in range(80):  # 16 s: phase 1 is green
+        world.step_slot()
+    _, state = signal_lights(world)
+    assert state[east[0]] == RED and state[north[0]] == GREEN
