@@ -129,6 +129,10 @@ class TrafficCfg:
     ``cav_distance_m`` from the ego."""
     cav_distance_m: tuple[float, float] = (50.0, 250.0)
     """Distance range from the ego of the other CAVs with ``cav_placement="network"``."""
+    cavs_on_ego_street: int = 0
+    """With ``cav_placement="network"``: how many of the other CAVs start on the ego's street (lanes
+    parallel to the ego's, either direction, within 10 m of its line), still at a
+    distance in ``cav_distance_m``; the rest anywhere."""
     num_parked: int = 0
     """Parked cars and trucks on the scene's parking rows (``parking:<id>``): static occluders and detection
     targets."""
@@ -151,6 +155,12 @@ class TrafficCfg:
             f"must be one of {', '.join(CAV_PLACEMENTS)}, got {self.cav_placement!r}",
         )
         _check_range(self, "cav_distance_m")
+        _check(
+            0 <= self.cavs_on_ego_street < max(self.num_cavs, 1),
+            self,
+            "cavs_on_ego_street",
+            f"must be in [0, num_cavs - 1 = {self.num_cavs - 1}], got {self.cavs_on_ego_street}",
+        )
         _check(self.parked_gap_m >= 0.2, self, "parked_gap_m", f"must be >= 0.2, got {self.parked_gap_m}")
         _check(self.cav_window_m > 0, self, "cav_window_m", f"must be > 0, got {self.cav_window_m}")
         _check(self.min_spawn_gap_m >= 2.0, self, "min_spawn_gap_m", f"must be >= 2, got {self.min_spawn_gap_m}")

@@ -5,10 +5,10 @@
 - ``expressway-dense``: the same road with four times the background traffic (96 vehicles), 40 % of it
   trucks (what hides vehicles on a highway), and the other CAVs spread over about 250 m around the ego.
 - ``urban``: the 4 x 4 street grid of ``assets/scenes/urban.xml`` (3 x 3 blocks lined with 10-60 m
-  buildings, 16 signalled four-way junctions, parked cars and trucks along the curbs), the other CAVs on
-  streets 50-250 m from the ego, one RSU at the junction the ego drives towards, an escort UAV and a patrol
-  UAV above the street. Signals run in step at every junction (the scene's offsets), shifted as a whole by
-  a draw from each world's seed.
+  buildings, 16 signalled four-way junctions, parked cars and trucks along the curbs), the other CAVs
+  50-250 m from the ego (one on its street, the others anywhere on the network), one RSU at the junction
+  the ego drives towards, an escort UAV and a patrol UAV above the street. Signals run in step at every
+  junction (the scene's offsets), shifted as a whole by a draw from each world's seed.
 
 Every preset keeps Table I's agent counts (5 CAVs, 2 UAVs, 1 RSU), so the decision env's candidates are
 the same on all of them. On the command line, ``--world.preset NAME`` makes the preset's values the defaults
@@ -46,6 +46,7 @@ def _urban() -> WorldCfg:
             ego_start_s_m=(5.0, 30.0),
             cav_placement="network",
             cav_distance_m=(50.0, 250.0),
+            cavs_on_ego_street=1,
             cav_speed_mps=(10.0, 13.9),
             car_speed_mps=(9.0, 13.9),
             truck_speed_mps=(8.0, 12.0),

@@ -13,13 +13,15 @@ cooperative ground truth) is read:
 - the wall time of ``World.step_slot`` (physics and controllers), per slot and per moving vehicle, and the
   mean speed of the moving vehicles.
 
-Each (preset, seed) is one job, saved to ``out/parts/`` when done (a rerun skips finished jobs); the summary
+Each (preset, seed) is one job, saved to ``out/parts/`` when done with a digest of its world config (a
+rerun skips finished jobs whose preset has not changed since, and redoes the others); the summary
 (mean and standard deviation over seeds of the per-seed values) goes to ``out/scenarios.json`` and, with
 ``--doc``, to a markdown page.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import time
@@ -103,6 +105,23 @@ def frame_counts(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict[str,
     return counts
 
 
+def world_digest(preset: str, seed: int) -> str:
+    """A digest of the world config of (preset, seed), the scene by its file name and content."""
+    cfg = world_preset(preset, seed=seed)
+    fields = to_jsonable(asdict(cfg)) | {"scene": cfg.scene.name}
+    text = json.dumps(fields, sort_keys=True) + cfg.scene.read_text()
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def part_is_current(path: Path, preset: str, seed: int) -> bool:
+    if not path.exists():
+        return False
+    try:
+        return json.loads(path.read_text()).get("world_digest") == world_digest(preset, seed)
+    except json.JSONDecodeError:
+        return False
+
+
 def _job(job: tuple[ScenarioStatsCfg, str, int, Path]) -> int:
     cfg, preset, seed, path = job
     world = World.build(world_preset(preset, seed=seed))
@@ -118,6 +137,7 @@ def _job(job: tuple[ScenarioStatsCfg, str, int, Path]) -> int:
     result = {
         "preset": preset,
         "seed": seed,
+        "world_digest": world_digest(preset, seed),
         "moving": world.num_moving,
         "parked": len(world.vehicle_body) - world.num_moving,
         "frames": {k: [f.get(k, 0.0) for f in frames] for k in frames[0]},
@@ -200,7 +220,7 @@ def run_scenario_stats(cfg: ScenarioStatsCfg) -> dict:
     meta.write_text(json.dumps(to_jsonable(key), indent=2))
     jobs = [(cfg, p, cfg.seed + k, parts_dir / f"{p}_seed{cfg.seed + k}.json")
             for p in cfg.presets for k in range(cfg.seeds)]  # fmt: skip
-    todo = [j for j in jobs if not j[3].exists()]
+    todo = [j for j in jobs if not part_is_current(j[3], j[1], j[2])]
     bar = tqdm(total=len(todo), desc="scene stats", unit="world", disable=not cfg.progress)
     if todo and cfg.workers > 1:  # the first job compiles the LiDAR kernels into Warp's cache for the workers
         bar.update(_job(todo.pop(0)))
@@ -271,7 +291,7 @@ def scenarios_markdown(payload: dict, cfg: ScenarioStatsCfg) -> str:
         "| `expressway-dense` | the same | 4x the background traffic (96 vehicles), 40 % trucks, the CAVs "
         "spread over about 250 m |",
         "| `urban` | `assets/scenes/urban.xml` | 4 x 4 streets, 16 signalled junctions, 10-60 m buildings, "
-        "parked cars and trucks, the CAVs on streets 50-250 m from the ego |",
+        "parked cars and trucks, the CAVs 50-250 m from the ego (one on its street) |",
         "",
         "## Statistics",
         "",
@@ -318,8 +338,11 @@ def scenarios_markdown(payload: dict, cfg: ScenarioStatsCfg) -> str:
         "```",
         "",
         f"on {m['cpu']} ({m['cores']} cores), MuJoCo {m['mujoco']}, {m['date'][:10]}; the wall times depend on the "
-        "machine. `agcp bench physics --world.preset urban` compares the physics cost with the expressway's in "
-        "one run.",
+        f"machine and on the {cfg.workers} job(s) running side by side. `agcp bench physics --world.preset urban` "
+        "compares the physics cost with the expressway's in one quiet run. The longest stand above covers the "
+        f"{cfg.slots} slots measured; ten simulated minutes of the urban traffic (contacts, red crossings, "
+        "standing against the signal cycle, lateral error in turns) are the slow tests of "
+        "`tests/scene/test_urban.py`.",
         "",
     ]
     return "\n".join(lines)

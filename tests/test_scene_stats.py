@@ -8,7 +8,7 @@ import pytest
 from agcp_mj import World
 from agcp_mj.config import BevGridCfg
 from agcp_mj.lidar import WorldLidar
-from agcp_mj.scene_stats import ScenarioStatsCfg, frame_counts, summarize
+from agcp_mj.scene_stats import ScenarioStatsCfg, frame_counts, part_is_current, summarize, world_digest
 from tests.scene.factory import scene_xml, world_cfg, write_scene
 
 ROADS = (
@@ -53,3 +53,14 @@ def test_summary_pools_frames_per_seed_and_averages_seeds():
 def test_stats_config_refuses_unknown_presets():
     with pytest.raises(ValueError, match=re.escape("ScenarioStatsCfg.presets: unknown preset 'mars'")):
         ScenarioStatsCfg(presets=("mars",))
+
+
+def test_a_rerun_redoes_parts_made_with_another_world_config(tmp_path):
+    """Finished parts are skipped only while their preset still builds the same world."""
+    part = tmp_path / "urban_seed0.json"
+    assert not part_is_current(part, "urban", 0)
+    part.write_text('{"world_digest": "0123456789abcdef"}')  # made before the preset changed
+    assert not part_is_current(part, "urban", 0)
+    part.write_text(f'{{"world_digest": "{world_digest("urban", 0)}"}}')
+    assert part_is_current(part, "urban", 0)
+    assert world_digest("urban", 0) != world_digest("urban", 1) != world_digest("expressway", 1)

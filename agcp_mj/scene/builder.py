@@ -32,6 +32,8 @@ SPAWN_LIFT_M = 0.01
 LANE_END_MARGIN_M = 40.0
 SAME_DIRECTION_RAD = np.pi / 4
 NEARBY_LANE_M = 15.0
+STREET_HALF_WIDTH_M = 10.0
+"""Lanes whose every point lies within this of the ego lane's line (and parallel to it) are the ego's street."""
 SPAWN_TRIES = 400
 
 
@@ -251,6 +253,23 @@ def _cav_spots_network(
     return lanes, ranges
 
 
+def _on_street(
+    network: LaneNetwork, lanes: list[int], ranges: list[tuple[float, float]], ego_xy: np.ndarray, ego_yaw: float
+) -> tuple[list[int], list[tuple[float, float]]]:
+    """The subset of ``lanes`` (with their ``ranges``) that run along the ego's street: parallel to the ego's
+    heading, either direction, every point within ``STREET_HALF_WIDTH_M`` of the line through the ego."""
+    along = np.array([np.cos(ego_yaw), np.sin(ego_yaw)])
+    keep = []
+    for k, i in enumerate(lanes):
+        rel = network.lanes[i].points - ego_xy
+        lateral = np.abs(rel[:, 0] * along[1] - rel[:, 1] * along[0])
+        heading = network.lanes[i].points[-1] - network.lanes[i].points[0]
+        cos = abs(float(heading @ along)) / max(float(np.linalg.norm(heading)), 1e-9)
+        if lateral.max() < STREET_HALF_WIDTH_M and cos > np.cos(SAME_DIRECTION_RAD / 4):
+            keep.append(k)
+    return [lanes[k] for k in keep], [ranges[k] for k in keep]
+
+
 def plan_agents(
     info: SceneInfo,
     network: LaneNetwork,
@@ -283,6 +302,7 @@ def plan_agents(
     if traffic.cav_placement == "network":
         near_lanes, near_ranges = _cav_spots_network(network, topology, ego_xy[0], traffic.cav_distance_m)
         where = f"cav_distance_m={traffic.cav_distance_m} from the ego"
+        street_lanes, street_ranges = _on_street(network, near_lanes, near_ranges, ego_xy[0], float(ego_yaw[0]))
     else:  # other CAVs: lanes of the ego's direction near the ego, within the CAV window
         near_lanes, near_ranges = [], []
         for i, _lane in enumerate(network.lanes):
@@ -297,7 +317,16 @@ def plan_agents(
                     near_ranges.append((s_lo, s_hi))
         where = f"cav_window_m={traffic.cav_window_m} of the ego"
     for k in range(1, traffic.num_cavs):
-        spot = spawner.sample(rng, near_lanes, near_ranges, car_half)
+        on_street = traffic.cav_placement == "network" and k <= traffic.cavs_on_ego_street
+        if on_street:
+            spot = spawner.sample(rng, street_lanes, street_ranges, car_half)
+            if spot is None:
+                raise ValueError(
+                    f"TrafficCfg.cavs_on_ego_street: could not place {traffic.cavs_on_ego_street} CAVs on the "
+                    f"street of {traffic.ego_lane} within {where}"
+                )
+        else:
+            spot = spawner.sample(rng, near_lanes, near_ranges, car_half)
         if spot is None:
             raise ValueError(
                 f"TrafficCfg.num_cavs: could not place {traffic.num_cavs} CAVs within {where} "
