@@ -161,6 +161,12 @@ class TrafficCfg:
             "cavs_on_ego_street",
             f"must be in [0, num_cavs - 1 = {self.num_cavs - 1}], got {self.cavs_on_ego_street}",
         )
+        _check(
+            self.cavs_on_ego_street == 0 or self.cav_placement == "network",
+            self,
+            "cavs_on_ego_street",
+            f"needs cav_placement='network', got {self.cav_placement!r}",
+        )
         _check(self.parked_gap_m >= 0.2, self, "parked_gap_m", f"must be >= 0.2, got {self.parked_gap_m}")
         _check(self.cav_window_m > 0, self, "cav_window_m", f"must be > 0, got {self.cav_window_m}")
         _check(self.min_spawn_gap_m >= 2.0, self, "min_spawn_gap_m", f"must be >= 2, got {self.min_spawn_gap_m}")

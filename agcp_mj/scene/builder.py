@@ -317,19 +317,16 @@ def plan_agents(
                     near_ranges.append((s_lo, s_hi))
         where = f"cav_window_m={traffic.cav_window_m} of the ego"
     for k in range(1, traffic.num_cavs):
-        on_street = traffic.cav_placement == "network" and k <= traffic.cavs_on_ego_street
-        if on_street:
+        if k <= traffic.cavs_on_ego_street:  # only with cav_placement="network" (TrafficCfg checks)
             spot = spawner.sample(rng, street_lanes, street_ranges, car_half)
-            if spot is None:
-                raise ValueError(
-                    f"TrafficCfg.cavs_on_ego_street: could not place {traffic.cavs_on_ego_street} CAVs on the "
-                    f"street of {traffic.ego_lane} within {where}"
-                )
+            within = f"the ego's street ({traffic.ego_lane}) at {where}"
+            field, count = "cavs_on_ego_street", traffic.cavs_on_ego_street
         else:
             spot = spawner.sample(rng, near_lanes, near_ranges, car_half)
+            field, count, within = "num_cavs", traffic.num_cavs, where
         if spot is None:
             raise ValueError(
-                f"TrafficCfg.num_cavs: could not place {traffic.num_cavs} CAVs within {where} "
+                f"TrafficCfg.{field}: could not place {count} CAVs within {within} "
                 f"with min_spawn_gap_m={traffic.min_spawn_gap_m}"
             )
         vehicles.append(
