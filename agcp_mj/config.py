@@ -140,6 +140,10 @@ class TrafficCfg:
     """Share of parked vehicles that are trucks."""
     parked_gap_m: float = 1.0
     """Minimum bumper-to-bumper gap between parked vehicles of one row."""
+    turn_weights: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    """Relative chance of a vehicle taking a left, straight or right connector where its lane offers
+    several (a connector turning more than ``scene.routing.TURN_RAD`` either way is a turn); equal weights draw the
+    successors uniformly."""
 
     def __post_init__(self) -> None:
         _check(self.num_cavs >= 1, self, "num_cavs", f"needs >= 1 (the ego), got {self.num_cavs}")
@@ -166,6 +170,12 @@ class TrafficCfg:
             self,
             "cavs_on_ego_street",
             f"needs cav_placement='network', got {self.cav_placement!r}",
+        )
+        _check(
+            len(self.turn_weights) == 3 and min(self.turn_weights) > 0.0,
+            self,
+            "turn_weights",
+            f"needs three weights > 0 (left, straight, right), got {self.turn_weights}",
         )
         _check(self.parked_gap_m >= 0.2, self, "parked_gap_m", f"must be >= 0.2, got {self.parked_gap_m}")
         _check(self.cav_window_m > 0, self, "cav_window_m", f"must be > 0, got {self.cav_window_m}")

@@ -7,7 +7,8 @@
 - ``urban``: the 4 x 4 street grid of ``assets/scenes/urban.xml`` (3 x 3 blocks lined with 10-60 m
   buildings, 16 signalled four-way junctions, parked cars and trucks along the curbs), the other CAVs
   50-250 m from the ego (one on its street, the others anywhere on the network), one RSU at the junction
-  the ego drives towards, an escort UAV and a patrol UAV above the street. Signals run in step at every
+  the ego drives towards, an escort UAV and a patrol UAV above the street. Three in four vehicles go straight
+  where their lane also offers a turn (``TrafficCfg.turn_weights``). Signals run in step at every
   junction (the scene's offsets), shifted as a whole by a draw from each world's seed.
 
 Every preset keeps Table I's agent counts (5 CAVs, 2 UAVs, 1 RSU), so the decision env's candidates are
@@ -40,8 +41,8 @@ def _urban() -> WorldCfg:
         preset="urban",
         scene=asset_path("scenes", "urban.xml"),
         traffic=TrafficCfg(
-            num_background=120,
-            truck_fraction=0.3,
+            num_background=100,
+            truck_fraction=0.35,
             ego_lane="ew1_1_e0",
             ego_start_s_m=(5.0, 30.0),
             cav_placement="network",
@@ -53,6 +54,7 @@ def _urban() -> WorldCfg:
             min_spawn_gap_m=6.0,
             num_parked=220,
             parked_truck_fraction=0.35,
+            turn_weights=(1.0, 3.0, 1.0),
         ),
         uav=UavCfg(patrol_route="patrol_0", escort_turn_rate=True),
         vehicle_control=VehicleControlCfg(curvature_feedforward=0.0),

@@ -1,10 +1,11 @@
 """Driving through a road network: which lanes a vehicle takes next (``Router``) and when it may cross the
 stop line ahead of it (``StopLines``).
 
-Routes are drawn lane by lane: when a vehicle enters a lane, the lane after its next one is drawn uniformly
-from the successors (connectors: left, straight, right), so that every vehicle always knows the two lanes
-ahead of it (for car following across the junction and for the room behind it). A draw depends only on
-(seed, vehicle, how many draws it made before), so a world continues bit-identically from a saved state.
+Routes are drawn lane by lane: when a vehicle enters a lane, the lane after its next one is drawn from the
+successors (connectors: left, straight, right; uniformly, or by ``TrafficCfg.turn_weights``), so that every
+vehicle always knows the two lanes ahead of it (for car following across the junction and for the room
+behind it). A draw depends only on (seed, vehicle, how many draws it made before), so a world continues
+bit-identically from a saved state.
 
 Stop lines (the end of a lane with a ``signal``): a vehicle commits to crossing once it is within its
 comfortable stopping distance of the line while the line is open to it: the signal is green, its connector
@@ -36,6 +37,9 @@ GAP_S = 5.0
 """A yielding vehicle crosses only when no vehicle approaching a connector it yields to is closer to that
 connector than this many seconds (at the approaching vehicle's speed, at least ``GAP_MIN_MPS``)."""
 GAP_MIN_MPS = 3.0
+TURN_RAD = 0.5
+"""A connector whose heading changes by more than this (either way) is a left or right turn for
+``TrafficCfg.turn_weights``; the others go straight."""
 RELEASE_M = 3.0
 """A yielding vehicle is released (or not) once its front is within this of its yield point."""
 
@@ -49,12 +53,27 @@ class Router:
         avoid_dead: vehicles [V] that never choose a lane leading only to map exits while another is left
             (CAVs, which are not recycled).
         seed: the world's seed.
+        turn_weights: relative chance of a left, straight and right successor; ``None`` (or equal weights)
+            draws uniformly.
     """
 
-    def __init__(self, topology: Topology, lane_idx: np.ndarray, avoid_dead: np.ndarray, seed: int):
+    def __init__(
+        self,
+        topology: Topology,
+        lane_idx: np.ndarray,
+        avoid_dead: np.ndarray,
+        seed: int,
+        turn_weights: tuple[float, float, float] | None = None,
+    ):
         self.topology = topology
         self.avoid_dead = np.asarray(avoid_dead, dtype=bool)
         self.seed = seed
+        self.weight: np.ndarray | None = None
+        """Draw weight of every lane as a successor [L] (``None``: uniform draws)."""
+        if turn_weights is not None and len(set(turn_weights)) > 1:
+            left, straight, right = turn_weights
+            turn = topology.turn_rad
+            self.weight = np.where(turn > TURN_RAD, left, np.where(turn < -TURN_RAD, right, straight))
         n = len(lane_idx)
         self.next = np.full(n, -1)
         self.next2 = np.full(n, -1)
@@ -72,7 +91,12 @@ class Router:
             succ = alive if len(alive) else succ
         rng = np.random.default_rng((self.seed, i, int(self.draws[i])))
         self.draws[i] += 1
-        return int(succ[rng.integers(len(succ))]) if len(succ) > 1 else int(succ[0])
+        if len(succ) == 1:
+            return int(succ[0])
+        if self.weight is None:
+            return int(succ[rng.integers(len(succ))])
+        cum = np.cumsum(self.weight[succ])
+        return int(succ[min(int(np.searchsorted(cum, rng.random() * cum[-1], side="right")), len(succ) - 1)])
 
     def plan(self, i: int, lane: int) -> None:
         """Draws the next two lanes of vehicle ``i``, which is now on ``lane``."""

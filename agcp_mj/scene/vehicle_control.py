@@ -82,6 +82,7 @@ class VehicleController:
         signals: the junctions' signals (none when omitted: the network has no signalled stop line).
         avoid_dead: vehicles [V] whose routes avoid map exits (default: ``stop_at_lane_end``).
         route_seed: seed of the route draws.
+        turn_weights: relative chance of a left, straight and right successor (default: uniform).
     """
 
     def __init__(
@@ -95,6 +96,7 @@ class VehicleController:
         signals: Signals | None = None,
         avoid_dead: np.ndarray | None = None,
         route_seed: int = 0,
+        turn_weights: tuple[float, float, float] | None = None,
     ):
         self.network = network
         self.params = params
@@ -105,7 +107,7 @@ class VehicleController:
         self.routed = bool(self.topology.num_successors.any())
         """Whether any lane continues into another (otherwise the route terms are skipped)."""
         avoid = stop_at_lane_end if avoid_dead is None else avoid_dead
-        self.router = Router(self.topology, self.lane_idx, avoid, route_seed)
+        self.router = Router(self.topology, self.lane_idx, avoid, route_seed, turn_weights)
         if signals is None:
             signals = Signals([], np.zeros(0), np.zeros(0, dtype=int), SignalCfg())
         self.stop_lines = StopLines(network, self.topology, signals, cfg, len(self.lane_idx))

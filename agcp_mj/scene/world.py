@@ -200,6 +200,7 @@ class World:
             signals=self.signals,
             avoid_dead=~self.is_background,
             route_seed=self.cfg.seed,
+            turn_weights=self.cfg.traffic.turn_weights,
         )
         speed = self.start_speed_mps
         yaw = self._vehicle_state()[1]  # at the spawn state (qpos0)

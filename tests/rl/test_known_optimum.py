@@ -29,7 +29,11 @@ def traces(tmp_path_factory):
     return load_trace_set(folder)
 
 
-@pytest.mark.parametrize("algo", ALGOS)
+DEFAULT_RUN = ("hppo-at",)
+"""The paper's learner runs in the default suite; the others (minutes together) under ``pytest -m slow``."""
+
+
+@pytest.mark.parametrize("algo", [a if a in DEFAULT_RUN else pytest.param(a, marks=pytest.mark.slow) for a in ALGOS])
 def test_the_learner_fuses_exactly_the_useful_candidate(traces, algo):
     torch.manual_seed(0)
     fast = PPOCfg(train_batch_size=128, minibatch_size=32, rollout_fragment_length=16, learning_rate=1e-3)

@@ -1,6 +1,7 @@
 """rsl-rl 5.5.1's PPO trains the attention actor-critic with the masked Bernoulli on a tiny partner-choice
 problem with a known optimum: pick exactly the available candidates whose first feature is positive."""
 
+import pytest
 import torch
 from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
@@ -30,6 +31,7 @@ class PickTheGoodOnes(VecEnv):
         return self.get_observations(), reward, done, {"time_outs": torch.zeros(self.num_envs, dtype=torch.bool)}
 
 
+@pytest.mark.slow  # about 30 s; the default suite's learner test is test_known_optimum's HPPO-AT
 def test_ppo_learns_the_masked_partner_choice(tmp_path):
     torch.manual_seed(0)
     env = PickTheGoodOnes()

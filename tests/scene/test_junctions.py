@@ -8,6 +8,7 @@ from agcp_mj import World
 from agcp_mj.config import SignalCfg
 from agcp_mj.scene.junctions import GREEN, RED, YELLOW, Signals, Topology
 from agcp_mj.scene.lanes import Lane, LaneNetwork, connector_polyline
+from agcp_mj.scene.routing import Router
 from tests.scene.factory import PLUS_ROADS, plus_junction_lanes, scene_xml, world_cfg, write_scene
 
 EW_NS = {"e": 0, "w": 0, "n": 1, "s": 1}
@@ -145,6 +146,17 @@ def test_routes_are_drawn_from_the_seed_and_survive_a_state_round_trip(tmp_path)
     for _ in range(30):
         world.step_slot()
     assert np.array_equal(world.data.qpos, reference)
+
+
+def test_turn_weights_set_how_many_vehicles_turn(tmp_path):
+    world = plus_world(tmp_path)
+    topo, idx = world.topology, world.network.index
+    start = np.full(3000, idx["in_e"])
+    movements = [idx["j_e_l"], idx["j_e_s"], idx["j_e_r"]]
+    for weights, expected in ((None, [1 / 3, 1 / 3, 1 / 3]), ((1.0, 3.0, 1.0), [0.2, 0.6, 0.2])):
+        router = Router(topo, start, np.zeros(len(start), dtype=bool), seed=0, turn_weights=weights)
+        share = [np.mean(router.next == m) for m in movements]
+        np.testing.assert_allclose(share, expected, atol=0.03)  # 3,000 draws: 3 sigma is under 0.03
 
 
 def test_topology_of_lanes_without_junctions_is_plain():

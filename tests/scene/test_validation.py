@@ -245,6 +245,8 @@ def test_parking_and_cav_settings_the_scene_cannot_meet(tmp_path):
         TrafficCfg(cavs_on_ego_street=5)
     with pytest.raises(ValueError, match=re.escape("TrafficCfg.cavs_on_ego_street: needs cav_placement='network'")):
         TrafficCfg(cavs_on_ego_street=1)
+    with pytest.raises(ValueError, match=re.escape("TrafficCfg.turn_weights: needs three weights > 0")):
+        TrafficCfg(turn_weights=(1.0, 0.0, 1.0))
     with pytest.raises(ValueError, match=re.escape("SignalCfg.offsets: must be one of scene, shifted, random")):
         from agcp_mj.config import SignalCfg
 
