@@ -68,7 +68,23 @@ PRESETS: dict[str, Callable[[], WorldCfg]] = {
     "urban": _urban,
 }
 """Preset name -> the function that makes its settings."""
-assert tuple(PRESETS) == PRESET_NAMES, "agcp_mj.config.PRESET_NAMES lists the presets of this module"
+PRESET_SUMMARIES: dict[str, tuple[str, str]] = {
+    "expressway": (
+        "`assets/scenes/expressway.xml`",
+        "the paper's highway; every shipped model, trace set and table was made on it",
+    ),
+    "expressway-dense": (
+        "the same",
+        "4x the background traffic (96 vehicles), 40 % trucks, the CAVs spread over about 250 m",
+    ),
+    "urban": (
+        "`assets/scenes/urban.xml`",
+        "4 x 4 streets, 16 signalled junctions, 10-60 m buildings, parked cars and trucks, the CAVs 50-250 m from "
+        "the ego (one on its street)",
+    ),
+}
+"""Preset name -> (its scene, what it is for), one table row of ``docs/scenarios.md``."""
+assert tuple(PRESETS) == tuple(PRESET_SUMMARIES) == PRESET_NAMES, "agcp_mj.config.PRESET_NAMES lists the presets"
 
 
 def world_preset(name: str, **changes: object) -> WorldCfg:

@@ -38,7 +38,7 @@ from agcp_mj.config import PRESET_NAMES, BevGridCfg, LidarCfg, check_min, to_jso
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import WorldLidar
 from agcp_mj.perception.dataset import in_ego_grid, vehicle_hits
-from agcp_mj.presets import world_preset
+from agcp_mj.presets import PRESET_SUMMARIES, world_preset
 from agcp_mj.scene import World
 
 STATS_VERSION = 1
@@ -286,12 +286,7 @@ def scenarios_markdown(payload: dict, cfg: ScenarioStatsCfg) -> str:
         "",
         "| preset | scene | what it is for |",
         "| --- | --- | --- |",
-        "| `expressway` | `assets/scenes/expressway.xml` | the paper's highway; every shipped model, trace set and "
-        "table was made on it |",
-        "| `expressway-dense` | the same | 4x the background traffic (96 vehicles), 40 % trucks, the CAVs "
-        "spread over about 250 m |",
-        "| `urban` | `assets/scenes/urban.xml` | 4 x 4 streets, 16 signalled junctions, 10-60 m buildings, "
-        "parked cars and trucks, the CAVs 50-250 m from the ego (one on its street) |",
+        *(f"| `{name}` | {scene} | {summary} |" for name, (scene, summary) in PRESET_SUMMARIES.items()),
         "",
         "## Statistics",
         "",
