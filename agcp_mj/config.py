@@ -332,6 +332,12 @@ class SignalCfg:
     """Yellow time after each green (vehicles that can no longer stop comfortably go on)."""
     all_red_s: float = 2.0
     """All-red clearance after each yellow."""
+    turn_priority_s: float = 0.0
+    """The last this many seconds of each green belong to the turns that give way: a vehicle waiting at a
+    yield point (a left turn across oncoming traffic of its phase) no longer waits for oncoming vehicles
+    that have not committed to the stop line, and those may not commit across its path any more, so that
+    it clears the junction before the next phase instead of holding it into that phase's green (0: the
+    turn gives way until its green ends)."""
     offsets: str = "scene"
     """Cycle offsets of the junctions (``SIGNAL_OFFSETS``): ``scene`` reads ``offset_s`` of each
     ``junction:<id>`` text (0 without one); ``shifted`` adds one offset drawn from the world's seed to all of
@@ -340,7 +346,13 @@ class SignalCfg:
 
     def __post_init__(self) -> None:
         check_min(self, ("green_s", "yellow_s"), 0, strict=True)
-        check_min(self, ("all_red_s",), 0)
+        check_min(self, ("all_red_s", "turn_priority_s"), 0)
+        _check(
+            self.turn_priority_s <= self.green_s,
+            self,
+            "turn_priority_s",
+            f"must be at most green_s ({self.green_s}), got {self.turn_priority_s}",
+        )
         _check(
             self.offsets in SIGNAL_OFFSETS,
             self,

@@ -9,7 +9,8 @@
   50-250 m from the ego (one on its street, the others anywhere on the network), one RSU at the junction
   the ego drives towards, an escort UAV and a patrol UAV above the street. Three in four vehicles go straight
   where their lane also offers a turn (``TrafficCfg.turn_weights``). Signals run in step at every
-  junction (the scene's offsets), shifted as a whole by a draw from each world's seed.
+  junction (the scene's offsets), shifted as a whole by a draw from each world's seed; the last 4 s of each
+  15 s green belong to the left turns waiting to cross (``SignalCfg.turn_priority_s``).
 
 Every preset keeps Table I's agent counts (5 CAVs, 2 UAVs, 1 RSU), so the decision env's candidates are
 the same on all of them. On the command line, ``--world.preset NAME`` makes the preset's values the defaults
@@ -58,7 +59,7 @@ def _urban() -> WorldCfg:
         ),
         uav=UavCfg(patrol_route="patrol_0", escort_turn_rate=True),
         vehicle_control=VehicleControlCfg(curvature_feedforward=0.0),
-        signals=SignalCfg(green_s=15.0, yellow_s=3.0, all_red_s=2.0, offsets="shifted"),
+        signals=SignalCfg(green_s=15.0, yellow_s=3.0, all_red_s=2.0, turn_priority_s=4.0, offsets="shifted"),
     )
 
 

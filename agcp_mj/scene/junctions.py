@@ -174,10 +174,22 @@ class Signals:
     def max_cycle_s(self) -> float:
         return float(self.cycle_s.max()) if len(self.names) else 0.0
 
+    def _into(self, time_s: float, junction: np.ndarray, phase: np.ndarray) -> np.ndarray:
+        """Seconds since phase ``phase`` [N] of junction ``junction`` [N] last turned green."""
+        return np.mod(time_s - self.offsets_s[junction] - phase * self.cfg.phase_s, self.cycle_s[junction])
+
     def state(self, time_s: float, junction: np.ndarray, phase: np.ndarray) -> np.ndarray:
         """State (``GREEN``, ``YELLOW``, ``RED``) [N] of phases ``phase`` [N] of junctions ``junction`` [N]."""
         if len(junction) == 0:
             return np.zeros(0, dtype=int)
         cfg = self.cfg
-        into = np.mod(time_s - self.offsets_s[junction] - phase * cfg.phase_s, self.cycle_s[junction])
+        into = self._into(time_s, junction, phase)
         return np.where(into < cfg.green_s, GREEN, np.where(into < cfg.green_s + cfg.yellow_s, YELLOW, RED))
+
+    def turn_priority(self, time_s: float, junction: np.ndarray, phase: np.ndarray) -> np.ndarray:
+        """Whether phases ``phase`` [N] of junctions ``junction`` [N] are in the last
+        ``SignalCfg.turn_priority_s`` of their green, which belongs to the turns that give way [N]."""
+        if len(junction) == 0 or self.cfg.turn_priority_s == 0.0:
+            return np.zeros(len(junction), dtype=bool)
+        into = self._into(time_s, junction, phase)
+        return (into < self.cfg.green_s) & (into >= self.cfg.green_s - self.cfg.turn_priority_s)

@@ -18,8 +18,11 @@ A connector is clear when no vehicle on or committed to a conflicting connector 
 yields (a left turn across oncoming traffic of the same phase, ``Topology.yields``) drives to its yield
 point and waits there, taking nothing from the traffic it yields to; it is released, and crosses, once no
 vehicle on the connectors it yields to is still before their conflict and none approaching them would get
-there within ``GAP_S``. Decisions are taken one vehicle after another, so two vehicles never claim
-conflicting paths in the same step.
+there within ``GAP_S``. In the last ``SignalCfg.turn_priority_s`` of a green the turns that give way
+take the way instead: a waiting vehicle no longer looks at the vehicles approaching (only at those
+already crossing or committed), and a vehicle at the stop line may not commit across the path of one that
+waits, so that the turns clear the junction before the next phase. Decisions are taken one vehicle after
+another, so two vehicles never claim conflicting paths in the same step.
 """
 
 from __future__ import annotations
@@ -144,6 +147,16 @@ class StopLines:
         state[has] = self.signals.state(time_s, junction[has], topo.signal_phase[lanes[has]])
         return state
 
+    def lane_turn_priority(self, time_s: float, lanes: np.ndarray) -> np.ndarray:
+        """Whether the stop line at the end of ``lanes`` [N] is in the last ``SignalCfg.turn_priority_s`` of
+        its green [N] (``False`` where a lane has no signal)."""
+        topo = self.topology
+        junction = topo.signal_junction[lanes]
+        has = junction >= 0
+        priority = np.zeros(len(lanes), dtype=bool)
+        priority[has] = self.signals.turn_priority(time_s, junction[has], topo.signal_phase[lanes[has]])
+        return priority
+
     def entered(self, which: np.ndarray, old_lanes: np.ndarray, time_s: float) -> None:
         """Vehicles ``which`` left lanes ``old_lanes``: records those that crossed on red; clears their
         commitments and releases."""
@@ -187,13 +200,18 @@ class StopLines:
         if len(ask) == 0 and len(wait) == 0:
             return
         claims = _Claims(self, lane, s_m, half_length_m, router)
-        for i in ask:
-            if claims.may_enter(int(router.next[i])) and self._room(i, lane, s_m, half_length_m, router):
+        ask_priority = self.lane_turn_priority(time_s, lane[ask])
+        for i, priority in zip(ask, ask_priority, strict=True):
+            if claims.may_enter(int(router.next[i]), bool(priority)) and self._room(
+                i, lane, s_m, half_length_m, router
+            ):
                 self.committed[i] = True
                 claims.add(int(i), int(router.next[i]))
         lane_green = self.lane_state(time_s, lane) == GREEN
-        for i in wait:
-            if claims.may_cross(int(i), int(lane[i]), lane_green, lane, to_end, v_all, router):
+        pred = topo.connector_pred[lane[wait]]
+        wait_priority = self.lane_turn_priority(time_s, np.maximum(pred, 0)) & (pred >= 0)
+        for i, priority in zip(wait, wait_priority, strict=True):
+            if claims.may_cross(int(i), int(lane[i]), bool(priority), lane_green, lane, to_end, v_all, router):
                 self.released[i] = True
                 claims.release(int(i))
 
@@ -266,18 +284,21 @@ class _Claims:
     def release(self, i: int) -> None:
         self.waiting[self.vehicle == i] = False
 
-    def may_enter(self, c: int) -> bool:
+    def may_enter(self, c: int, turn_priority: bool = False) -> bool:
         """Connector ``c`` may be entered (up to its yield point if it yields): every claim on a conflicting
-        connector is one ``c`` yields to (it will wait) or one waiting for ``c``; none other crosses."""
+        connector is one ``c`` yields to (it will wait) or one waiting for ``c`` (not in the turns'
+        priority time, ``turn_priority``, when a waiting claim has the way); none other crosses."""
         topo = self.topology
         b = self.connector
-        conflict = topo.conflict[c, b] & ~topo.yields[c, b] & ~(topo.yields[b, c] & self.waiting)
+        waits_for_c = topo.yields[b, c] & self.waiting & (not turn_priority)
+        conflict = topo.conflict[c, b] & ~topo.yields[c, b] & ~waits_for_c
         return not conflict.any()
 
     def may_cross(
         self,
         i: int,
         a: int,
+        turn_priority: bool,
         lane_green: np.ndarray,
         lane: np.ndarray,
         to_end: np.ndarray,
@@ -285,7 +306,8 @@ class _Claims:
         router: Router,
     ) -> bool:
         """Yielding vehicle ``i`` on connector ``a`` may pass its yield point: nothing crosses its path and no
-        vehicle is about to (module docstring); ``lane_green`` [V]: whose stop line ahead is green."""
+        vehicle is about to (module docstring; in the turns' priority time, ``turn_priority``, those about to
+        are not waited for); ``lane_green`` [V]: whose stop line ahead is green."""
         topo = self.topology
         b = self.connector
         others = self.vehicle != i
@@ -293,6 +315,8 @@ class _Claims:
         crossing = topo.conflict[a, b] & others & ~passed & ~(topo.yields[b, a] & self.waiting)
         if crossing.any():
             return False
+        if turn_priority:
+            return True
         # vehicles on the approach lanes of the connectors ``a`` yields to, not yet committed
         priority = np.flatnonzero(topo.yields[a])
         coming = np.isin(router.next, priority) & (topo.signal_junction[lane] >= 0) & lane_green

@@ -20,7 +20,7 @@ def plus_world(tmp_path, *, lanes=None, junction="", **cfg) -> World:
     lanes = plus_junction_lanes(phases=EW_NS) if lanes is None else lanes
     path = write_scene(tmp_path, scene_xml(lanes, road=PLUS_ROADS, custom=junction))
     defaults = {"traffic": {"ego_lane": "in_e", "ego_start_s_m": (40.0, 40.0), "cav_speed_mps": (12.0, 12.0)}}
-    return World.from_mjcf(path, world_cfg(path, signals=SIGNALS, **(defaults | cfg)))
+    return World.from_mjcf(path, world_cfg(path, **({"signals": SIGNALS} | defaults | cfg)))
 
 
 def only(lanes: dict, lane: str, successor: str) -> dict:
@@ -55,6 +55,12 @@ def test_signal_phases_follow_each_other_with_yellow_and_all_red():
     assert phase1 == [R, R, R, R, R, R, G, G, Y, R, R, R]  # never green while phase 0 is green or yellow
     shifted = Signals(["j"], np.array([15.0]), np.array([2]), SIGNALS)
     assert shifted.state(0.0, np.array([0]), np.array([0]))[0] == RED
+    priority = Signals(["j"], np.array([0.0]), np.array([2]), SignalCfg(green_s=10.0, turn_priority_s=4.0))
+    assert [bool(priority.turn_priority(t, np.array([0]), np.array([0]))[0]) for t in (5.9, 6.0, 9.9, 10.0)] == [
+        False, True, True, False]  # fmt: skip
+    assert not SIGNALS.turn_priority_s and not signals.turn_priority(8.0, np.array([0]), np.array([0]))[0]
+    with pytest.raises(ValueError, match="turn_priority_s: must be at most green_s"):
+        SignalCfg(green_s=10.0, turn_priority_s=11.0)
 
 
 def test_lane_graph_of_a_four_way_junction(tmp_path):
@@ -122,6 +128,41 @@ def test_a_left_turn_gives_way_to_oncoming_traffic(tmp_path):
     assert waited, "the ego did not wait at its yield point"
     assert other_past is not None and ego_at_conflict is not None and other_past <= ego_at_conflict
     assert m.nbody > 0
+
+
+@pytest.mark.parametrize("priority_s", [0.0, 6.0])
+def test_the_last_seconds_of_green_belong_to_the_waiting_left_turn(tmp_path, priority_s):
+    """Green 10 s. The ego turns left and waits for an oncoming car A; a second oncoming car B reaches its
+    line about 8 s into the green. Without turn priority B goes first (the turn waits for it); in the last 6 s
+    of green (``turn_priority_s=6``) B stops, the waiting turn crosses within the green and B goes at the
+    next one."""
+    lanes = only(only(plus_junction_lanes(phases=EW_NS), "in_e", "j_e_l"), "in_w", "j_w_s")
+    signals = SignalCfg(green_s=10.0, yellow_s=3.0, all_red_s=2.0, turn_priority_s=priority_s)
+    world = plus_world(tmp_path, lanes=lanes, signals=signals, traffic={"ego_lane": "in_e",
+                       "ego_start_s_m": (70.0, 70.0), "num_cavs": 3, "cav_window_m": 30.0,
+                       "cav_speed_mps": (12.0, 12.0)})  # fmt: skip
+    idx = world.network.index
+    world._teleport(1, idx["in_w"], 60.0, 12.0)
+    world._teleport(2, idx["in_w"], 10.0, 12.0)
+    conflict = world.topology.conflict_from_m[idx["j_e_l"], idx["j_w_s"]]
+    planes = world.model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
+    ego_at_conflict = b_entered = None
+    for _ in range(170):
+        world.step_slot()
+        lanes_now = [world.network.lanes[k].name for k in world.controller.lane_idx[:3]]
+        ego_front = world.controller.s_m[0] + world.box_half[0, 0]
+        if ego_at_conflict is None and lanes_now[0] == "j_e_l" and ego_front >= conflict:
+            ego_at_conflict = world.time_s
+        if b_entered is None and lanes_now[2] == "j_w_s":
+            b_entered = world.time_s
+        d = world.data
+        assert all(planes[c.geom[0]] or planes[c.geom[1]] for c in d.contact[: d.ncon]), "vehicles touched"
+    assert ego_at_conflict is not None and b_entered is not None
+    assert world.controller.stop_lines.red_crossings == []
+    if priority_s:
+        assert ego_at_conflict < b_entered and ego_at_conflict < signals.green_s
+    else:
+        assert b_entered < ego_at_conflict
 
 
 def test_routes_are_drawn_from_the_seed_and_survive_a_state_round_trip(tmp_path):
