@@ -14,6 +14,12 @@ at the connector or the room (it could not stop gently any more). At the onset o
 vehicle that can still stop with ``VehicleControlCfg.stop_decision_mps2`` stops; the others go on. Every
 other vehicle stops at the line.
 
+A vehicle standing at a green line whose exit lane has no room takes, if it can, another movement of its
+lane whose connector is clear and whose exit has room (a driver turning away from a jammed street; the
+first such in the scene's order of successors; for the CAVs none that leads only to map exits while
+the planned one does not),
+and commits to it; the lane after it is drawn anew.
+
 A connector is clear when no vehicle on or committed to a conflicting connector is crossing: a vehicle that
 yields (a left turn across oncoming traffic of the same phase, ``Topology.yields``) drives to its yield
 point and waits there, taking nothing from the traffic it yields to; it is released, and crosses, once no
@@ -43,6 +49,9 @@ GAP_MIN_MPS = 3.0
 TURN_RAD = 0.5
 """A connector whose heading changes by more than this (either way) is a left or right turn for
 ``TrafficCfg.turn_weights``; the others go straight."""
+DETOUR_MPS = 0.5
+"""A vehicle slower than this at a green stop line whose exit lane has no room takes another movement of
+its lane if one is clear and has room (``StopLines._detour``)."""
 RELEASE_M = 3.0
 """A yielding vehicle is released (or not) once its front is within this of its yield point."""
 
@@ -105,6 +114,12 @@ class Router:
         """Draws the next two lanes of vehicle ``i``, which is now on ``lane``."""
         self.next[i] = self.choose(i, lane)
         self.next2[i] = self.choose(i, int(self.next[i]))
+
+    def reroute(self, i: int, lane: int) -> None:
+        """Vehicle ``i`` takes ``lane`` (a successor of its current lane) next instead; the lane after it is
+        drawn."""
+        self.next[i] = lane
+        self.next2[i] = self.choose(i, lane)
 
     def advance(self, i: int) -> int:
         """Vehicle ``i`` moves onto its next lane (returned); the lane after that is drawn."""
@@ -202,11 +217,16 @@ class StopLines:
         claims = _Claims(self, lane, s_m, half_length_m, router)
         ask_priority = self.lane_turn_priority(time_s, lane[ask])
         for i, priority in zip(ask, ask_priority, strict=True):
-            if claims.may_enter(int(router.next[i]), bool(priority)) and self._room(
-                i, lane, s_m, half_length_m, router
-            ):
+            has_room = self._room(i, lane, s_m, half_length_m, router)
+            if claims.may_enter(int(router.next[i]), bool(priority)) and has_room:
                 self.committed[i] = True
                 claims.add(int(i), int(router.next[i]))
+            elif not has_room and v_all[i] < DETOUR_MPS:
+                detour = self._detour(int(i), bool(priority), lane, s_m, half_length_m, router, claims)
+                if detour >= 0:
+                    router.reroute(int(i), detour)
+                    self.committed[i] = True
+                    claims.add(int(i), detour)
         lane_green = self.lane_state(time_s, lane) == GREEN
         pred = topo.connector_pred[lane[wait]]
         wait_priority = self.lane_turn_priority(time_s, np.maximum(pred, 0)) & (pred >= 0)
@@ -215,9 +235,42 @@ class StopLines:
                 self.released[i] = True
                 claims.release(int(i))
 
-    def _room(self, i: int, lane: np.ndarray, s_m: np.ndarray, half_length_m: np.ndarray, router: Router) -> bool:
-        """Whether vehicle ``i``'s exit lane (the lane after its connector) has room for it."""
-        e = int(router.next2[i])
+    def _detour(
+        self,
+        i: int,
+        turn_priority: bool,
+        lane: np.ndarray,
+        s_m: np.ndarray,
+        half_length_m: np.ndarray,
+        router: Router,
+        claims: _Claims,
+    ) -> int:
+        """Another connector from vehicle ``i``'s lane that is clear and whose exit lane has room (in the
+        scene's order of successors; for a vehicle that avoids map exits, none leading only to them unless
+        its planned one does), -1 if none."""
+        topo = self.topology
+        keep_alive = router.avoid_dead[i] and not topo.dead[router.next[i]]
+        for c in topo.successors[lane[i]]:
+            c = int(c)
+            if c == router.next[i] or (keep_alive and topo.dead[c]) or topo.num_successors[c] != 1:
+                continue
+            exit_lane = int(topo.successors[c][0])
+            if claims.may_enter(c, turn_priority) and self._room(i, lane, s_m, half_length_m, router, exit_lane):
+                return c
+        return -1
+
+    def _room(
+        self,
+        i: int,
+        lane: np.ndarray,
+        s_m: np.ndarray,
+        half_length_m: np.ndarray,
+        router: Router,
+        exit_lane: int | None = None,
+    ) -> bool:
+        """Whether vehicle ``i``'s exit lane (the lane after its connector, or ``exit_lane``) has room for
+        it."""
+        e = int(router.next2[i]) if exit_lane is None else exit_lane
         if e < 0:
             return True
         net = self.network

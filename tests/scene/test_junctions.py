@@ -165,6 +165,32 @@ def test_the_last_seconds_of_green_belong_to_the_waiting_left_turn(tmp_path, pri
         assert b_entered < ego_at_conflict
 
 
+@pytest.mark.parametrize("may_turn", [False, True])
+def test_a_car_turns_away_from_a_jammed_exit(tmp_path, may_turn):
+    """The ego is routed straight on, but a car stands at the start of the street beyond the junction: the
+    ego stops at the green line and, where its lane also offers turns, takes one of them instead of waiting."""
+    lanes = plus_junction_lanes(phases=EW_NS)
+    if not may_turn:
+        lanes = only(lanes, "in_e", "j_e_s")
+    world = plus_world(tmp_path, lanes=lanes, traffic={"ego_lane": "in_e", "ego_start_s_m": (60.0, 60.0),
+                       "num_cavs": 2, "cav_window_m": 30.0, "cav_speed_mps": (12.0, 12.0)})  # fmt: skip
+    idx, router = world.network.index, world.controller.router
+    router.next[0], router.next2[0] = idx["j_e_s"], idx["out_e"]
+    planes = world.model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
+    taken = set()
+    for _ in range(60):
+        world._teleport(1, idx["out_e"], 3.0, 0.0)  # the jam: held at the start of the exit street
+        world.step_slot()
+        taken.add(world.network.lanes[world.controller.lane_idx[0]].name)
+        d = world.data
+        assert all(planes[c.geom[0]] or planes[c.geom[1]] for c in d.contact[: d.ncon]), "vehicles touched"
+    if may_turn:
+        assert taken & {"j_e_l", "j_e_r"} and "j_e_s" not in taken
+    else:
+        assert taken == {"in_e"}  # nowhere else to go: it waits at the line
+    assert world.controller.stop_lines.red_crossings == []
+
+
 def test_routes_are_drawn_from_the_seed_and_survive_a_state_round_trip(tmp_path):
     def run(seed: int, slots: int = 60):
         world = plus_world(tmp_path, seed=seed, traffic={"ego_lane": "in_e", "num_background": 6,

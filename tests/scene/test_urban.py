@@ -149,14 +149,8 @@ def test_urban_traffic_for_40_s_keeps_the_rules():
     check_traffic_rules(world, seen)
 
 
-SPILL_BACK = pytest.mark.xfail(
-    strict=True,
-    reason="the ego stands 66.4 s against the 40 s cycle: its exit street is jammed back from the next junction",
-)
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 1, 2, pytest.param(4, marks=SPILL_BACK)])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
 def test_urban_traffic_for_10_minutes_keeps_the_rules(seed):
     world = World.build(world_preset("urban", seed=seed))
     seen = drive_urban(world, 3000)
