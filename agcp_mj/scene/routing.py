@@ -17,8 +17,7 @@ other vehicle stops at the line.
 A vehicle standing at a green line whose exit lane has no room takes, if it can, another movement of its
 lane whose connector is clear and whose exit has room (a driver turning away from a jammed street; the
 first such in the scene's order of successors; for the CAVs none that leads only to map exits while
-the planned one does not),
-and commits to it; the lane after it is drawn anew.
+the planned one does not), and commits to it; the lane after it is drawn anew.
 
 A connector is clear when no vehicle on or committed to a conflicting connector is crossing: a vehicle that
 yields (a left turn across oncoming traffic of the same phase, ``Topology.yields``) drives to its yield
@@ -153,23 +152,25 @@ class StopLines:
         self.red_crossings: list[tuple[int, int, float]] = []
         """(vehicle, lane, time) of every stop line crossed while its signal was red."""
 
+    def _signalled(self, lanes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Which of ``lanes`` [N] end at a signal, and the junction and phase of those."""
+        junction = self.topology.signal_junction[lanes]
+        has = junction >= 0
+        return has, junction[has], self.topology.signal_phase[lanes[has]]
+
     def lane_state(self, time_s: float, lanes: np.ndarray) -> np.ndarray:
         """Signal state [N] at the end of ``lanes`` [N] (``GREEN`` where a lane has no signal)."""
-        topo = self.topology
-        junction = topo.signal_junction[lanes]
-        has = junction >= 0
+        has, junction, phase = self._signalled(lanes)
         state = np.full(len(lanes), GREEN)
-        state[has] = self.signals.state(time_s, junction[has], topo.signal_phase[lanes[has]])
+        state[has] = self.signals.state(time_s, junction, phase)
         return state
 
     def lane_turn_priority(self, time_s: float, lanes: np.ndarray) -> np.ndarray:
         """Whether the stop line at the end of ``lanes`` [N] is in the last ``SignalCfg.turn_priority_s`` of
         its green [N] (``False`` where a lane has no signal)."""
-        topo = self.topology
-        junction = topo.signal_junction[lanes]
-        has = junction >= 0
+        has, junction, phase = self._signalled(lanes)
         priority = np.zeros(len(lanes), dtype=bool)
-        priority[has] = self.signals.turn_priority(time_s, junction[has], topo.signal_phase[lanes[has]])
+        priority[has] = self.signals.turn_priority(time_s, junction, phase)
         return priority
 
     def entered(self, which: np.ndarray, old_lanes: np.ndarray, time_s: float) -> None:
@@ -217,19 +218,23 @@ class StopLines:
         claims = _Claims(self, lane, s_m, half_length_m, router)
         ask_priority = self.lane_turn_priority(time_s, lane[ask])
         for i, priority in zip(ask, ask_priority, strict=True):
+            may_enter = claims.may_enter(int(router.next[i]), bool(priority))
+            standing = v_all[i] < DETOUR_MPS
+            if not (may_enter or standing):
+                continue
             has_room = self._room(i, lane, s_m, half_length_m, router)
-            if claims.may_enter(int(router.next[i]), bool(priority)) and has_room:
+            if may_enter and has_room:
                 self.committed[i] = True
                 claims.add(int(i), int(router.next[i]))
-            elif not has_room and v_all[i] < DETOUR_MPS:
+            elif standing and not has_room:
                 detour = self._detour(int(i), bool(priority), lane, s_m, half_length_m, router, claims)
                 if detour >= 0:
                     router.reroute(int(i), detour)
                     self.committed[i] = True
                     claims.add(int(i), detour)
         lane_green = self.lane_state(time_s, lane) == GREEN
-        pred = topo.connector_pred[lane[wait]]
-        wait_priority = self.lane_turn_priority(time_s, np.maximum(pred, 0)) & (pred >= 0)
+        # a connector yields only where its one approach lane has a signal (Topology.bind_signals)
+        wait_priority = self.lane_turn_priority(time_s, topo.connector_pred[lane[wait]])
         for i, priority in zip(wait, wait_priority, strict=True):
             if claims.may_cross(int(i), int(lane[i]), bool(priority), lane_green, lane, to_end, v_all, router):
                 self.released[i] = True
