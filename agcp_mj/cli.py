@@ -19,18 +19,18 @@ from agcp_mj.bench.perception import PerceptionBenchCfg
 from agcp_mj.bench.physics import PhysicsBenchCfg
 from agcp_mj.bench.subsets import SubsetBenchCfg
 from agcp_mj.bench.train import TrainBenchCfg
-from agcp_mj.config import PRESET_NAMES, WorldCfg
 from agcp_mj.demo import DemoCfg
 from agcp_mj.env.record import TraceGenCfg, TraceMergeCfg
+from agcp_mj.perception.config import PerceptionTrainCfg
 from agcp_mj.perception.dataset import DatasetCfg as DatasetCfgArg
 from agcp_mj.perception.evaluate import PerceptionEvalCfg
 from agcp_mj.perception.pipeline import PipelineCfg
-from agcp_mj.perception.training import PerceptionTrainCfg
 from agcp_mj.presets import world_preset
 from agcp_mj.rl.evaluate import EvalCfg
 from agcp_mj.rl.export import ExportCfg
 from agcp_mj.rl.reproduce import ReproduceCfg
 from agcp_mj.rl.train import TrainCfg
+from agcp_mj.scene.config import PRESET_NAMES, WorldCfg
 from agcp_mj.scene_stats import ScenarioStatsCfg
 from agcp_mj.viz.recorder import ViewCfg
 

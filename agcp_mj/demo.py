@@ -11,11 +11,14 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from agcp_mj.config import LidarCfg, WorldCfg, check_min, to_jsonable
+from agcp_mj.checks import check_min
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.policies import POLICIES
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.output import to_jsonable
 from agcp_mj.paths import asset_path
 from agcp_mj.scene import World
+from agcp_mj.scene.config import WorldCfg
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -102,10 +105,12 @@ class _LidarStats:
 def _decision_loop(cfg: DemoCfg, world_seed: int):
     """The live decision env on the demo's world; returns (source, core, per-report rows)."""
     from agcp_mj.env.core import DecisionCore
-    from agcp_mj.env.live import LiveSource, load_model_and_taus
+    from agcp_mj.env.live import LiveSource
     from agcp_mj.env.policies import FixedRulePolicy
+    from agcp_mj.perception.runtime import load_detector
 
-    model, taus = load_model_and_taus(cfg.model, (cfg.env.mask_ratio,))
+    detector = load_detector(cfg.model)
+    model, taus = detector.model, detector.points.select((cfg.env.mask_ratio,))
     env = dataclasses.replace(cfg.env, episode_slots=cfg.slots)
     source = LiveSource(env, model, taus, seed=world_seed, world=cfg.world, lidar=cfg.lidar, chunk=1)
     core = DecisionCore(env, source)

@@ -20,6 +20,16 @@ def asset_path(*parts: str) -> Path:
     return assets_root().joinpath(*parts)
 
 
+def portable_path(path: str | Path) -> str:
+    """``path`` as recorded in a ``meta.json``: a shipped asset as ``assets/<path inside it>``, any other path
+    as given (so that no file records where it was made)."""
+    path = Path(path)
+    try:
+        return "assets/" + path.resolve().relative_to(assets_root().resolve()).as_posix()
+    except ValueError:
+        return str(path)
+
+
 def episode_files(folder: str | Path) -> list[Path]:
     """The ``episode_*.npz`` files of a folder in name order, without the ``.tmp.npz`` of unfinished ones
     (datasets and traces are written to a temporary file and renamed when complete)."""

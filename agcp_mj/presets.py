@@ -22,8 +22,8 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
-from agcp_mj.config import PRESET_NAMES, SignalCfg, TrafficCfg, UavCfg, VehicleControlCfg, WorldCfg
 from agcp_mj.paths import asset_path
+from agcp_mj.scene.config import PRESET_NAMES, SignalCfg, TrafficCfg, UavCfg, VehicleControlCfg, WorldCfg
 
 
 def _expressway() -> WorldCfg:
@@ -85,7 +85,7 @@ PRESET_SUMMARIES: dict[str, tuple[str, str]] = {
     ),
 }
 """Preset name -> (its scene, what it is for), one table row of ``docs/scenarios.md``."""
-assert tuple(PRESETS) == tuple(PRESET_SUMMARIES) == PRESET_NAMES, "agcp_mj.config.PRESET_NAMES lists the presets"
+assert tuple(PRESETS) == tuple(PRESET_SUMMARIES) == PRESET_NAMES, "agcp_mj.scene.config.PRESET_NAMES lists the presets"
 
 
 def world_preset(name: str, **changes: object) -> WorldCfg:

@@ -31,15 +31,18 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from agcp_mj.bench.common import machine, print_table
+from agcp_mj.checks import check_min
 from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
 from agcp_mj.comm.visibility import cav_link_states
-from agcp_mj.config import PRESET_NAMES, BevGridCfg, LidarCfg, check_min, to_jsonable
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import WorldLidar
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.output import machine, print_table, to_jsonable
+from agcp_mj.perception.config import BevGridCfg
 from agcp_mj.perception.dataset import in_ego_grid, vehicle_hits
 from agcp_mj.presets import PRESET_SUMMARIES, world_preset
 from agcp_mj.scene import World
+from agcp_mj.scene.config import PRESET_NAMES
 
 STATS_VERSION = 1
 

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from agcp_mj import World
-from agcp_mj.config import BevGridCfg
 from agcp_mj.lidar import WorldLidar
+from agcp_mj.perception.config import BevGridCfg
 from agcp_mj.scene_stats import ScenarioStatsCfg, frame_counts, part_is_current, summarize, world_digest
 from tests.scene.factory import scene_xml, world_cfg, write_scene
 

@@ -19,9 +19,9 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.config import HEIGHTS, BevGridCfg, PerceptionCfg
 from agcp_mj.perception.evaluate import single_agent_ap
-from agcp_mj.perception.model import HEIGHTS, CoopDetector, PerceptionCfg
+from agcp_mj.perception.model import CoopDetector
 from agcp_mj.perception.samples import Frame, episode_paths, load_frames
 from agcp_mj.perception.training import pretrain_loss
 

@@ -8,7 +8,7 @@ import subprocess
 import tarfile
 from pathlib import Path
 
-from agcp_mj.perception.training import export_model
+from agcp_mj.perception.runtime import export_model
 
 STAGES = ("pretrain", "coop_attention", "coop_max")
 

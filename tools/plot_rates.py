@@ -16,8 +16,8 @@ import torch
 import tyro
 
 from agcp_mj.comm import TYPE_CAV, TYPE_RSU, TYPE_UAV, link_rate_bps, link_states
+from agcp_mj.comm.config import RadioCfg
 from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
-from agcp_mj.config import RadioCfg
 
 
 @dataclass(frozen=True)
@@ -41,40 +41,40 @@ def main(cfg: PlotCfg) -> None:
             TYPE_UAV,
             cfg.uav_altitude_m,
             CAV_LOS,
-            mid(radio.p_tx_dbm_uav),
-            mid(radio.bandwidth_mhz_uav),
+            mid(radio.p_tx_dbm.uav),
+            mid(radio.bandwidth_mhz.uav),
         ),
         (
             f"RSU-CAV (pole {cfg.rsu_height_m:.1f} m)",
             TYPE_RSU,
             cfg.rsu_height_m,
             CAV_LOS,
-            mid(radio.p_tx_dbm_rsu),
-            mid(radio.bandwidth_mhz_rsu),
+            mid(radio.p_tx_dbm.rsu),
+            mid(radio.bandwidth_mhz.rsu),
         ),
         (
             "CAV-CAV LoS",
             TYPE_CAV,
             radio.cav_antenna_height_m,
             CAV_LOS,
-            mid(radio.p_tx_dbm_cav),
-            mid(radio.bandwidth_mhz_cav),
+            mid(radio.p_tx_dbm.cav),
+            mid(radio.bandwidth_mhz.cav),
         ),
         (
             "CAV-CAV NLoSv",
             TYPE_CAV,
             radio.cav_antenna_height_m,
             CAV_NLOSV,
-            mid(radio.p_tx_dbm_cav),
-            mid(radio.bandwidth_mhz_cav),
+            mid(radio.p_tx_dbm.cav),
+            mid(radio.bandwidth_mhz.cav),
         ),
         (
             "CAV-CAV NLoS",
             TYPE_CAV,
             radio.cav_antenna_height_m,
             CAV_NLOS,
-            mid(radio.p_tx_dbm_cav),
-            mid(radio.bandwidth_mhz_cav),
+            mid(radio.p_tx_dbm.cav),
+            mid(radio.bandwidth_mhz.cav),
         ),
     ]
     fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=120)

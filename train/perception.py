@@ -8,7 +8,8 @@ pretraining, both fusions, evaluation, export) is ``tools/perception_pipeline.py
 
 import tyro
 
-from agcp_mj.perception.training import PerceptionTrainCfg, train
+from agcp_mj.perception.config import PerceptionTrainCfg
+from agcp_mj.perception.training import train
 
 if __name__ == "__main__":
     print(train(tyro.cli(PerceptionTrainCfg)))

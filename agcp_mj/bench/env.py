@@ -16,12 +16,14 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.bench.common import machine, print_table, write_json
-from agcp_mj.config import LidarCfg, WorldCfg, check_min
+from agcp_mj.checks import check_min
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import load_trace_set, save_trace, synthetic_trace
 from agcp_mj.env.vec_env import AgcpVecEnv
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.output import machine, print_table, write_json
 from agcp_mj.paths import asset_path
+from agcp_mj.scene.config import WorldCfg
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -18,11 +18,12 @@ from pathlib import Path
 import numpy as np
 import warp as wp
 
-from agcp_mj.bench.common import machine, print_table, write_json
-from agcp_mj.config import LidarCfg, WorldCfg
 from agcp_mj.lidar import LidarCaster, get_pattern
+from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.lidar.reference import multiray_scan
+from agcp_mj.output import machine, print_table, write_json
 from agcp_mj.scene import World
+from agcp_mj.scene.config import WorldCfg
 
 
 @dataclass(frozen=True, kw_only=True)

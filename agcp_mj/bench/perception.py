@@ -13,13 +13,15 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.bench.common import machine, print_table, write_json
-from agcp_mj.config import LidarCfg, WorldCfg, to_jsonable
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.output import machine, print_table, to_jsonable, write_json
+from agcp_mj.perception.config import PerceptionCfg
 from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
 from agcp_mj.perception.evaluate import timing
-from agcp_mj.perception.model import CoopDetector, PerceptionCfg
+from agcp_mj.perception.model import CoopDetector
+from agcp_mj.perception.runtime import device_name, load_model, resolve_device
 from agcp_mj.perception.samples import load_frames
-from agcp_mj.perception.training import device_name, load_model, resolve_device
+from agcp_mj.scene.config import WorldCfg
 
 
 @dataclass(frozen=True, kw_only=True)

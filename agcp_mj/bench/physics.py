@@ -17,10 +17,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from agcp_mj.bench.common import machine, print_table, write_json
-from agcp_mj.config import WorldCfg, check_min
+from agcp_mj.checks import check_min
+from agcp_mj.output import machine, print_table, write_json
 from agcp_mj.presets import world_preset
 from agcp_mj.scene import World
+from agcp_mj.scene.config import WorldCfg
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -10,15 +10,16 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.bench.common import machine, print_table, write_json
-from agcp_mj.config import LidarCfg, WorldCfg, to_jsonable
 from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.live import LiveSource, load_model_and_taus
+from agcp_mj.env.live import LiveSource
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.output import machine, print_table, to_jsonable, write_json
 from agcp_mj.paths import asset_path
 from agcp_mj.perception.ap import frame_ap
 from agcp_mj.perception.detector import decode
+from agcp_mj.perception.runtime import load_detector, resolve_device
 from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets, subset_aps
-from agcp_mj.perception.training import resolve_device
+from agcp_mj.scene.config import WorldCfg
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -66,7 +67,8 @@ def _timed(fn, device: torch.device):
 def run_subset_bench(cfg: SubsetBenchCfg) -> dict:
     torch.set_num_threads(max(1, cfg.threads))
     device = resolve_device(cfg.device)
-    model, taus = load_model_and_taus(cfg.model, cfg.mask_ratios, device)
+    detector = load_detector(cfg.model, device)
+    model, taus = detector.model, detector.points.select(cfg.mask_ratios)
     source = LiveSource(
         EnvCfg(mask_ratio=cfg.mask_ratios[0]),
         model,

@@ -25,8 +25,8 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.bench.common import machine, print_table, write_json
 from agcp_mj.env.trace import load_trace_set
+from agcp_mj.output import machine, print_table, write_json
 from agcp_mj.paths import asset_path
 from agcp_mj.rl.evaluate import learned_policy
 from agcp_mj.rl.reproduce import score_episodes

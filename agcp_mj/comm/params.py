@@ -6,8 +6,9 @@ from dataclasses import dataclass
 
 import torch
 
-from agcp_mj.comm.rate import TYPE_NAMES
-from agcp_mj.config import ComputeCfg, RadioCfg
+from agcp_mj.agents import AGENT_NAMES
+from agcp_mj.comm.config import RadioCfg
+from agcp_mj.compute.config import ComputeCfg
 
 
 @dataclass(frozen=True)
@@ -17,7 +18,7 @@ class EpisodeParams:
     p_tx_dbm: torch.Tensor
     """Transmit power of each candidate [E, C]."""
     pool_hz: torch.Tensor
-    """Bandwidth pool of each type [E, 3] (order TYPE_CAV, TYPE_RSU, TYPE_UAV)."""
+    """Bandwidth pool of each type [E, types] (in code order, ``agcp_mj.agents.AGENT_TYPES``)."""
     tflops: torch.Tensor
     """Computing capability of each candidate [E, C]."""
     ego_tflops: torch.Tensor
@@ -39,11 +40,11 @@ def sample_episode_params(
     p_tx = torch.zeros(E, C, dtype=torch.float64)
     tflops = torch.zeros(E, C, dtype=torch.float64)
     pools = []
-    for t, name in enumerate(TYPE_NAMES):
+    for t, name in enumerate(AGENT_NAMES):
         mask = link_type == t
         n = int(mask.sum())
-        p_tx[:, mask] = _uniform(rng, getattr(radio, f"p_tx_dbm_{name}"), (E, n))
-        tflops[:, mask] = _uniform(rng, getattr(compute, f"tflops_{name}"), (E, n))
-        pools.append(_uniform(rng, getattr(radio, f"bandwidth_mhz_{name}"), (E,)) * 1e6)
-    ego = _uniform(rng, compute.tflops_cav, (E,))
+        p_tx[:, mask] = _uniform(rng, radio.p_tx_dbm[name], (E, n))
+        tflops[:, mask] = _uniform(rng, compute.tflops[name], (E, n))
+        pools.append(_uniform(rng, radio.bandwidth_mhz[name], (E,)) * 1e6)
+    ego = _uniform(rng, compute.tflops.cav, (E,))
     return EpisodeParams(p_tx, torch.stack(pools, dim=1), tflops, ego)

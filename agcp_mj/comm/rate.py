@@ -7,13 +7,10 @@ from dataclasses import dataclass
 
 import torch
 
+from agcp_mj.agents import TYPE_CAV, TYPE_RSU, TYPE_UAV
 from agcp_mj.comm import links
 from agcp_mj.comm.channel import expected_rate_bps, mean_attenuation, received_from_attenuation, sinr
-from agcp_mj.config import RadioCfg
-
-TYPE_CAV, TYPE_RSU, TYPE_UAV = 0, 1, 2
-"""Candidate types, in the order of the paper's one-hot o_i = (CAV, RSU, UAV)."""
-TYPE_NAMES = ("cav", "rsu", "uav")
+from agcp_mj.comm.config import RadioCfg
 
 
 @dataclass(frozen=True)

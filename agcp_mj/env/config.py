@@ -8,14 +8,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from agcp_mj.config import ComputeCfg, RadioCfg, _check, check_min
+from agcp_mj.checks import check, check_min
+from agcp_mj.comm.config import RadioCfg
+from agcp_mj.compute.config import ComputeCfg
 
 AP_BOUNDS = ("subsets", "anchors")
-
-
-def operating_point(mask_ratios: list[float] | tuple[float, ...], mask_ratio: float) -> int | None:
-    """Index of ``mask_ratio`` among recorded operating points (equal within 1e-9), or None."""
-    return next((i for i, r in enumerate(mask_ratios) if abs(float(r) - mask_ratio) < 1e-9), None)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -58,30 +55,30 @@ class EnvCfg:
     compute: ComputeCfg = field(default_factory=ComputeCfg)
 
     def __post_init__(self) -> None:
-        _check(
+        check(
             len(self.intervals) > 0 and all(k >= 1 for k in self.intervals),
             self,
             "intervals",
             f"needs positive slot counts, got {self.intervals}",
         )
-        _check(len(set(self.intervals)) == len(self.intervals), self, "intervals", f"repeats values: {self.intervals}")
+        check(len(set(self.intervals)) == len(self.intervals), self, "intervals", f"repeats values: {self.intervals}")
         check_min(self, ("high_level_period", "episode_slots", "high_history"), 1)
-        _check(
+        check(
             len(self.weights) == 2 and min(self.weights) >= 0 and sum(self.weights) > 0,
             self,
             "weights",
             f"needs two non-negative weights, not both 0, got {self.weights}",
         )
-        _check(0.0 <= self.mask_ratio <= 1.0, self, "mask_ratio", f"must be in [0, 1], got {self.mask_ratio}")
+        check(0.0 <= self.mask_ratio <= 1.0, self, "mask_ratio", f"must be in [0, 1], got {self.mask_ratio}")
         check_min(self, ("conf_min", "b_min_mhz"), 0.0)
         check_min(self, ("l_max_s",), 0.0, strict=True)
-        _check(
+        check(
             len(self.partners) > 0 and set(self.partners) <= {"cav", "rsu", "uav"},
             self,
             "partners",
             f"must name some of cav, rsu, uav, got {self.partners}",
         )
-        _check(self.ap_bounds in AP_BOUNDS, self, "ap_bounds", f"must be one of {AP_BOUNDS}, got {self.ap_bounds!r}")
+        check(self.ap_bounds in AP_BOUNDS, self, "ap_bounds", f"must be one of {AP_BOUNDS}, got {self.ap_bounds!r}")
 
     @property
     def lambdas(self) -> tuple[float, float]:

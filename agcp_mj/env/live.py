@@ -11,26 +11,26 @@ import contextlib
 import dataclasses
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import mujoco
 import numpy as np
 import torch
 
+from agcp_mj.agents import type_code
 from agcp_mj.comm import sample_episode_params
-from agcp_mj.comm.rate import TYPE_NAMES
 from agcp_mj.comm.visibility import cav_link_states
 from agcp_mj.compute import count_flops, fusion_flops_table
-from agcp_mj.config import LidarCfg, WorldCfg
-from agcp_mj.env.config import EnvCfg, operating_point
+from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.slot import SlotInputs, link_geometry
 from agcp_mj.env.trace import confidence_features
 from agcp_mj.lidar import WorldLidar
-from agcp_mj.perception.dataset import Episode, episode_arrays, record_frame
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.perception.dataset import record_frame
 from agcp_mj.perception.message import confidence_map
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
+from agcp_mj.perception.operating_points import operating_point
 from agcp_mj.perception.pillars import crop
-from agcp_mj.perception.samples import Frame, episode_frames, relative_poses
+from agcp_mj.perception.samples import Frame, frame_from_record, relative_poses
 from agcp_mj.perception.subsets import (
     PartnerMessages,
     SubsetFuser,
@@ -39,31 +39,8 @@ from agcp_mj.perception.subsets import (
     partner_messages,
     subset_codes,
 )
-from agcp_mj.perception.training import model_from_checkpoint
 from agcp_mj.scene import World
-
-
-def model_taus(model_evaluation: dict | None, mask_ratios: tuple[float, ...]) -> dict[float, float]:
-    """{mask ratio: tau} for the wanted mask ratios, from a shipped model's held-out evaluation
-    (``tau_for_mask_ratio``)."""
-    table = (model_evaluation or {}).get("tau_for_mask_ratio", {})
-    ratios, values = [float(k) for k in table], list(table.values())
-    taus = {}
-    for r in mask_ratios:
-        i = operating_point(ratios, r)
-        if i is None:
-            raise ValueError(f"the model's evaluation has no tau for mask ratio {r}; it has {sorted(table)}")
-        taus[float(r)] = float(values[i])
-    return taus
-
-
-def load_model_and_taus(
-    path: str | Path, mask_ratios: tuple[float, ...], device: str | torch.device = "cpu"
-) -> tuple[CoopDetector, dict[float, float]]:
-    """A perception checkpoint's detector and its {mask ratio: tau} (``model_taus``), read once."""
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    return model_from_checkpoint(ckpt, path, device), model_taus(ckpt.get("evaluation"), mask_ratios)
-
+from agcp_mj.scene.config import WorldCfg
 
 STAGE_PREFIX = "live::"
 """Name prefix of a stage's ``torch.profiler.record_function`` range while ``StageTimer`` is enabled."""
@@ -234,7 +211,7 @@ class LiveSource:
 
     def _describe(self, agents: list[tuple[str, str]]) -> None:
         """Agent names and types (every world of a ``WorldCfg`` has the same agents)."""
-        types = torch.tensor([TYPE_NAMES.index(t) for _, t in agents])
+        types = torch.tensor([type_code(t) for _, t in agents])
         if self.agent_types is not None and not torch.equal(types, self.agent_types):
             raise ValueError(f"a world with other agents ({types.tolist()} vs {self.agent_types.tolist()})")
         self.agent_names = [name for name, _ in agents]
@@ -257,8 +234,7 @@ class LiveSource:
             with stage("lidar scan + frame"):
                 raws.append(record_frame(world, lidar, model.cfg.grid))
             with stage("frame to tensors"):
-                episode = Episode(episode_arrays([raws[-1]], lidar.agents, world, self.episode_seed[e]))
-                frames.append(episode_frames(episode, self.model_device, model.cfg.heights)[0])
+                frames.append(frame_from_record(raws[-1], world, lidar, model.cfg, self.model_device))
         if self.flops is None:
             self.flops = perception_flops(model, frames[0])
         A, n = len(frames[0].types), len(envs)

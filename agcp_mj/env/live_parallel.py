@@ -20,9 +20,11 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.config import LidarCfg, WorldCfg
 from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.live import LiveSlot, LiveSource, load_model_and_taus, model_taus
+from agcp_mj.env.live import LiveSlot, LiveSource
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.perception.runtime import checkpoint_points, load_detector
+from agcp_mj.scene.config import WorldCfg
 
 
 @dataclass(frozen=True)
@@ -49,7 +51,8 @@ class _Worlds(LiveSource):
     """A worker's share of the worlds: local env ids 0.., started with the seeds the front chooses."""
 
     def __init__(self, spec: _Spec):
-        model, taus = load_model_and_taus(spec.model, spec.mask_ratios, spec.device)
+        detector = load_detector(spec.model, spec.device)
+        model, taus = detector.model, detector.points.select(spec.mask_ratios)
         self._init_state(spec.cfg, taus, spec.num_envs, spec.world, spec.lidar, spec.chunk)
         self._set_model(model)
         self.keep_views = False
@@ -114,8 +117,7 @@ class ParallelLiveSource(LiveSource):
     ):
         if workers < 1:
             raise ValueError(f"ParallelLiveSource.workers must be >= 1, got {workers}")
-        ckpt = torch.load(model, map_location="cpu", weights_only=False)
-        taus = model_taus(ckpt.get("evaluation"), (cfg.mask_ratio,))
+        taus = checkpoint_points(model).select((cfg.mask_ratio,))
         self._init_state(cfg, taus, num_envs, world, lidar, chunk)
         self.workers = min(workers, num_envs)
         self.owner = [(e % self.workers, e // self.workers) for e in range(num_envs)]
@@ -231,5 +233,6 @@ def live_source(
     if workers:
         return ParallelLiveSource(cfg, model, num_envs=num_envs, seed=seed, world=world, lidar=lidar, chunk=chunk,
                                   workers=workers, device=device, threads=threads)  # fmt: skip
-    detector, taus = load_model_and_taus(model, (cfg.mask_ratio,), device)
+    loaded = load_detector(model, device)
+    detector, taus = loaded.model, loaded.points.select((cfg.mask_ratio,))
     return LiveSource(cfg, detector, taus, num_envs=num_envs, seed=seed, world=world, lidar=lidar, chunk=chunk)

@@ -10,23 +10,27 @@ Sets of the same episodes recorded at different operating points merge into one 
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from agcp_mj.config import LidarCfg, WorldCfg, check_min, to_jsonable
-from agcp_mj.env.config import EnvCfg, operating_point
-from agcp_mj.env.live import LiveSource, load_model_and_taus, model_taus
-from agcp_mj.env.trace import TRACE_VERSION, TraceError, file_sha256, load_trace, merge_traces, save_trace, trace_paths
+from agcp_mj.checks import check_min
+from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.live import LiveSource
+from agcp_mj.env.trace import TRACE_VERSION, TraceError, load_trace, merge_traces, save_trace, trace_paths
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import WorldLidar
+from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.paths import asset_path
+from agcp_mj.perception.operating_points import operating_point
+from agcp_mj.perception.runtime import checkpoint_points, load_detector, resolve_device, weights_sha256
 from agcp_mj.perception.subsets import SubsetFuser, all_subsets, subset_aps
-from agcp_mj.perception.training import resolve_device
+from agcp_mj.plain import to_plain
 from agcp_mj.scene import World
+from agcp_mj.scene.config import WorldCfg
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -115,13 +119,13 @@ def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.n
 
 def generate_traces(cfg: TraceGenCfg) -> list[Path]:
     """Records (or completes) ``cfg.episodes`` trace episodes under ``cfg.out``; returns their paths."""
-    taus = model_taus(torch.load(cfg.model, map_location="cpu", weights_only=False).get("evaluation"), cfg.mask_ratios)
+    taus = checkpoint_points(cfg.model).select(cfg.mask_ratios)
     cfg.out.mkdir(parents=True, exist_ok=True)
     meta = {
         "trace_version": TRACE_VERSION,
-        "config": to_jsonable(asdict(cfg)),
+        "config": to_plain(cfg, portable=True),
         "taus": {str(k): v for k, v in taus.items()},
-        "model_sha256": file_sha256(cfg.model),
+        "model_sha256": weights_sha256(cfg.model),
     }
     (cfg.out / "meta.json").write_text(json.dumps(meta, indent=2))
     paths = [cfg.out / f"episode_{cfg.seed + e:06d}.npz" for e in range(cfg.episodes)]
@@ -142,11 +146,12 @@ def _compile_lidar(cfg: TraceGenCfg) -> None:
 def _record(job: tuple[TraceGenCfg, Path]) -> int:
     cfg, path = job
     torch.set_num_threads(max(1, cfg.threads))
-    model, taus = load_model_and_taus(cfg.model, cfg.mask_ratios, resolve_device(cfg.device))
+    detector = load_detector(cfg.model, resolve_device(cfg.device))
+    model, taus = detector.model, detector.points.select(cfg.mask_ratios)
     seed = int(path.stem.split("_")[1])
     source = LiveSource(cfg.env, model, taus, seed=seed, world=cfg.world, lidar=cfg.lidar, chunk=cfg.chunk)
     data = record_episode(source, cfg.slots, cfg.chunk)
-    data.update(fusion=np.array(model.cfg.fusion), model_sha256=np.array(file_sha256(cfg.model)))
+    data.update(fusion=np.array(model.cfg.fusion), model_sha256=np.array(weights_sha256(cfg.model)))
     save_trace(path, data)
     return 1
 

@@ -25,10 +25,11 @@ from dataclasses import dataclass
 
 import torch
 
+from agcp_mj.agents import AGENT_NAMES, TYPE_CAV
 from agcp_mj.comm import fair_share_bandwidth_hz, link_states
 from agcp_mj.comm.channel import comm_latency_s
 from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
-from agcp_mj.comm.rate import TYPE_CAV, TYPE_NAMES, link_attenuation, rate_at_bandwidth, received_power_w
+from agcp_mj.comm.rate import link_attenuation, rate_at_bandwidth, received_power_w
 from agcp_mj.compute import comp_latency_s, data_ready_latency_s, switching_latency_s, total_latency_s
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.perception.subsets import subset_codes
@@ -108,7 +109,7 @@ def availability(cfg: EnvCfg, inp: SlotInputs, previous: torch.Tensor) -> Availa
     sinr_db, _ = _sinr_db(cfg, received, inp, previous)
     pool = inp.pool_hz[:, inp.link_type]  # [E, C]
     ok = in_range & (inp.conf_peak >= cfg.conf_min) & (pool >= cfg.b_min_mhz * 1e6) & (sinr_db >= cfg.sinr_min_db)
-    if set(cfg.partners) != set(TYPE_NAMES):
+    if set(cfg.partners) != set(AGENT_NAMES):
         ok = ok & _allowed_types(cfg.partners, str(ok.device))[inp.link_type]
     return Availability(ok, received)
 
@@ -116,7 +117,7 @@ def availability(cfg: EnvCfg, inp: SlotInputs, previous: torch.Tensor) -> Availa
 @functools.lru_cache(maxsize=16)
 def _allowed_types(partners: tuple[str, ...], device: str) -> torch.Tensor:
     """[number of types] bool: which candidate types ``EnvCfg.partners`` admits."""
-    return torch.tensor([name in partners for name in TYPE_NAMES], device=device)
+    return torch.tensor([name in partners for name in AGENT_NAMES], device=device)
 
 
 def _bandwidth_limit(cfg: EnvCfg, inp: SlotInputs, chosen: torch.Tensor, rate: torch.Tensor) -> torch.Tensor:

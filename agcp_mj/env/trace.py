@@ -5,7 +5,7 @@ Format (version ``TRACE_VERSION``), one compressed ``.npz`` per episode, N slots
 agents 1..C the candidates, C = A - 1), T operating points of tau, D_g confidence features:
 
 - ``version`` int; ``fusion`` str (``attention`` / ``max``); ``seed`` int (the world's); ``slot_s`` float;
-  ``model_sha256`` str (the perception checkpoint it was made with).
+  ``model_sha256`` str (the detector it was made with: ``agcp_mj.perception.runtime.weights_sha256``).
 - ``agent_names`` str [A], ``agent_types`` int8 [A] (``agcp_mj.comm.TYPE_*``).
 - ``taus`` float64 [T] and ``mask_ratios`` float64 [T]: tau of each operating point and the held-out mask
   ratio it was chosen for.
@@ -34,8 +34,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agcp_mj.env.config import operating_point
 from agcp_mj.paths import episode_files
+from agcp_mj.perception.operating_points import OperatingPoints, operating_point
 
 TRACE_VERSION = 1
 CONF_FEATURES = ("max", "mean", "std", "frac>0.05", "frac>0.1", "frac>0.2", "frac>0.3", "frac>0.5")
@@ -190,10 +190,12 @@ class TraceSet:
 
     def tau_index(self, mask_ratio: float) -> int:
         """The operating point recorded for ``mask_ratio``; ``ValueError`` listing those recorded."""
-        index = operating_point(self.mask_ratios.tolist(), mask_ratio)
-        if index is None:
-            raise ValueError(f"no operating point for mask ratio {mask_ratio}; recorded: {self.mask_ratios.tolist()}")
-        return index
+        return self.points.index(mask_ratio)
+
+    @property
+    def points(self) -> OperatingPoints:
+        """The operating points the traces were recorded at."""
+        return OperatingPoints(tuple(self.mask_ratios.tolist()), tuple(self.taus.tolist()))
 
 
 def load_trace_set(paths: list[Path] | str | Path, device: str | torch.device = "cpu") -> TraceSet:

@@ -10,8 +10,8 @@ import numpy as np
 import torch
 import warp as wp
 
-from agcp_mj.config import LidarCfg
 from agcp_mj.lidar import kernels
+from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.lidar.patterns import ScanPattern, get_pattern
 
 _LUMA = np.array([0.2126, 0.7152, 0.0722])

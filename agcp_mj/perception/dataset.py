@@ -28,11 +28,15 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from agcp_mj.comm.rate import TYPE_NAMES
-from agcp_mj.config import BevGridCfg, LidarCfg, WorldCfg, check_min, to_jsonable
+from agcp_mj.agents import type_code
+from agcp_mj.checks import check_min
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import Scan, WorldLidar
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.output import to_jsonable
+from agcp_mj.perception.config import BevGridCfg
 from agcp_mj.scene import World
+from agcp_mj.scene.config import WorldCfg
 from agcp_mj.scene.world import quat_to_mat
 
 DATASET_VERSION = 1
@@ -121,10 +125,13 @@ def record_frame(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict:
 
 def episode_arrays(frames: list[dict], agents, world: World, seed: int) -> dict[str, np.ndarray]:
     """The episode file's arrays (module docstring) of recorded ``frames`` (``record_frame``)."""
+    return {"version": np.array(DATASET_VERSION), "seed": np.array(seed), **stack_frames(frames, agents, world)}
+
+
+def stack_frames(frames: list[dict], agents, world: World) -> dict[str, np.ndarray]:
+    """Recorded ``frames`` (``record_frame``) stacked in the dataset layout (module docstring)."""
     counts = np.array([c for f in frames for c in f["counts"]], dtype=np.int64)
     return {
-        "version": np.array(DATASET_VERSION),
-        "seed": np.array(seed),
         "points_cm": np.concatenate([p for f in frames for p in f["points"]]).reshape(-1, 3),
         "intensity": np.concatenate([i for f in frames for i in f["intensity"]]),
         "offsets": np.concatenate([[0], np.cumsum(counts)]),
@@ -133,7 +140,7 @@ def episode_arrays(frames: list[dict], agents, world: World, seed: int) -> dict[
         "hits": np.stack([f["hits"] for f in frames]),
         "coop_gt": np.stack([f["coop_gt"] for f in frames]),
         "time_s": np.array([f["time_s"] for f in frames]),
-        "agent_types": np.array([TYPE_NAMES.index(a.type) for a in agents], dtype=np.int8),
+        "agent_types": np.array([type_code(a.type) for a in agents], dtype=np.int8),
         "agent_names": np.array([a.name for a in agents]),
         "vehicle_names": np.array(world.vehicle_names),
     }
@@ -204,10 +211,15 @@ class Episode:
 
     def points(self, frame: int, agent: int) -> np.ndarray:
         """Returns [N, 4] (x, y, z in metres, sensor frame; intensity in [0, 1]) of one agent in one frame."""
-        k = frame * self.num_agents + agent
-        a, b = self.data["offsets"][k], self.data["offsets"][k + 1]
-        xyz = self.data["points_cm"][a:b].astype(np.float32) / 100.0
-        return np.concatenate([xyz, self.data["intensity"][a:b, None].astype(np.float32) / 255.0], axis=1)
+        return agent_points(self.data, frame * self.num_agents + agent)
+
+
+def agent_points(data: dict[str, np.ndarray], k: int) -> np.ndarray:
+    """Points [N, 4] (x, y, z in metres, sensor frame; intensity in [0, 1]) of the ``k``-th (frame, agent) of
+    arrays in the dataset layout (frame-major)."""
+    a, b = data["offsets"][k], data["offsets"][k + 1]
+    xyz = data["points_cm"][a:b].astype(np.float32) / 100.0
+    return np.concatenate([xyz, data["intensity"][a:b, None].astype(np.float32) / 255.0], axis=1)
 
 
 REQUIRED = (

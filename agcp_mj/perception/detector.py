@@ -17,8 +17,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from agcp_mj.config import BevGridCfg
 from agcp_mj.perception.boxes import bev_iou, greedy_nms
+from agcp_mj.perception.config import BevGridCfg
 
 HEAD_CHANNELS = 1 + 2 + 1 + 3 + 2
 

@@ -22,13 +22,14 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from agcp_mj.config import BevGridCfg, to_jsonable
+from agcp_mj.output import to_jsonable
 from agcp_mj.paths import asset_path
 from agcp_mj.perception.ap import APAccumulator
+from agcp_mj.perception.config import BevGridCfg
 from agcp_mj.perception.detector import decode
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
+from agcp_mj.perception.runtime import device_name, load_model, resolve_device
 from agcp_mj.perception.samples import Frame, episode_paths, load_frames, relative_poses
-from agcp_mj.perception.training import device_name, load_model, resolve_device
 
 PARTNER_SETS: dict[str, tuple[str, ...]] = {
     "ego only": (),

@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.config import BevGridCfg
 
 
 def bev_affine(pose_in_ego: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:

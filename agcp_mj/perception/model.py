@@ -9,66 +9,39 @@ own level frame with the partners' SE(2) poses (x, y, yaw) relative to the ego.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
 
-from agcp_mj.config import BevGridCfg
+from agcp_mj.agents import AGENT_TYPES
+from agcp_mj.perception.config import PerceptionCfg
 from agcp_mj.perception.detector import BevBackbone, CenterHead, Neck
 from agcp_mj.perception.fusion import AttentionFusion, MaxFusion, warp_to_ego
 from agcp_mj.perception.message import Message, confidence_map, make_message
 from agcp_mj.perception.pillars import PillarEncoder, crop
 
-AGENT_Z_RANGES_M = {"cav": (-3.0, 1.0), "rsu": (-9.0, 1.0), "uav": (-90.0, -20.0)}
-"""Height band of each agent type's encoder in its level frame: a roof LiDAR at ~1.6 m, a pole at 5-8 m, a
-UAV at 30-80 m above the road (vehicles are at most ~4 m tall)."""
+AGENT_Z_RANGES_M = {t.name: t.z_range_m for t in AGENT_TYPES}
+"""Height band of each agent type's encoder in its level frame (``AgentType.z_range_m``): a roof LiDAR at
+~1.6 m, a pole at 5-8 m, a UAV at 30-80 m above the road (vehicles are at most ~4 m tall)."""
 
 GROUND_Z_RANGE_M = (-1.0, 5.0)
 """Height band of every encoder when heights are measured from the ground (``PerceptionCfg.heights``):
 the road and everything up to a 4 m truck, whatever the agent's own height."""
-HEIGHTS = ("sensor", "ground")
 
 
-@dataclass(frozen=True, kw_only=True)
-class PerceptionCfg:
-    """Detector architecture (defaults: the paper's grid and D = 64 channels)."""
+def to_model_heights(points: torch.Tensor, lidar_z: torch.Tensor, heights: str) -> None:
+    """Level-frame points [N, 3+] of an agent whose LiDAR is ``lidar_z`` above the world's z = 0, moved in
+    place to the heights the model measures (``PerceptionCfg.heights``): ``ground`` adds ``lidar_z``,
+    ``sensor`` keeps them. ``model_heights_to_world`` is the inverse."""
+    if heights == "ground":
+        points[:, 2] += lidar_z
 
-    grid: BevGridCfg = field(default_factory=BevGridCfg)
-    channels: int = 64
-    """Pillar feature width."""
-    widths: tuple[int, ...] = (64, 128, 256)
-    """Backbone stage widths."""
-    depth: int = 2
-    """Convolutions per backbone stage."""
-    up_channels: int = 64
-    """Channels of each stage upsampled to stride 2 (concatenated before the neck)."""
-    features: int = 64
-    """D: channels of the BEV feature map F (pillar resolution) that senders mask and transmit."""
-    fusion: str = "attention"
-    """``attention`` (Eq. 3) or ``max`` (the NoFusionAT ablation)."""
-    heads: int = 4
-    """Attention heads."""
-    heights: str = "ground"
-    """Where point and box heights are measured from: ``ground`` (the ground below the agent, z = 0 of the
-    world, so every agent type sees the road at 0 and vehicles in ``GROUND_Z_RANGE_M``; scenes must have their
-    road at z = 0, as the shipped one does) or ``sensor`` (the agent's LiDAR: the road lies 1.6 m below a CAV
-    and 30-80 m below a UAV, which the UAV's detector cannot learn, docs/perception.md; the shipped
-    checkpoints, trained before this setting). Frames are made to match by
-    ``agcp_mj.perception.samples.episode_frames``."""
 
-    def __post_init__(self) -> None:
-        if self.fusion not in ("attention", "max"):
-            raise ValueError(f"PerceptionCfg.fusion: must be 'attention' or 'max', got {self.fusion!r}")
-        if min(self.channels, self.up_channels, self.features, self.depth, *self.widths, 1) < 1:
-            raise ValueError("PerceptionCfg: channels, up_channels, features, depth and widths must be >= 1")
-        if self.heights not in HEIGHTS:
-            raise ValueError(f"PerceptionCfg.heights: must be one of {HEIGHTS}, got {self.heights!r}")
-        if self.features % self.heads:
-            raise ValueError(f"PerceptionCfg.heads: {self.heads} heads do not divide {self.features} features")
-        stride = 2 ** len(self.widths)
-        if self.grid.nx % stride or self.grid.ny % stride:
-            raise ValueError(f"PerceptionCfg.grid: {self.grid.nx} x {self.grid.ny} cells must divide by {stride}")
+def model_heights_to_world(z: np.ndarray, ego_lidar_z: float, heights: str) -> np.ndarray:
+    """Heights ``z`` of boxes in the ego's model frame (``to_model_heights``) as world z."""
+    return z + (ego_lidar_z if heights == "sensor" else 0.0)
 
 
 def level_frame(points: torch.Tensor, sensor_rotation: torch.Tensor) -> torch.Tensor:

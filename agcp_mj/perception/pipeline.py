@@ -18,11 +18,13 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.config import LidarCfg, WorldCfg
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.perception.config import PerceptionCfg, PerceptionTrainCfg
 from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
 from agcp_mj.perception.evaluate import PerceptionEvalCfg, evaluate, report_table
-from agcp_mj.perception.model import PerceptionCfg
-from agcp_mj.perception.training import PerceptionTrainCfg, export_model, train
+from agcp_mj.perception.runtime import export_model
+from agcp_mj.perception.training import train
+from agcp_mj.scene.config import WorldCfg
 
 FUSIONS = ("attention", "max")
 

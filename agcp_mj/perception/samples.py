@@ -13,11 +13,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agcp_mj.comm.rate import TYPE_NAMES
-from agcp_mj.config import BevGridCfg
+from agcp_mj.agents import AGENT_NAMES
+from agcp_mj.lidar import WorldLidar
 from agcp_mj.paths import episode_files
-from agcp_mj.perception.dataset import Episode, load_episode
-from agcp_mj.perception.model import HEIGHTS, level_frame
+from agcp_mj.perception.config import HEIGHTS, BevGridCfg, PerceptionCfg
+from agcp_mj.perception.dataset import Episode, agent_points, load_episode, stack_frames
+from agcp_mj.perception.model import level_frame, to_model_heights
+from agcp_mj.scene import World
 from agcp_mj.scene.world import quat_to_mat
 
 
@@ -88,24 +90,38 @@ class Frame:
 
 
 def episode_frames(ep: Episode, device: torch.device, heights: str = "ground") -> list[Frame]:
-    """The frames of an episode, preprocessed (level-frame points, level poses) on ``device``. ``heights``
-    (``PerceptionCfg.heights``, whose default it shares; pass the model's): ``ground`` moves the level
-    frame's origin down to the ground below each LiDAR (world z = 0), so points and boxes carry heights above
-    the ground and the level poses' z is 0; ``sensor`` keeps it at the LiDAR (the shipped checkpoints)."""
+    """The frames of a recorded episode, preprocessed on ``device`` (``frames_from_arrays``)."""
+    return frames_from_arrays(ep.data, device, heights)
+
+
+def frame_from_record(
+    raw: dict, world: World, lidar: WorldLidar, model_cfg: PerceptionCfg, device: torch.device
+) -> Frame:
+    """The ``Frame`` of a scan of the world's current state (``record_frame(world, lidar, grid)``, the
+    arrays a dataset saves), preprocessed for a model of ``model_cfg`` as ``episode_frames`` preprocesses a
+    recorded one."""
+    return frames_from_arrays(stack_frames([raw], lidar.agents, world), device, model_cfg.heights)[0]
+
+
+def frames_from_arrays(d: dict[str, np.ndarray], device: torch.device, heights: str = "ground") -> list[Frame]:
+    """Frames of the stacked arrays of an episode (``stack_frames``; the dataset layout), preprocessed
+    (level-frame points, level poses) on ``device``. ``heights`` (``PerceptionCfg.heights``, whose default
+    it shares; pass the model's): ``ground`` moves the level frame's origin down to the ground below each
+    LiDAR (world z = 0), so points and boxes carry heights above the ground and the level poses' z is 0;
+    ``sensor`` keeps it at the LiDAR (``agcp_mj.perception.model.to_model_heights``)."""
     if heights not in HEIGHTS:
         raise ValueError(f"heights: must be one of {HEIGHTS}, got {heights!r}")
-    d = ep.data
-    F, S = ep.num_frames, ep.num_agents
+    S = len(d["agent_types"])
+    F = len(d["time_s"])
     rot, lev = level_poses(d["poses"].reshape(F * S, 7))
     points = []
     for k in range(F * S):
-        p = level_frame(torch.from_numpy(ep.points(k // S, k % S)).double(), rot[k])
-        if heights == "ground":
-            p[:, 2] += lev[k, 2]
+        p = level_frame(torch.from_numpy(agent_points(d, k)).double(), rot[k])
+        to_model_heights(p, lev[k, 2], heights)
         points.append(p.float().to(device))
     if heights == "ground":
         lev[:, 2] = 0.0
-    types = [TYPE_NAMES[int(t)] for t in d["agent_types"]]
+    types = [AGENT_NAMES[int(t)] for t in d["agent_types"]]
     vehicles = list(d["vehicle_names"])
     own = torch.tensor(
         [

@@ -20,90 +20,20 @@ Reruns on the CPU are bit-identical; on CUDA, cuDNN's kernel choice may differ i
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import torch
 from tqdm import tqdm
 
-from agcp_mj.config import check_min, to_jsonable
-from agcp_mj.perception.model import CoopDetector, PerceptionCfg
+from agcp_mj.perception.config import PerceptionTrainCfg
+from agcp_mj.perception.model import CoopDetector
+from agcp_mj.perception.runtime import device_name, read_checkpoint, resolve_device, save_checkpoint
 from agcp_mj.perception.samples import Frame, episode_paths, load_frames, relative_poses
 from agcp_mj.perception.targets import head_loss, make_targets
-
-CHECKPOINT_VERSION = 1
-
-
-@dataclass(frozen=True, kw_only=True)
-class PerceptionTrainCfg:
-    """Detector training (``agcp train-perception``)."""
-
-    data: Path = Path("outputs/dataset")
-    """Dataset folder written by ``agcp gen-dataset``."""
-    out: Path = Path("outputs/perception")
-    """Run folder: config.json, metrics.jsonl, last.pt, model.pt."""
-    init: Path | None = None
-    """Start from the weights of this checkpoint (e.g. a pretraining run); ignored when resuming."""
-    model: PerceptionCfg = field(default_factory=PerceptionCfg)
-    device: str = "auto"
-    """``cpu``, ``cuda``, ``cuda:N`` or ``auto`` (CUDA when available)."""
-    seed: int = 0
-    pretrain_steps: int = 2000
-    """Single-agent steps."""
-    coop_steps: int = 2000
-    """Cooperative steps after pretraining."""
-    batch_frames: int = 4
-    """Frames per step (all agents of each frame are encoded)."""
-    lr: float = 2e-3
-    weight_decay: float = 1e-2
-    grad_clip: float = 10.0
-    tau_max: float = 0.5
-    """Partners' thresholds are drawn from U(0, tau_max) during cooperative steps."""
-    aux_weight: float = 0.5
-    """Weight of the single-agent loss during cooperative steps."""
-    min_hits: int = 1
-    """LiDAR returns a vehicle needs to be a target."""
-    amp: bool = True
-    """bfloat16 autocast on CUDA (ignored on the CPU)."""
-    checkpoint_every: int = 250
-    log_every: int = 25
-    time_limit_s: float = 0.0
-    """Stop (after checkpointing) once this much wall time has passed; 0: no limit."""
-    stop_at_step: int = 0
-    """Stop (after checkpointing) on reaching this step; 0: run to the end. Run again to resume."""
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        check_min(self, ("batch_frames", "checkpoint_every", "log_every", "min_hits"), 1)
-        check_min(
-            self, ("pretrain_steps", "coop_steps", "time_limit_s", "stop_at_step", "aux_weight", "weight_decay"), 0
-        )
-        if not 0.0 <= self.tau_max <= 1.0:
-            raise ValueError(f"PerceptionTrainCfg.tau_max: must lie in [0, 1], got {self.tau_max}")
-        check_min(self, ("lr",), 0, strict=True)
-
-    @property
-    def total_steps(self) -> int:
-        return self.pretrain_steps + self.coop_steps
-
-
-def resolve_device(device: str) -> torch.device:
-    """``auto`` -> CUDA when available, else CPU; a CUDA request without CUDA raises."""
-    if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    dev = torch.device(device)
-    if dev.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device {device!r}: CUDA is not available on this machine")
-    return dev
-
-
-def device_name(device: torch.device) -> str:
-    """The GPU's name for a CUDA device, ``cpu`` otherwise (recorded with metrics and evaluations)."""
-    return torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
+from agcp_mj.plain import to_plain
 
 
 def learning_rate(cfg: PerceptionTrainCfg, step: int) -> float:
@@ -159,57 +89,13 @@ def coop_loss(
     return fused_loss + aux_weight * aux
 
 
-def save_checkpoint(path: Path, **state) -> None:
-    tmp = path.with_suffix(".tmp")
-    torch.save({"version": CHECKPOINT_VERSION, **state}, tmp)
-    tmp.replace(path)
-
-
-def load_model(path: str | Path, device: str | torch.device = "cpu") -> CoopDetector:
-    """A detector from a checkpoint (``model.pt``, ``last.pt`` or a shipped ``assets/models`` file)."""
-    return model_from_checkpoint(torch.load(path, map_location="cpu", weights_only=False), path, device)
-
-
-def checkpoint_model_cfg(ckpt: dict) -> PerceptionCfg:
-    """The model config of a checkpoint; one written before ``PerceptionCfg.heights`` existed was trained
-    with sensor heights."""
-    cfg = ckpt["model_cfg"]
-    return cfg if "heights" in vars(cfg) else dataclasses.replace(cfg, heights="sensor")
-
-
-def model_from_checkpoint(ckpt: dict, path: str | Path, device: str | torch.device = "cpu") -> CoopDetector:
-    """``load_model`` of a checkpoint already read from ``path``."""
-    if ckpt.get("version") != CHECKPOINT_VERSION:
-        raise ValueError(f"{path}: checkpoint version {ckpt.get('version')}, this agcp-mj reads {CHECKPOINT_VERSION}")
-    model = CoopDetector(checkpoint_model_cfg(ckpt))
-    model.load_state_dict({k: v.float() for k, v in ckpt["model"].items()})
-    return model.to(device).eval()
-
-
-def export_model(src: str | Path, dst: str | Path, **extra) -> Path:
-    """Writes the weights of checkpoint ``src`` in float16 with its config and metrics (the shipped form)."""
-    ckpt = torch.load(src, map_location="cpu", weights_only=False)
-    small = {k: v.half() if v.is_floating_point() else v for k, v in ckpt["model"].items()}
-    dst = Path(dst)
-    dst.parent.mkdir(parents=True, exist_ok=True)
-    save_checkpoint(
-        dst,
-        model=small,
-        model_cfg=ckpt["model_cfg"],
-        train_cfg=ckpt.get("train_cfg"),
-        metrics=ckpt.get("metrics"),
-        **extra,
-    )
-    return dst
-
-
 def train(cfg: PerceptionTrainCfg) -> Path:
     """Trains (or resumes) the run in ``cfg.out``; returns the path of ``model.pt`` (or ``last.pt`` when the
     time limit stopped it early)."""
     t0 = time.monotonic()
     device = resolve_device(cfg.device)
     cfg.out.mkdir(parents=True, exist_ok=True)
-    (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
+    (cfg.out / "config.json").write_text(json.dumps(to_plain(cfg), indent=2))
     frames = load_frames(episode_paths(cfg.data), device, cfg.model.heights)
     print(f"[train] {cfg.out}: {len(frames)} frames on {device} after {time.monotonic() - t0:.0f} s", flush=True)
     torch.manual_seed(cfg.seed)  # parameter initialization
@@ -219,16 +105,16 @@ def train(cfg: PerceptionTrainCfg) -> Path:
     step, trained_s = 0, 0.0
     last = cfg.out / "last.pt"
     if last.exists():
-        ckpt = torch.load(last, map_location=device, weights_only=False)
-        if to_jsonable(asdict(ckpt["train_cfg"].model)) != to_jsonable(asdict(cfg.model)):
+        ckpt = read_checkpoint(last)
+        if to_plain(ckpt["model_cfg"]) != to_plain(cfg.model):
             raise ValueError(f"{last}: a run with another model config; use another --out or delete it")
         model.load_state_dict(ckpt["model"])
         opt.load_state_dict(ckpt["optimizer"])
         gen.set_state(ckpt["generator"])
         step, trained_s = ckpt["step"], ckpt["train_s"]
     elif cfg.init is not None:
-        init = torch.load(cfg.init, map_location=device, weights_only=False)
-        init_heights = checkpoint_model_cfg(init).heights
+        init = read_checkpoint(cfg.init)
+        init_heights = init["model_cfg"].heights
         if init_heights != cfg.model.heights:
             raise ValueError(f"{cfg.init}: trained with {init_heights} heights, this run has {cfg.model.heights}")
         missing, unexpected = model.load_state_dict(

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agcp_mj.config import _check, check_min
+from agcp_mj.checks import check, check_min
 
 MODELS = "agcp_mj.rl.models"
 DISTRIBUTIONS = "agcp_mj.rl.distributions"
@@ -52,7 +52,7 @@ class PPOCfg:
 
     def __post_init__(self) -> None:
         check_min(self, ("learning_rate", "clip_param", "desired_kl"), 0.0, strict=True)
-        _check(
+        check(
             self.schedule in SCHEDULES,
             self,
             "schedule",
@@ -60,15 +60,15 @@ class PPOCfg:
         )
         check_min(self, ("entropy_coef", "value_loss_coef"), 0.0)
         check_min(self, ("num_learning_epochs", "train_batch_size", "minibatch_size", "rollout_fragment_length"), 1)
-        _check(0.0 < self.gamma <= 1.0, self, "gamma", f"must be in (0, 1], got {self.gamma}")
-        _check(0.0 <= self.lam <= 1.0, self, "lam", f"must be in [0, 1], got {self.lam}")
-        _check(
+        check(0.0 < self.gamma <= 1.0, self, "gamma", f"must be in (0, 1], got {self.gamma}")
+        check(0.0 <= self.lam <= 1.0, self, "lam", f"must be in [0, 1], got {self.lam}")
+        check(
             self.train_batch_size % self.minibatch_size == 0,
             self,
             "minibatch_size",
             f"must divide train_batch_size={self.train_batch_size}, got {self.minibatch_size}",
         )
-        _check(
+        check(
             self.train_batch_size % self.rollout_fragment_length == 0,
             self,
             "rollout_fragment_length",
@@ -121,9 +121,9 @@ class AttentionCfg:
 
     def __post_init__(self) -> None:
         check_min(self, ("hidden", "layers", "heads", "multiplier"), 1)
-        _check(self.hidden % self.heads == 0, self, "heads", f"must divide hidden={self.hidden}, got {self.heads}")
-        _check(0.0 <= self.dropout < 1.0, self, "dropout", f"must be in [0, 1), got {self.dropout}")
-        _check(
+        check(self.hidden % self.heads == 0, self, "heads", f"must divide hidden={self.hidden}, got {self.heads}")
+        check(0.0 <= self.dropout < 1.0, self, "dropout", f"must be in [0, 1), got {self.dropout}")
+        check(
             self.head in ("flat", "per_candidate"),
             self,
             "head",
@@ -150,13 +150,13 @@ class HighLevelCfg:
     layer of hidden[1])."""
 
     def __post_init__(self) -> None:
-        _check(
+        check(
             len(self.hidden) == 2 and min(self.hidden) >= 1,
             self,
             "hidden",
             f"needs two layer widths, got {self.hidden}",
         )
-        _check(self.kind in ("mlp", "gru"), self, "kind", f"must be 'mlp' or 'gru', got {self.kind!r}")
+        check(self.kind in ("mlp", "gru"), self, "kind", f"must be 'mlp' or 'gru', got {self.kind!r}")
 
 
 def high_level_train_cfg(ppo: PPOCfg, net: HighLevelCfg, num_intervals: int) -> dict:

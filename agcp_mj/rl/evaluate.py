@@ -15,11 +15,11 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.bench.common import print_table
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.policies import POLICIES, FixedRulePolicy
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
+from agcp_mj.output import print_table
 from agcp_mj.paths import asset_path
 
 

@@ -21,7 +21,7 @@ import torch
 from tensordict import TensorDict
 from torch import nn
 
-from agcp_mj.config import check_min
+from agcp_mj.checks import check_min
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.rl.distributions import MASK_LOGIT
 from agcp_mj.rl.models import mlp

@@ -23,12 +23,12 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from agcp_mj.bench.common import machine
-from agcp_mj.config import check_min
+from agcp_mj.checks import check_min
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import TraceSet, load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.jobs import run_jobs
+from agcp_mj.output import machine
 from agcp_mj.paths import asset_path
 from agcp_mj.rl.evaluate import learned_policy, rule_policy, run_episodes
 from agcp_mj.rl.offpolicy import OffPolicyCfg

@@ -19,14 +19,17 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from agcp_mj.config import LidarCfg, WorldCfg, _check, check_min, to_jsonable
+from agcp_mj.checks import check, check_min
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.output import to_jsonable
 from agcp_mj.paths import asset_path
 from agcp_mj.rl import distributed
 from agcp_mj.rl.offpolicy import OFF_POLICY_ALGOS, OffPolicyCfg, OffPolicyRunner
 from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
+from agcp_mj.scene.config import WorldCfg
 
 RANK_SEED = 7919
 """Process r of a torchrun run seeds its envs and sampling with seed + RANK_SEED * r."""
@@ -94,8 +97,8 @@ class TrainCfg:
             raise ValueError(f"TrainCfg.algo: unknown learner {self.algo!r}; available: {', '.join(ALGOS)}")
         check_min(self, ("iterations", "checkpoint_every"), 1)
         check_min(self, ("seed", "threads", "keep_every"), 0)
-        _check(self.mode in ("trace", "live"), self, "mode", f"must be 'trace' or 'live', got {self.mode!r}")
-        _check(
+        check(self.mode in ("trace", "live"), self, "mode", f"must be 'trace' or 'live', got {self.mode!r}")
+        check(
             self.mode == "trace" or self.device == "cpu",
             self,
             "device",

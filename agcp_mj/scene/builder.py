@@ -12,8 +12,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from agcp_mj.config import WorldCfg
 from agcp_mj.paths import asset_path
+from agcp_mj.scene.config import WorldCfg
 from agcp_mj.scene.junctions import Topology
 from agcp_mj.scene.lanes import LaneNetwork
 from agcp_mj.scene.scenefile import Place, SceneError, SceneInfo

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agcp_mj.config import SignalCfg
+from agcp_mj.scene.config import SignalCfg
 from agcp_mj.scene.lanes import LaneNetwork
 
 GREEN, YELLOW, RED = 0, 1, 2

@@ -6,7 +6,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from agcp_mj.config import QuadControlCfg
+from agcp_mj.scene.config import QuadControlCfg
 from agcp_mj.scene.trajectory import Reference
 
 GRAVITY = np.array([0.0, 0.0, 9.81])

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agcp_mj.config import VehicleControlCfg
+from agcp_mj.scene.config import VehicleControlCfg
 from agcp_mj.scene.junctions import GREEN, RED, Signals, Topology
 from agcp_mj.scene.lanes import LaneNetwork
 

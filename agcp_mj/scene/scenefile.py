@@ -26,7 +26,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from agcp_mj.config import AGENT_TYPES
+from agcp_mj.agents import AGENT_NAMES, AGENT_TYPES
 from agcp_mj.scene.junctions import Topology
 from agcp_mj.scene.lanes import Lane, LaneNetwork
 
@@ -34,7 +34,7 @@ LANE_KEYS = {"speed_limit_mps": float, "merge_into": str, "closed": int, "next":
 JUNCTION_KEYS = {"offset_s": float}
 MOUNT_TYPES = ("rsu",)
 """Agent types the builder places on ``mount:<type>:<k>`` sites."""
-STATIC_AGENT_TYPES = ("rsu",)
+STATIC_AGENT_TYPES = tuple(t.name for t in AGENT_TYPES if t.static)
 """Agent types that a scene may contain as hand-built bodies (``agent:<type>:<id>``)."""
 ROAD_TOLERANCE_M = 0.25
 JOINT_TOLERANCE_M = 0.5
@@ -269,8 +269,8 @@ def _agent_name(path: Path, kind: str, name: str, allowed: tuple[str, ...]) -> t
     parts = name.split(":")
     if len(parts) != 3 or not parts[2]:
         raise _fail(path, f"{kind} '{name}': expected '{parts[0]}:<type>:<id>'")
-    if parts[1] not in AGENT_TYPES:
-        raise _fail(path, f"{kind} '{name}': unknown agent type '{parts[1]}' (known: {', '.join(AGENT_TYPES)})")
+    if parts[1] not in AGENT_NAMES:
+        raise _fail(path, f"{kind} '{name}': unknown agent type '{parts[1]}' (known: {', '.join(AGENT_NAMES)})")
     if parts[1] not in allowed:
         raise _fail(
             path,

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agcp_mj.config import SignalCfg, VehicleControlCfg
+from agcp_mj.scene.config import SignalCfg, VehicleControlCfg
 from agcp_mj.scene.junctions import Signals, Topology
 from agcp_mj.scene.lanes import LaneNetwork
 from agcp_mj.scene.routing import Router, StopLines

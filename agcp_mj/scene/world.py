@@ -8,8 +8,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from agcp_mj.config import WorldCfg
 from agcp_mj.scene.builder import LANE_END_MARGIN_M, ScenePlan, agent_assets, compose, plan_agents, safe_start_speed
+from agcp_mj.scene.config import WorldCfg
 from agcp_mj.scene.junctions import Signals, Topology
 from agcp_mj.scene.lanes import LaneNetwork
 from agcp_mj.scene.quad_control import QuadController

@@ -30,16 +30,20 @@ import mujoco
 import numpy as np
 import torch
 
-from agcp_mj.config import LidarCfg, WorldCfg, check_min
+from agcp_mj.agents import AGENT_TYPES
+from agcp_mj.checks import check_min
 from agcp_mj.env.config import EnvCfg
+from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.paths import asset_path
 from agcp_mj.perception.ap import match_frame
 from agcp_mj.perception.detector import decode
+from agcp_mj.perception.model import model_heights_to_world
 from agcp_mj.perception.subsets import SubsetFuser
+from agcp_mj.scene.config import WorldCfg
 from agcp_mj.scene.junctions import GREEN, RED, YELLOW
 from agcp_mj.scene.world import quat_to_mat
 
-TYPE_COLORS = {"cav": (40, 110, 255), "uav": (255, 150, 0), "rsu": (230, 40, 40)}
+TYPE_COLORS = {t.name: t.colour for t in AGENT_TYPES}
 """Agent-type colours of point clouds and links (the paper's Fig. 1: UAV orange, CAV blue, RSU red)."""
 SIGNAL_COLORS = {GREEN: (40, 200, 60), YELLOW: (240, 200, 0), RED: (220, 30, 30)}
 SIGNAL_HEIGHT_M = 5.0
@@ -94,7 +98,7 @@ def _level_to_world(boxes: np.ndarray, ego_pose: np.ndarray, heights: str) -> np
     out = boxes.copy()
     out[:, 0] = c * x - s * y + ego_pose[0]
     out[:, 1] = s * x + c * y + ego_pose[1]
-    out[:, 2] = boxes[:, 2] + (ego_pose[2] if heights == "sensor" else 0.0)
+    out[:, 2] = model_heights_to_world(boxes[:, 2], ego_pose[2], heights)
     out[:, 6] = boxes[:, 6] + yaw
     return out
 
@@ -310,7 +314,7 @@ def record_episode(cfg: ViewCfg, slot_log: list | None = None) -> Path:
     (``DecisionCore.slot_log``)."""
     import rerun as rr
 
-    from agcp_mj.comm.rate import TYPE_NAMES
+    from agcp_mj.agents import AGENT_NAMES
     from agcp_mj.env.policies import FixedRulePolicy
     from agcp_mj.env.vec_env import AgcpVecEnv
 
@@ -321,13 +325,15 @@ def record_episode(cfg: ViewCfg, slot_log: list | None = None) -> Path:
         from agcp_mj.scene import World
 
         env = AgcpVecEnv.from_traces(load_trace_set(cfg.traces), env_cfg, num_envs=1, seed=cfg.seed)
-        types = [TYPE_NAMES[int(t)] for t in env.source.traces.agent_types]
+        types = [AGENT_NAMES[int(t)] for t in env.source.traces.agent_types]
         names = _trace_names(types)
         scene_world = World.build(cfg.world)
     else:
-        from agcp_mj.env.live import LiveSource, load_model_and_taus
+        from agcp_mj.env.live import LiveSource
+        from agcp_mj.perception.runtime import load_detector
 
-        model, taus = load_model_and_taus(cfg.model, (env_cfg.mask_ratio,), cfg.device)
+        detector = load_detector(cfg.model, cfg.device)
+        model, taus = detector.model, detector.points.select((env_cfg.mask_ratio,))
         source = LiveSource(env_cfg, model, taus, seed=cfg.seed, world=cfg.world, lidar=cfg.lidar, chunk=1,
                             keep_views=True)  # fmt: skip
         env = AgcpVecEnv(env_cfg, source)

@@ -26,6 +26,7 @@ from agcp_mj.comm import (
     shadowed_attenuation,
     sinr,
 )
+from agcp_mj.comm.config import RadioCfg
 from agcp_mj.comm.links import (
     CAV_LOS,
     CAV_NLOS,
@@ -41,7 +42,7 @@ from agcp_mj.comm.links import (
     uav_path_loss_db,
 )
 from agcp_mj.comm.visibility import cav_link_states
-from agcp_mj.config import ComputeCfg, RadioCfg
+from agcp_mj.compute.config import ComputeCfg
 from tests.lidar.scenes import caster_on
 
 T = lambda *x: torch.tensor(x, dtype=torch.float64)  # noqa: E731

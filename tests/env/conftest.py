@@ -5,12 +5,13 @@ import numpy as np
 import pytest
 import torch
 
-from agcp_mj.config import TrafficCfg, UavCfg, WorldCfg
 from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.live import LiveSource, load_model_and_taus
+from agcp_mj.env.live import LiveSource
 from agcp_mj.env.record import record_episode
 from agcp_mj.env.trace import save_trace, synthetic_trace  # noqa: F401 (tests import it from here)
 from agcp_mj.paths import asset_path
+from agcp_mj.perception.runtime import load_detector
+from agcp_mj.scene.config import TrafficCfg, UavCfg, WorldCfg
 
 SMALL_WORLD = WorldCfg(traffic=TrafficCfg(num_cavs=2, num_background=10), uav=UavCfg(num_uavs=1))
 SLOTS = 8
@@ -20,7 +21,8 @@ ENV = EnvCfg(episode_slots=SLOTS)
 @pytest.fixture(scope="session")
 def shipped():
     torch.set_num_threads(2)
-    return load_model_and_taus(asset_path("models/perception_attention.pt"), (0.78, 0.98))
+    detector = load_detector(asset_path("models/perception_attention.pt"))
+    return detector.model, detector.points.select((0.78, 0.98))
 
 
 def live_source(shipped, cfg: EnvCfg = ENV, seed: int = 3, chunk: int = 8) -> LiveSource:

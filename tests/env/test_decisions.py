@@ -152,14 +152,14 @@ def test_reruns_with_one_seed_are_identical(tmp_path):
 def test_partner_types_outside_the_configured_ones_are_never_available(tmp_path):
     import dataclasses
 
-    from agcp_mj.comm.rate import TYPE_NAMES
+    from agcp_mj.agents import AGENT_NAMES
     from agcp_mj.env import AgcpVecEnv, load_trace_set, save_trace
     from agcp_mj.env.trace import synthetic_trace
 
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=100, candidates=7, taus=3))
     traces = load_trace_set(tmp_path)
     base = AgcpVecEnv.from_traces(traces, EnvCfg(), num_envs=16, seed=0)
-    types = [TYPE_NAMES[t] for t in base.source.link_type.tolist()]
+    types = [AGENT_NAMES[t] for t in base.source.link_type.tolist()]
     assert {"cav", "rsu", "uav"} <= set(types)
     open_all = base.get_observations()["available"]
     for partners in (("cav",), ("cav", "uav"), ("cav", "rsu")):

@@ -185,12 +185,12 @@ def test_the_shipped_trace_sets_are_all_checked():
 def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(folder, fusion, ratios):
     import numpy as np
 
-    from agcp_mj.env.trace import file_sha256
     from agcp_mj.paths import asset_path
+    from agcp_mj.perception.runtime import weights_sha256
 
     traces = load_trace_set(asset_path("traces", folder))
     assert traces.fusion == fusion and traces.mask_ratios.tolist() == ratios and traces.num_slots >= 100
-    sha = file_sha256(asset_path("models", f"perception_{fusion}.pt"))
+    sha = weights_sha256(asset_path("models", f"perception_{fusion}.pt"))
     for path in sorted(asset_path("traces", folder).glob("episode_*.npz")):
         assert str(np.load(path)["model_sha256"]) == sha, path.name
     # Cooperation helps: the best subset of a slot beats the ego alone (subset 0) on average.

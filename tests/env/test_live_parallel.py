@@ -6,9 +6,10 @@ import numpy as np
 import torch
 
 from agcp_mj.env import DecisionCore
-from agcp_mj.env.live import LiveSource, load_model_and_taus
+from agcp_mj.env.live import LiveSource
 from agcp_mj.env.live_parallel import ParallelLiveSource
 from agcp_mj.paths import asset_path
+from agcp_mj.perception.runtime import load_detector
 from tests.env.conftest import ENV, SMALL_WORLD
 
 MODEL = asset_path("models/perception_attention.pt")
@@ -30,7 +31,8 @@ def test_worker_processes_reproduce_the_single_process_live_source():
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # the workers' count too: CPU convolutions may depend on it
     try:
-        model, taus = load_model_and_taus(MODEL, (ENV.mask_ratio,))
+        detector = load_detector(MODEL)
+        model, taus = detector.model, detector.points.select((ENV.mask_ratio,))
         one = LiveSource(ENV, model, taus, num_envs=3, seed=11, world=SMALL_WORLD, chunk=8)
         one.profile()  # timing the stages must not change what they compute
         expected = _episode(one, slots=3)

@@ -68,8 +68,8 @@ def caster_on(xml: str, patterns=("vlp32",)):
     """(model, data, caster) for an inline scene, its kinematics computed and loaded into the caster."""
     import mujoco
 
-    from agcp_mj.config import LidarCfg
     from agcp_mj.lidar import LidarCaster
+    from agcp_mj.lidar.config import LidarCfg
 
     model = mujoco.MjModel.from_xml_string(xml)
     data = mujoco.MjData(model)

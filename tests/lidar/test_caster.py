@@ -7,7 +7,6 @@ import torch
 import warp as wp
 
 from agcp_mj import World, WorldCfg
-from agcp_mj.config import LidarCfg
 from agcp_mj.lidar import (
     BLOCKER_DYNAMIC,
     BLOCKER_NONE,
@@ -17,6 +16,7 @@ from agcp_mj.lidar import (
     WorldLidar,
     get_pattern,
 )
+from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.lidar.reference import multiray_scan
 from agcp_mj.paths import asset_path
 from tests.lidar.scenes import TYPES, caster_on, random_scene

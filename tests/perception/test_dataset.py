@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from agcp_mj.config import BevGridCfg, LidarCfg
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.perception.config import BevGridCfg
 from agcp_mj.perception.dataset import DatasetCfg, generate_dataset, load_episode
 from tests.scene.factory import scene_xml, world_cfg, write_scene
 
@@ -95,7 +96,8 @@ def test_bad_files_are_rejected(tmp_path):
 def test_ground_heights_put_the_road_at_zero_for_every_agent(tmp_path):
     """``heights="ground"``: a UAV 30-80 m up, an RSU on its pole and a CAV all see the road at z = 0 and
     carry box heights above the road; x, y and yaw are unchanged."""
-    from agcp_mj.perception.model import GROUND_Z_RANGE_M, CoopDetector, PerceptionCfg
+    from agcp_mj.perception.config import PerceptionCfg
+    from agcp_mj.perception.model import GROUND_Z_RANGE_M, CoopDetector
     from agcp_mj.perception.samples import load_frames
 
     data = DatasetCfg(out=tmp_path, episodes=1, slots_per_episode=5, frame_every=5, seed=7, progress=False)

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.config import BevGridCfg
 from agcp_mj.perception.detector import HEAD_CHANNELS, BevBackbone, CenterHead, decode
 
 GRID = BevGridCfg(x_range_m=(-16.0, 16.0), y_range_m=(-8.0, 8.0), pillar_m=0.5)  # 64 x 32 cells

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.config import BevGridCfg
 from agcp_mj.perception.fusion import AttentionFusion, MaxFusion, warp_to_ego
 from agcp_mj.perception.message import confidence_map, make_message
 

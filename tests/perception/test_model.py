@@ -5,9 +5,9 @@ import math
 import pytest
 import torch
 
-from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.config import BevGridCfg, PerceptionCfg
 from agcp_mj.perception.message import make_message
-from agcp_mj.perception.model import CoopDetector, PerceptionCfg, level_frame
+from agcp_mj.perception.model import CoopDetector, level_frame
 
 TINY = PerceptionCfg(
     grid=BevGridCfg(x_range_m=(-16.0, 16.0), y_range_m=(-8.0, 8.0), pillar_m=0.5),

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.config import BevGridCfg
 from agcp_mj.perception.pillars import PillarEncoder, crop, transform_points, voxel_downsample
 
 SMALL = BevGridCfg(x_range_m=(-8.0, 8.0), y_range_m=(-4.0, 4.0), z_range_m=(-3.0, 1.0), pillar_m=0.5)

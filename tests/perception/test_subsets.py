@@ -3,9 +3,9 @@
 import pytest
 import torch
 
-from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.config import BevGridCfg, PerceptionCfg
 from agcp_mj.perception.detector import decode
-from agcp_mj.perception.model import CoopDetector, PerceptionCfg
+from agcp_mj.perception.model import CoopDetector
 from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets, many_subset_aps, subset_aps
 
 GRID = BevGridCfg(x_range_m=(-8.0, 8.0), y_range_m=(-4.0, 4.0), pillar_m=0.5)

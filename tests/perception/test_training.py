@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.config import BevGridCfg
 from agcp_mj.perception.detector import BevBackbone, CenterHead, decode
 from agcp_mj.perception.pillars import PillarEncoder
 from agcp_mj.perception.targets import focal_loss, head_loss, make_targets

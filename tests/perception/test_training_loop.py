@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from agcp_mj.bench.perception import PerceptionBenchCfg, run_perception_bench
-from agcp_mj.config import BevGridCfg
+from agcp_mj.perception.config import BevGridCfg, PerceptionCfg, PerceptionTrainCfg
 from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
 from agcp_mj.perception.evaluate import (
     PerceptionEvalCfg,
@@ -16,9 +16,9 @@ from agcp_mj.perception.evaluate import (
     report_table,
     tau_for_mask_ratio,
 )
-from agcp_mj.perception.model import PerceptionCfg
+from agcp_mj.perception.runtime import export_model, load_model
 from agcp_mj.perception.samples import boxes_in_level_frame, episode_paths, load_frames, relative_poses
-from agcp_mj.perception.training import PerceptionTrainCfg, export_model, load_model, train
+from agcp_mj.perception.training import train
 from tests.perception.test_dataset import small_cfg
 
 GRID = BevGridCfg(x_range_m=(-48.0, 48.0), y_range_m=(-8.0, 8.0), pillar_m=0.5)

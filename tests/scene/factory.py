@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agcp_mj.config import RsuCfg, TrafficCfg, UavCfg, WorldCfg
 from agcp_mj.paths import asset_path
+from agcp_mj.scene.config import RsuCfg, TrafficCfg, UavCfg, WorldCfg
 
 MATERIALS = asset_path("mjcf", "materials.xml")
 

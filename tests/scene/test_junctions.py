@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from agcp_mj import World
-from agcp_mj.config import SignalCfg
+from agcp_mj.scene.config import SignalCfg
 from agcp_mj.scene.junctions import GREEN, RED, YELLOW, Signals, Topology
 from agcp_mj.scene.lanes import Lane, LaneNetwork, connector_polyline
 from agcp_mj.scene.routing import Router

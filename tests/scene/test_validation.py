@@ -7,9 +7,9 @@ import pytest
 
 from agcp_mj import SceneError, World, WorldCfg, read_scene
 from agcp_mj.cli import main
-from agcp_mj.config import PhysicsCfg, QuadControlCfg, RsuCfg, TrafficCfg, UavCfg, VehicleControlCfg
 from agcp_mj.paths import asset_path
 from agcp_mj.scene.builder import load_agent_asset
+from agcp_mj.scene.config import PhysicsCfg, QuadControlCfg, RsuCfg, TrafficCfg, UavCfg, VehicleControlCfg
 from tests.scene.factory import scene_xml, world_cfg, write_scene
 
 LANE = {"main": (np.array([[0.0, 0.0], [300.0, 0.0]]), "")}
@@ -248,7 +248,7 @@ def test_parking_and_cav_settings_the_scene_cannot_meet(tmp_path):
     with pytest.raises(ValueError, match=re.escape("TrafficCfg.turn_weights: needs three weights > 0")):
         TrafficCfg(turn_weights=(1.0, 0.0, 1.0))
     with pytest.raises(ValueError, match=re.escape("SignalCfg.offsets: must be one of scene, shifted, random")):
-        from agcp_mj.config import SignalCfg
+        from agcp_mj.scene.config import SignalCfg
 
         SignalCfg(offsets="later")
     with pytest.raises(ValueError, match=re.escape("WorldCfg.preset: unknown preset 'mars'")):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from agcp_mj import World
-from agcp_mj.config import VehicleControlCfg
+from agcp_mj.scene.config import VehicleControlCfg
 from agcp_mj.scene.scenefile import RoadPatch
 from agcp_mj.scene.vehicle_control import ackermann, idm_acceleration
 from tests.scene.factory import circle, scene_xml, world_cfg, write_scene

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from agcp_mj import World, WorldCfg
-from agcp_mj.config import RsuCfg, TrafficCfg, UavCfg
 from agcp_mj.scene.builder import agent_assets
+from agcp_mj.scene.config import RsuCfg, TrafficCfg, UavCfg
 
 
 def test_default_world_has_the_papers_agents_and_background_traffic():

@@ -27,8 +27,8 @@ def _rows(store, entity: str, component: str) -> list:
 
 
 def test_the_recording_holds_every_view_per_slot(recording):
-    from agcp_mj.config import WorldCfg
     from agcp_mj.scene import World
+    from agcp_mj.scene.config import WorldCfg
 
     path, _ = recording
     reader = rr.chunk.RrdReader(str(path))
@@ -82,7 +82,7 @@ def test_a_trace_replay_records_agents_links_and_metrics(tmp_path):
 
 def test_signal_lights_stand_over_the_stop_lines_and_change_with_the_phases(tmp_path):
     from agcp_mj import World
-    from agcp_mj.config import SignalCfg
+    from agcp_mj.scene.config import SignalCfg
     from agcp_mj.scene.junctions import GREEN, RED
     from agcp_mj.viz.recorder import signal_lights
     from tests.scene.factory import PLUS_ROADS, plus_junction_lanes, scene_xml, world_cfg, write_scene

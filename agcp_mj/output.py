@@ -1,4 +1,5 @@
-"""Shared pieces of the benchmarks: machine description, tables, JSON output."""
+"""What the commands write: JSON-ready configs and summaries, aligned tables, the machine a number was
+measured on."""
 
 from __future__ import annotations
 
@@ -6,14 +7,29 @@ import json
 import os
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
 
-import mujoco
-import numpy as np
+
+def to_jsonable(obj: object, path_to: Callable[[Path], str] = str) -> object:
+    """A config (as ``dataclasses.asdict``) or summary made JSON-serializable: paths (through ``path_to``) and
+    numpy scalars to plain values, tuples to lists."""
+    if isinstance(obj, dict):
+        return {k: to_jsonable(v, path_to) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [to_jsonable(v, path_to) for v in obj]
+    if isinstance(obj, Path):
+        return path_to(obj)
+    if hasattr(obj, "item") and callable(obj.item):  # numpy scalars
+        return obj.item()
+    return obj
 
 
 def machine() -> dict:
     """What the numbers were measured on."""
+    import mujoco
+    import numpy as np
+
     cpu = platform.processor() or platform.machine()
     try:
         with open("/proc/cpuinfo") as f:
@@ -35,6 +51,7 @@ def machine() -> dict:
 
 
 def print_table(rows: list[dict], columns: list[str]) -> None:
+    """Prints ``rows`` as left-aligned columns under a header line."""
     widths = [max(len(c), *(len(str(r[c])) for r in rows)) for c in columns]
     print("  ".join(c.ljust(w) for c, w in zip(columns, widths, strict=True)))
     print("  ".join("-" * w for w in widths))
@@ -43,6 +60,7 @@ def print_table(rows: list[dict], columns: list[str]) -> None:
 
 
 def write_json(path: Path | str, payload: dict) -> None:
+    """Writes ``payload`` as indented JSON (creating the folder) and says where."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(payload, indent=2))

@@ -1,0 +1,145 @@
+"""Settings of the detector: its BEV grid, its architecture and its training."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from agcp_mj.checks import check, check_min
+
+HEIGHTS = ("sensor", "ground")
+"""Where the detector measures point and box heights from (``PerceptionCfg.heights``)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class BevGridCfg:
+    """The BEV grid of the detector, in the ego frame (x forward, y left, z up).
+
+    Defaults are the paper's: x in [-140.8, 140.8], y in [-40, 40], z in [-3, 1] m, 0.4 m pillars, i.e. a
+    704 x 200 canvas."""
+
+    x_range_m: tuple[float, float] = (-140.8, 140.8)
+    """Longitudinal extent."""
+    y_range_m: tuple[float, float] = (-40.0, 40.0)
+    """Lateral extent."""
+    z_range_m: tuple[float, float] = (-3.0, 1.0)
+    """Height extent relative to the ego's LiDAR-ground frame."""
+    pillar_m: float = 0.4
+    """Pillar (cell) edge length."""
+
+    def __post_init__(self) -> None:
+        for name in ("x_range_m", "y_range_m", "z_range_m"):
+            lo, hi = getattr(self, name)
+            check(hi > lo, self, name, f"needs low < high, got {(lo, hi)}")
+        check(self.pillar_m > 0, self, "pillar_m", f"must be > 0, got {self.pillar_m}")
+        for name in ("x_range_m", "y_range_m"):
+            lo, hi = getattr(self, name)
+            cells = (hi - lo) / self.pillar_m
+            check(
+                abs(cells - round(cells)) < 1e-6,
+                self,
+                name,
+                f"extent {hi - lo} m is not a whole number of {self.pillar_m} m pillars",
+            )
+
+    @property
+    def nx(self) -> int:
+        return round((self.x_range_m[1] - self.x_range_m[0]) / self.pillar_m)
+
+    @property
+    def ny(self) -> int:
+        return round((self.y_range_m[1] - self.y_range_m[0]) / self.pillar_m)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PerceptionCfg:
+    """Detector architecture (defaults: the paper's grid and D = 64 channels)."""
+
+    grid: BevGridCfg = field(default_factory=BevGridCfg)
+    channels: int = 64
+    """Pillar feature width."""
+    widths: tuple[int, ...] = (64, 128, 256)
+    """Backbone stage widths."""
+    depth: int = 2
+    """Convolutions per backbone stage."""
+    up_channels: int = 64
+    """Channels of each stage upsampled to stride 2 (concatenated before the neck)."""
+    features: int = 64
+    """D: channels of the BEV feature map F (pillar resolution) that senders mask and transmit."""
+    fusion: str = "attention"
+    """``attention`` (Eq. 3) or ``max`` (the NoFusionAT ablation)."""
+    heads: int = 4
+    """Attention heads."""
+    heights: str = "ground"
+    """Where point and box heights are measured from: ``ground`` (the ground below the agent, z = 0 of the
+    world, so every agent type sees the road at 0 and vehicles in ``GROUND_Z_RANGE_M``; scenes must have their
+    road at z = 0, as the shipped one does) or ``sensor`` (the agent's LiDAR: the road lies 1.6 m below a CAV
+    and 30-80 m below a UAV, which the UAV's detector cannot learn, docs/perception.md; the shipped
+    checkpoints, trained before this setting). Frames are made to match by
+    ``agcp_mj.perception.samples.episode_frames``."""
+
+    def __post_init__(self) -> None:
+        if self.fusion not in ("attention", "max"):
+            raise ValueError(f"PerceptionCfg.fusion: must be 'attention' or 'max', got {self.fusion!r}")
+        if min(self.channels, self.up_channels, self.features, self.depth, *self.widths, 1) < 1:
+            raise ValueError("PerceptionCfg: channels, up_channels, features, depth and widths must be >= 1")
+        if self.heights not in HEIGHTS:
+            raise ValueError(f"PerceptionCfg.heights: must be one of {HEIGHTS}, got {self.heights!r}")
+        if self.features % self.heads:
+            raise ValueError(f"PerceptionCfg.heads: {self.heads} heads do not divide {self.features} features")
+        stride = 2 ** len(self.widths)
+        if self.grid.nx % stride or self.grid.ny % stride:
+            raise ValueError(f"PerceptionCfg.grid: {self.grid.nx} x {self.grid.ny} cells must divide by {stride}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PerceptionTrainCfg:
+    """Detector training (``agcp train-perception``)."""
+
+    data: Path = Path("outputs/dataset")
+    """Dataset folder written by ``agcp gen-dataset``."""
+    out: Path = Path("outputs/perception")
+    """Run folder: config.json, metrics.jsonl, last.pt, model.pt."""
+    init: Path | None = None
+    """Start from the weights of this checkpoint (e.g. a pretraining run); ignored when resuming."""
+    model: PerceptionCfg = field(default_factory=PerceptionCfg)
+    device: str = "auto"
+    """``cpu``, ``cuda``, ``cuda:N`` or ``auto`` (CUDA when available)."""
+    seed: int = 0
+    pretrain_steps: int = 2000
+    """Single-agent steps."""
+    coop_steps: int = 2000
+    """Cooperative steps after pretraining."""
+    batch_frames: int = 4
+    """Frames per step (all agents of each frame are encoded)."""
+    lr: float = 2e-3
+    weight_decay: float = 1e-2
+    grad_clip: float = 10.0
+    tau_max: float = 0.5
+    """Partners' thresholds are drawn from U(0, tau_max) during cooperative steps."""
+    aux_weight: float = 0.5
+    """Weight of the single-agent loss during cooperative steps."""
+    min_hits: int = 1
+    """LiDAR returns a vehicle needs to be a target."""
+    amp: bool = True
+    """bfloat16 autocast on CUDA (ignored on the CPU)."""
+    checkpoint_every: int = 250
+    log_every: int = 25
+    time_limit_s: float = 0.0
+    """Stop (after checkpointing) once this much wall time has passed; 0: no limit."""
+    stop_at_step: int = 0
+    """Stop (after checkpointing) on reaching this step; 0: run to the end. Run again to resume."""
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_min(self, ("batch_frames", "checkpoint_every", "log_every", "min_hits"), 1)
+        check_min(
+            self, ("pretrain_steps", "coop_steps", "time_limit_s", "stop_at_step", "aux_weight", "weight_decay"), 0
+        )
+        if not 0.0 <= self.tau_max <= 1.0:
+            raise ValueError(f"PerceptionTrainCfg.tau_max: must lie in [0, 1], got {self.tau_max}")
+        check_min(self, ("lr",), 0, strict=True)
+
+    @property
+    def total_steps(self) -> int:
+        return self.pretrain_steps + self.coop_steps
