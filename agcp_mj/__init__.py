@@ -1,7 +1,20 @@
 """agcp-mj: a MuJoCo testbed for air-ground cooperative perception."""
 
-from agcp_mj.scene import Agent, SceneError, SimulationError, World, read_scene
-from agcp_mj.scene.config import WorldCfg
+from agcp_mj.lazy import lazy_exports
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "agcp_mj.scene": (
+            "Agent",
+            "SceneError",
+            "SimulationError",
+            "World",
+            "read_scene",
+        ),
+        "agcp_mj.scene.config": ("WorldCfg",),
+    },
+)
 
 __version__ = "0.1.0"
 __all__ = ["Agent", "SceneError", "SimulationError", "World", "WorldCfg", "__version__", "read_scene"]

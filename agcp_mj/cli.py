@@ -1,208 +1,162 @@
-"""The ``agcp`` command. Every subcommand's options are generated from its config dataclass (tyro)."""
+"""The ``agcp`` command, grouped by noun: ``agcp <noun> <verb> [options]``; ``agcp demo`` and ``agcp view``
+stand alone. A command's options are generated from its config dataclass (tyro): ``--help`` imports only the
+config's module, the command's code is imported when it runs.
+
+``--world.preset NAME`` anywhere on a command line makes the preset's settings the defaults of every other
+``--world.*`` option; ``--verbose`` shows Warp's module-load lines and rsl-rl's network printouts.
+"""
 
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import inspect
 import sys
 import typing
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Annotated, Union
+from dataclasses import dataclass
 
-import tyro
-
-from agcp_mj.bench.env import EnvBenchCfg
-from agcp_mj.bench.lidar import LidarBenchCfg
-from agcp_mj.bench.perception import PerceptionBenchCfg
-from agcp_mj.bench.physics import PhysicsBenchCfg
-from agcp_mj.bench.subsets import SubsetBenchCfg
-from agcp_mj.bench.train import TrainBenchCfg
-from agcp_mj.demo import DemoCfg
-from agcp_mj.env.record import TraceGenCfg, TraceMergeCfg
-from agcp_mj.perception.config import PerceptionTrainCfg
-from agcp_mj.perception.dataset import DatasetCfg as DatasetCfgArg
-from agcp_mj.perception.evaluate import PerceptionEvalCfg
-from agcp_mj.perception.pipeline import PipelineCfg
-from agcp_mj.presets import world_preset
-from agcp_mj.rl.evaluate import EvalCfg
-from agcp_mj.rl.export import ExportCfg
-from agcp_mj.rl.reproduce import ReproduceCfg
-from agcp_mj.rl.train import TrainCfg
-from agcp_mj.scene.config import PRESET_NAMES, WorldCfg
-from agcp_mj.scene_stats import ScenarioStatsCfg
-from agcp_mj.viz.recorder import ViewCfg
-
-NoPrefix = tyro.conf.arg(name="")
+NOUNS = {
+    "scene": "scene files: check them, measure what the ego and its partners see",
+    "perception": "the cooperative detector: record datasets, train, evaluate, the whole pipeline",
+    "traces": "decision-env traces recorded from live worlds",
+    "rl": "the decision learners: train, evaluate, export, reproduce the paper's tables",
+    "bench": "benchmarks (a table and JSON)",
+}
+"""Command groups and what each is about."""
 
 
-def demo(cfg: Annotated[DemoCfg, NoPrefix]) -> None:
-    """Build the default scene, simulate one 20 s episode (100 slots) and print a summary."""
+@dataclass(frozen=True)
+class Command:
+    """A command: its config class (``module:Class``) and what runs it, with the config as its argument."""
+
+    config: str
+    run: Callable[[object], None]
+
+    @property
+    def summary(self) -> str:
+        """The first line of the command's description."""
+        return (self.run.__doc__ or "").strip().split("\n")[0]
+
+    def config_class(self) -> type:
+        module, name = self.config.split(":")
+        return getattr(importlib.import_module(module), name)
+
+
+def demo(cfg) -> None:
+    """Simulate one episode of the default world live and print what happened.
+
+    Builds the scene, runs one 20 s episode (100 slots) with a non-learning policy deciding the partners
+    and prints AP, latency, Tchebycheff distance and scene statistics.
+    """
     from agcp_mj.demo import run_demo
 
     run_demo(cfg)
 
 
-@dataclass(frozen=True, kw_only=True)
-class ValidateCfg:
-    """Check scene files against the conventions of docs/scene-authoring.md."""
+def view(cfg) -> None:
+    """Record a live or trace episode for the rerun viewer.
 
-    scenes: Annotated[tuple[Path, ...], tyro.conf.Positional] = ()
-    """Scene MJCF files to check."""
-    build: bool = True
-    """Also compose a world on each scene with ``world`` (agents spawned) and check the spawn."""
-    world: WorldCfg = field(default_factory=WorldCfg)
-    """World settings for the build check (its ``scene`` is replaced by each file)."""
+    Writes an .rrd (--connect streams to a running viewer too): scene, agents, point clouds, GT and fused
+    detections, confidence maps and masks, links, metrics, decisions.
+    """
+    from agcp_mj.viz.recorder import record_episode
 
-
-def validate(cfg: Annotated[ValidateCfg, NoPrefix]) -> None:
-    """Check scene files; exit status 1 and one line naming the problem for each broken file."""
-    from agcp_mj.scene import SceneError, World, read_scene
-
-    if not cfg.scenes:
-        print("error: validate: name at least one scene file", file=sys.stderr)
-        raise SystemExit(2)
-    failed = 0
-    for path in cfg.scenes:
-        try:
-            info = read_scene(path)
-            print(f"{path}: OK: {_scene_summary(info)}")
-            if cfg.build:
-                world = World.from_mjcf(path, cfg.world)
-                print(
-                    f"{path}: OK: composed world with {len(world.plan.vehicles)} vehicles, "
-                    f"{len(world.plan.uavs)} UAVs, {len(world.plan.rsus)} RSUs ({world.model.nbody} bodies)"
-                )
-        except (SceneError, ValueError) as exc:
-            failed += 1
-            print(f"error: {exc}", file=sys.stderr)
-    if failed:
-        raise SystemExit(1)
+    print(f"wrote {record_episode(cfg)} (open it with: rerun {cfg.out})")
 
 
-def _scene_summary(info) -> str:
-    """One line: the lanes (each named when there are few), junctions, parking, routes, RSU places."""
-    connectors = [lane for lane in info.lanes if lane.junction is not None]
-    streets = [lane for lane in info.lanes if lane.junction is None]
-    if len(info.lanes) <= 12:
-        lanes = "lanes " + ", ".join(f"{lane.name} ({lane.length_m:.0f} m)" for lane in info.lanes)
-    else:
-        km = sum(lane.length_m for lane in streets) / 1e3
-        lanes = f"{len(streets)} lanes ({km:.1f} km)"
-    if connectors:
-        lanes += f", {len(connectors)} connectors through {len({c.junction for c in connectors})} junctions"
-    parts = [lanes, f"{len(info.junctions)} signalled junctions"] if info.junctions else [lanes]
-    if info.parking:
-        parts.append(f"{len(info.parking)} parking rows ({sum(r.length_m for r in info.parking) / 1e3:.1f} km)")
-    parts += [
-        f"routes {', '.join(info.routes) or 'none'}",
-        f"{len(info.rsu_places)} RSU places",
-        f"{len(info.roads)} road surfaces",
-    ]
-    return "; ".join(parts)
+def scene_validate(cfg) -> None:
+    """Check scene files against the conventions of docs/scene-authoring.md.
+
+    One line naming the problem and exit status 1 for each broken file; with --build, each scene is also
+    composed into a world.
+    """
+    from agcp_mj.scene.validate import validate_scenes
+
+    validate_scenes(cfg)
 
 
-def scene_stats(cfg: Annotated[ScenarioStatsCfg, NoPrefix]) -> None:
-    """Scene statistics per preset over seeds x slots (vehicles in the ego's grid, what only partners, UAVs or
-    the RSU see, CAV-CAV link states, physics cost): table, JSON and, with --doc, the markdown page."""
+def scene_stats(cfg) -> None:
+    """Measure what the ego, its partners, UAVs and RSUs see in each preset.
+
+    Over seeds x slots: vehicles in the ego's grid, what only partners, UAVs or the RSU see, CAV-CAV link
+    states, physics cost. Table, JSON and, with --doc, the markdown page.
+    """
     from agcp_mj.scene_stats import run_scenario_stats
 
     run_scenario_stats(cfg)
 
 
-def bench(
-    cfg: Annotated[
-        Annotated[PhysicsBenchCfg, tyro.conf.subcommand("physics")]
-        | Annotated[LidarBenchCfg, tyro.conf.subcommand("lidar")]
-        | Annotated[PerceptionBenchCfg, tyro.conf.subcommand("perception")]
-        | Annotated[SubsetBenchCfg, tyro.conf.subcommand("subsets")]
-        | Annotated[EnvBenchCfg, tyro.conf.subcommand("env")]
-        | Annotated[TrainBenchCfg, tyro.conf.subcommand("train")],
-        NoPrefix,
-    ],
-) -> None:
-    """Benchmarks (table + JSON): ``physics`` (default world, steps/s), ``lidar`` (rays/s against
-    mj_multiRay and mujoco_warp), ``perception`` (encode / fuse time of the detector), ``subsets`` (the AP of
-    all 2^C partner subsets of a slot, tabulated against per-subset fusion), ``env`` (decision-env
-    slot-steps/s in trace and live mode) or ``train`` (HPPO-AT's time to converge in trace mode)."""
-    if isinstance(cfg, PhysicsBenchCfg):
-        from agcp_mj.bench.physics import run_physics_bench
+def perception_record(cfg) -> None:
+    """Record a perception dataset from live worlds.
 
-        run_physics_bench(cfg)
-    elif isinstance(cfg, TrainBenchCfg):
-        from agcp_mj.bench.train import run_train_bench
-
-        run_train_bench(cfg)
-    elif isinstance(cfg, EnvBenchCfg):
-        from agcp_mj.bench.env import run_env_bench
-
-        run_env_bench(cfg)
-    elif isinstance(cfg, SubsetBenchCfg):
-        from agcp_mj.bench.subsets import run_subset_bench
-
-        run_subset_bench(cfg)
-    elif isinstance(cfg, LidarBenchCfg):
-        from agcp_mj.bench.lidar import run_lidar_bench
-
-        run_lidar_bench(cfg)
-    else:
-        from agcp_mj.bench.perception import run_perception_bench
-
-        run_perception_bench(cfg)
-
-
-def gen_dataset(cfg: Annotated[DatasetCfgArg, NoPrefix]) -> None:
-    """Record a perception dataset from the live simulator (seeded, resumable; one .npz per episode)."""
+    Seeded and resumable; one .npz per episode.
+    """
     from agcp_mj.perception.dataset import generate_dataset
 
     paths = generate_dataset(cfg)
     print(f"{len(paths)} episodes in {cfg.out}")
 
 
-def train_perception(cfg: Annotated[PerceptionTrainCfg, NoPrefix]) -> None:
-    """Train the cooperative detector (single-agent pretraining, then cooperative steps); resumable."""
+def perception_train(cfg) -> None:
+    """Train the cooperative detector.
+
+    Single-agent pretraining, then cooperative steps; resumable (rerun with the same --out).
+    """
     from agcp_mj.perception.training import train
 
     print(train(cfg))
 
 
-def eval_perception(cfg: Annotated[PerceptionEvalCfg, NoPrefix]) -> None:
-    """Evaluate a detector checkpoint on held-out episodes: AP by partner set, mask ratio and AP vs tau,
-    encode / fuse time."""
+def perception_eval(cfg) -> None:
+    """Evaluate a detector checkpoint on held-out episodes.
+
+    AP by partner set and mask ratio, AP against tau, encode and fuse time.
+    """
     from agcp_mj.perception.evaluate import evaluate, report_table
 
     print(report_table(evaluate(cfg)))
 
 
-def perception_pipeline(cfg: Annotated[PipelineCfg, NoPrefix]) -> None:
-    """Datasets, training of both fusions, evaluation and export of the shipped checkpoints; resumable."""
+def perception_pipeline(cfg) -> None:
+    """Make the shipped detectors: datasets, training of both fusions, evaluation, export.
+
+    Resumable.
+    """
     from agcp_mj.perception.pipeline import run_pipeline
 
     run_pipeline(cfg)
 
 
-def gen_traces(cfg: Annotated[TraceGenCfg, NoPrefix]) -> None:
-    """Record decision-env traces from live mode: per slot the AP of every partner subset at every operating
-    point of tau, payloads, confidence features, geometry, FLOPs (seeded, resumable; one .npz per episode)."""
+def traces_record(cfg) -> None:
+    """Record decision-env traces from live worlds.
+
+    Per slot the AP of every partner subset at every operating point of tau, payloads, confidence
+    features, geometry, FLOPs. Seeded and resumable.
+    """
     from agcp_mj.env.record import generate_traces
 
     paths = generate_traces(cfg)
     print(f"{len(paths)} trace episodes in {cfg.out}")
 
 
-def merge_traces(cfg: Annotated[TraceMergeCfg, NoPrefix]) -> None:
-    """Merge trace sets of the same episodes recorded at different operating points of tau (e.g. a 0 % set
-    made later on another device) into one set with all of them; refuses sets that are not the same episodes."""
+def traces_merge(cfg) -> None:
+    """Merge trace sets of the same episodes recorded at different operating points.
+
+    Refuses sets that are not the same episodes.
+    """
     from agcp_mj.env.record import merge_trace_sets
 
     paths = merge_trace_sets(cfg)
     print(f"{len(paths)} merged trace episodes in {cfg.out}")
 
 
-def train(cfg: Annotated[TrainCfg, NoPrefix]) -> None:
-    """Train a hierarchical learner (HPPO-AT, HPPO, HPPO-GRU, Fix-Frequency) on traces: progress bar,
-    tensorboard, metrics.jsonl, checkpoints; rerun with the same --out to resume."""
+def rl_train(cfg) -> None:
+    """Train a hierarchical learner on traces or live worlds.
+
+    HPPO-AT, its baselines and the off-policy learners: progress bar, tensorboard, metrics.jsonl,
+    checkpoints; rerun with the same --out to resume.
+    """
     from agcp_mj.rl.train import train_hierarchical
 
     rows = train_hierarchical(cfg)
@@ -212,55 +166,159 @@ def train(cfg: Annotated[TrainCfg, NoPrefix]) -> None:
               f"Tchebycheff {r['tchebycheff']:.3f}; run in {cfg.out}")  # fmt: skip
 
 
-def eval_(cfg: Annotated[EvalCfg, NoPrefix]) -> None:
-    """Evaluate the non-learning policies and, with --checkpoint, a trained learner on the same trace
-    replays: per-slot AP, latency and Tchebycheff distance (table + JSON with --out)."""
+def rl_eval(cfg) -> None:
+    """Evaluate the non-learning policies and a trained learner on the same trace replays.
+
+    Per-slot AP, latency and Tchebycheff distance: a table, and JSON with --out.
+    """
     from agcp_mj.rl.evaluate import evaluate_policies
 
     evaluate_policies(cfg)
 
 
-def export(cfg: Annotated[ExportCfg, NoPrefix]) -> None:
-    """Export both levels of an ``agcp train`` checkpoint as deterministic TorchScript and ONNX policies
-    (``low_policy``, ``high_policy``; inputs and outputs in ``policies.json``)."""
+def rl_export(cfg) -> None:
+    """Export both levels of a trained learner as TorchScript and ONNX policies.
+
+    Deterministic ``low_policy`` and ``high_policy``; their inputs and outputs in ``policies.json``.
+    """
     from agcp_mj.rl.export import export_policies
 
     export_policies(cfg)
 
 
-def reproduce(cfg: Annotated[ReproduceCfg, NoPrefix]) -> None:
-    """Regenerate the paper's Tables III-V and Figs. 4 and 6-9: train every learned row on the training
-    traces, evaluate every row on held-out traces, write docs/RESULTS.md (resumable)."""
+def rl_reproduce(cfg) -> None:
+    """Regenerate the paper's Tables III-V and Figs. 4 and 6-9.
+
+    Trains every learned row on the training traces, evaluates every row on held-out traces and writes the
+    report; resumable.
+    """
     from agcp_mj.rl.reproduce import run_reproduce
 
     run_reproduce(cfg)
 
 
-def view(cfg: Annotated[ViewCfg, NoPrefix]) -> None:
-    """Record a live episode for the rerun viewer (.rrd; --connect streams to a running viewer too): scene,
-    agents, point clouds, GT and fused detections, confidence maps and masks, links, metrics, decisions."""
-    from agcp_mj.viz.recorder import record_episode
+def _bench(module: str, function: str, doc: str) -> Callable[[object], None]:
+    def run(cfg) -> None:
+        getattr(importlib.import_module(module), function)(cfg)
 
-    print(f"wrote {record_episode(cfg)} (open it with: rerun {cfg.out})")
+    run.__doc__ = doc
+    return run
 
 
-COMMANDS: dict[str, Callable[..., None]] = {
-    "demo": demo,
-    "validate": validate,
-    "scene-stats": scene_stats,
-    "bench": bench,
-    "gen-dataset": gen_dataset,
-    "train-perception": train_perception,
-    "eval-perception": eval_perception,
-    "perception-pipeline": perception_pipeline,
-    "gen-traces": gen_traces,
-    "merge-traces": merge_traces,
-    "train": train,
-    "eval": eval_,
-    "export": export,
-    "reproduce": reproduce,
-    "view": view,
+COMMANDS: dict[str, Command] = {
+    "demo": Command("agcp_mj.env.config:DemoCfg", demo),
+    "view": Command("agcp_mj.viz.config:ViewCfg", view),
+    "scene validate": Command("agcp_mj.scene.config:ValidateCfg", scene_validate),
+    "scene stats": Command("agcp_mj.bench.config:ScenarioStatsCfg", scene_stats),
+    "perception record": Command("agcp_mj.perception.config:DatasetCfg", perception_record),
+    "perception train": Command("agcp_mj.perception.config:PerceptionTrainCfg", perception_train),
+    "perception eval": Command("agcp_mj.perception.config:PerceptionEvalCfg", perception_eval),
+    "perception pipeline": Command("agcp_mj.perception.config:PipelineCfg", perception_pipeline),
+    "traces record": Command("agcp_mj.env.config:TraceGenCfg", traces_record),
+    "traces merge": Command("agcp_mj.env.config:TraceMergeCfg", traces_merge),
+    "rl train": Command("agcp_mj.rl.config:TrainCfg", rl_train),
+    "rl eval": Command("agcp_mj.rl.config:EvalCfg", rl_eval),
+    "rl export": Command("agcp_mj.rl.config:ExportCfg", rl_export),
+    "rl reproduce": Command("agcp_mj.rl.config:ReproduceCfg", rl_reproduce),
+    "bench physics": Command(
+        "agcp_mj.bench.config:PhysicsBenchCfg",
+        _bench(
+            "agcp_mj.bench.physics",
+            "run_physics_bench",
+            "Physics steps per second of a world, against a bare MuJoCo model of the same bodies.",
+        ),
+    ),
+    "bench lidar": Command(
+        "agcp_mj.bench.config:LidarBenchCfg",
+        _bench(
+            "agcp_mj.bench.lidar",
+            "run_lidar_bench",
+            "LiDAR rays per second against mj_multiRay and mujoco_warp (--sweep: the CUDA launch settings).",
+        ),
+    ),
+    "bench perception": Command(
+        "agcp_mj.bench.config:PerceptionBenchCfg",
+        _bench("agcp_mj.bench.perception", "run_perception_bench", "Encode and fuse time of the detector."),
+    ),
+    "bench subsets": Command(
+        "agcp_mj.bench.config:SubsetBenchCfg",
+        _bench(
+            "agcp_mj.bench.subsets",
+            "run_subset_bench",
+            "The AP of all 2^C partner subsets of a slot, timed against fusing each subset on its own.",
+        ),
+    ),
+    "bench env": Command(
+        "agcp_mj.bench.config:EnvBenchCfg",
+        _bench("agcp_mj.bench.env", "run_env_bench", "Decision-env slot-steps per second in trace and live mode."),
+    ),
+    "bench train": Command(
+        "agcp_mj.bench.config:TrainBenchCfg",
+        _bench("agcp_mj.bench.train", "run_train_bench", "HPPO-AT's time to converge in trace mode."),
+    ),
 }
+"""Every command, by its words on the command line."""
+
+RENAMED = {
+    "validate": "scene validate",
+    "scene-stats": "scene stats",
+    "gen-dataset": "perception record",
+    "train-perception": "perception train",
+    "eval-perception": "perception eval",
+    "perception-pipeline": "perception pipeline",
+    "gen-traces": "traces record",
+    "merge-traces": "traces merge",
+    "train": "rl train",
+    "eval": "rl eval",
+    "export": "rl export",
+    "reproduce": "rl reproduce",
+}
+"""Former command names, answered with the current one."""
+
+
+def overview(noun: str | None = None) -> str:
+    """The commands (of one noun) with one line each."""
+    names = [n for n in COMMANDS if noun is None or n.startswith(noun + " ")]
+    width = max(len(n) for n in names) + 2
+    lines = ["usage: agcp <command> [--help] [options]" if noun is None else f"usage: agcp {noun} <verb> [--help]"]
+    lines += ["", "agcp-mj: air-ground cooperative perception testbed in MuJoCo.", ""] if noun is None else [""]
+    previous = None
+    for name in names:
+        group = name.split(" ")[0] if " " in name else None
+        if noun is None and group != previous and group is not None:
+            lines.append(f"{group}: {NOUNS[group]}")
+        previous = group
+        summary = COMMANDS[name].summary
+        lines.append(f"  {name.ljust(width)}{summary[:100] + ('...' if len(summary) > 100 else '')}")
+    lines += ["", "global options: --world.preset NAME (a preset's world as the defaults), --verbose"]
+    return "\n".join(lines)
+
+
+def find_command(args: list[str]) -> tuple[str, list[str]]:
+    """The command named at the start of ``args`` and the rest; prints help or a one-line error and exits
+    when there is none."""
+    if not args or args[0] in ("-h", "--help"):
+        print(overview())
+        raise SystemExit(0 if args else 2)
+    if len(args) > 1 and f"{args[0]} {args[1]}" in COMMANDS:
+        return f"{args[0]} {args[1]}", args[2:]
+    if args[0] in COMMANDS:
+        return args[0], args[1:]
+    if args[0] in NOUNS:
+        if len(args) == 1 or args[1] in ("-h", "--help"):
+            print(overview(args[0]))
+            raise SystemExit(0 if len(args) > 1 else 2)
+        verbs = [n.split(" ")[1] for n in COMMANDS if n.startswith(args[0] + " ")]
+        _fail(f"agcp {args[0]}: unknown verb {args[1]!r}; known: {', '.join(verbs)}")
+    if args[0] in RENAMED:
+        _fail(f"'agcp {args[0]}' is now 'agcp {RENAMED[args[0]]}'")
+    _fail(f"unknown command {args[0]!r}; commands: {', '.join(sorted({n.split(' ')[0] for n in COMMANDS}))}")
+    raise AssertionError  # unreachable
+
+
+def _fail(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+    raise SystemExit(2)
 
 
 def preset_in(argv: list[str]) -> str | None:
@@ -273,12 +331,12 @@ def preset_in(argv: list[str]) -> str | None:
     return None
 
 
-def with_world(cfg: object, world: WorldCfg) -> object:
+def with_world(cfg: object, world: object) -> object:
     """``cfg`` (a config dataclass) with every ``WorldCfg`` inside it, at any depth, replaced by ``world``."""
     changes = {}
     for f in dataclasses.fields(cfg):
         value = getattr(cfg, f.name)
-        if isinstance(value, WorldCfg):
+        if type(value) is type(world):
             changes[f.name] = world
         elif dataclasses.is_dataclass(value) and not isinstance(value, type):
             new = with_world(value, world)
@@ -287,56 +345,44 @@ def with_world(cfg: object, world: WorldCfg) -> object:
     return dataclasses.replace(cfg, **changes) if changes else cfg
 
 
-def _holds_world(cls: type) -> bool:
+def holds_world(cls: type) -> bool:
+    """Whether the config class ``cls`` has a ``WorldCfg`` at some depth."""
+    from agcp_mj.scene.config import WorldCfg
+
     hints = typing.get_type_hints(cls)
-    return any(h is WorldCfg or (dataclasses.is_dataclass(h) and _holds_world(h)) for h in hints.values())
+    return any(h is WorldCfg or (dataclasses.is_dataclass(h) and holds_world(h)) for h in hints.values())
 
 
-def _preset_command(fn: Callable[..., None], world: WorldCfg) -> Callable[..., None]:
-    """``fn`` whose config defaults carry ``world`` (the preset's): a wrapper with a default argument, or, for
-    a command of subcommands (``bench``), each subcommand's default."""
-    (param,) = inspect.signature(fn).parameters.values()
-    annotation = typing.get_type_hints(fn, include_extras=True)["cfg"]
-    cls, *extras = typing.get_args(annotation)
-    if typing.get_origin(cls) is Union:
-        members = []
-        for member in typing.get_args(cls):
-            sub_cls, sub = typing.get_args(member)
-            if _holds_world(sub_cls):
-                sub = tyro.conf.subcommand(sub.name, default=with_world(sub_cls(), world))
-            members.append(Annotated[sub_cls, sub])
-        annotation, default = Annotated[Union[tuple(members)], *extras], inspect.Parameter.empty  # noqa: UP007
-    elif _holds_world(cls):
-        default = with_world(cls(), world)
-    else:
-        return fn
+def parse(name: str, args: list[str]) -> object:
+    """The config of command ``name`` from its options ``args`` (tyro; ``--help`` prints and exits)."""
+    import tyro
 
-    def command(cfg):
-        return fn(cfg)
+    cls = COMMANDS[name].config_class()
+    default = None
+    preset = preset_in(args)
+    if preset is not None:
+        from agcp_mj.presets import world_preset
+        from agcp_mj.scene.config import PRESET_NAMES
 
-    command.__name__, command.__doc__ = fn.__name__, fn.__doc__
-    command.__annotations__ = {"cfg": annotation, "return": None}
-    command.__signature__ = inspect.Signature([param.replace(annotation=annotation, default=default)])
-    return command
+        if preset not in PRESET_NAMES:
+            _fail(f"--world.preset: unknown preset {preset!r}; known: {', '.join(PRESET_NAMES)}")
+        if holds_world(cls):
+            default = with_world(cls(), world_preset(preset))
+    doc = COMMANDS[name].run.__doc__
+    return tyro.cli(cls, args=args, default=default, prog=f"agcp {name}", description=inspect.cleandoc(doc or ""))
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of the ``agcp`` console script. ``--world.preset NAME`` anywhere on the command line makes
-    the preset's settings the defaults of every other ``--world.*`` option of the command."""
+    """Entry point of the ``agcp`` console script."""
     args = sys.argv[1:] if argv is None else list(argv)
-    commands = COMMANDS
-    preset = preset_in(args)
-    if preset is not None:
-        if preset not in PRESET_NAMES:
-            print(
-                f"error: --world.preset: unknown preset {preset!r}; known: {', '.join(PRESET_NAMES)}", file=sys.stderr
-            )
-            raise SystemExit(2)
-        world = world_preset(preset)
-        commands = {name: _preset_command(fn, world) for name, fn in COMMANDS.items()}
-    tyro.extras.subcommand_cli_from_dict(
-        commands, args=args, description="agcp-mj: air-ground cooperative perception testbed in MuJoCo."
-    )
+    verbose = "--verbose" in args
+    args = [a for a in args if a != "--verbose"]
+    name, rest = find_command(args)
+    cfg = parse(name, rest)
+    from agcp_mj.verbosity import set_verbose
+
+    set_verbose(verbose)
+    COMMANDS[name].run(cfg)
 
 
 if __name__ == "__main__":

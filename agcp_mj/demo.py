@@ -5,56 +5,15 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from agcp_mj.checks import check_min
-from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.policies import POLICIES
-from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.env.config import DemoCfg
 from agcp_mj.output import to_jsonable
-from agcp_mj.paths import asset_path
 from agcp_mj.scene import World
-from agcp_mj.scene.config import WorldCfg
-
-
-@dataclass(frozen=True, kw_only=True)
-class DemoCfg:
-    """One episode of the full scene on the shipped defaults."""
-
-    world: WorldCfg = field(default_factory=WorldCfg)
-    slots: int = 100
-    """Decision slots to simulate (100 x 200 ms = one 20 s episode)."""
-    out: Path | None = None
-    """Folder for ``summary.json`` and the resolved ``config.json``; nothing is written when omitted."""
-    progress: bool = True
-    """Show a progress bar."""
-    lidar_every: int = 5
-    """Scan every agent's LiDAR every this many slots (0: no LiDAR)."""
-    lidar: LidarCfg = field(default_factory=LidarCfg)
-    near_ego_m: float = 100.0
-    """Vehicles within this distance of the ego count for the visibility summary."""
-    decisions: bool = True
-    """Run the decision environment live: every slot every agent's LiDAR, the perception model (encode,
-    messages at tau, fusion of the chosen partners, AP against the ground truth), radio and compute latency,
-    the Tchebycheff reward, with ``policy`` choosing the interval and partners."""
-    policy: str = "full-coop"
-    """A non-learning policy of ``agcp_mj.env.policies.POLICIES``."""
-    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
-    """Perception checkpoint (its held-out evaluation gives tau for the mask ratio)."""
-    env: EnvCfg = field(default_factory=lambda: EnvCfg(ap_bounds="anchors"))
-    """Decision problem settings; ``anchors`` bounds need two fusions per slot instead of 2^C."""
-    report_every: int = 10
-    """Print AP, latency and Tchebycheff distance averaged over this many slots."""
-
-    def __post_init__(self) -> None:
-        check_min(self, ("slots", "report_every"), 1)
-        check_min(self, ("lidar_every",), 0)
-        if self.policy not in POLICIES:
-            raise ValueError(f"DemoCfg.policy: unknown policy {self.policy!r}; known: {', '.join(POLICIES)}")
 
 
 class _LidarStats:

@@ -1,4 +1,4 @@
-"""``agcp scene-stats``: what each preset gives a cooperative-perception study, measured.
+"""``agcp scene stats``: what each preset gives a cooperative-perception study, measured.
 
 For every preset and seed the world is simulated for ``slots`` slots; every ``scan_every`` slots every
 agent's LiDAR is scanned and the ego's BEV grid (``BevGridCfg``, in the ego's sensor frame, as the dataset's
@@ -25,58 +25,24 @@ import hashlib
 import json
 import os
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from agcp_mj.checks import check_min
+from agcp_mj.bench.config import ScenarioStatsCfg
 from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
 from agcp_mj.comm.visibility import cav_link_states
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import WorldLidar
-from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.output import machine, print_table, to_jsonable
 from agcp_mj.perception.config import BevGridCfg
 from agcp_mj.perception.dataset import in_ego_grid, vehicle_hits
 from agcp_mj.presets import PRESET_SUMMARIES, world_preset
 from agcp_mj.scene import World
-from agcp_mj.scene.config import PRESET_NAMES
 
 STATS_VERSION = 1
-
-
-@dataclass(frozen=True, kw_only=True)
-class ScenarioStatsCfg:
-    """Scene statistics per preset."""
-
-    presets: tuple[str, ...] = PRESET_NAMES
-    """Presets to measure."""
-    seeds: int = 8
-    """World seeds per preset: ``seed`` .. ``seed + seeds - 1``."""
-    seed: int = 0
-    slots: int = 100
-    """Slots simulated per seed (100 = one 20 s episode)."""
-    scan_every: int = 1
-    """Scan every agent's LiDAR every this many slots."""
-    grid: BevGridCfg = field(default_factory=BevGridCfg)
-    """The ego's BEV grid."""
-    lidar: LidarCfg = field(default_factory=LidarCfg)
-    workers: int = 1
-    """Jobs (preset, seed) run in parallel processes."""
-    out: Path = Path("outputs/scenarios")
-    """Folder of the per-job results (``parts/``) and the summary ``scenarios.json``."""
-    doc: Path | None = None
-    """Also write the markdown page (e.g. ``docs/scenarios.md``)."""
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        check_min(self, ("seeds", "slots", "scan_every", "workers"), 1)
-        check_min(self, ("seed",), 0)
-        for name in self.presets:
-            if name not in PRESET_NAMES:
-                raise ValueError(f"ScenarioStatsCfg.presets: unknown preset {name!r}; known: {', '.join(PRESET_NAMES)}")
 
 
 def frame_counts(world: World, lidar: WorldLidar, grid: BevGridCfg) -> dict[str, float]:
@@ -331,7 +297,7 @@ def scenarios_markdown(payload: dict, cfg: ScenarioStatsCfg) -> str:
         "## How these figures were made",
         "",
         "```bash",
-        f"agcp scene-stats --seeds {cfg.seeds} --slots {cfg.slots} --scan-every {cfg.scan_every} "
+        f"agcp scene stats --seeds {cfg.seeds} --slots {cfg.slots} --scan-every {cfg.scan_every} "
         f"--workers {cfg.workers} --doc docs/scenarios.md",
         "```",
         "",

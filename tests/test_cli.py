@@ -1,10 +1,13 @@
-"""The ``agcp`` command: ``--world.preset`` sets the defaults of every ``--world.*`` option of a command."""
+"""The ``agcp`` command: grouped by noun, every command's help, presets as defaults, one-line errors."""
+
+import subprocess
+import sys
 
 import pytest
 
-from agcp_mj.cli import COMMANDS, main, preset_in, with_world
+from agcp_mj.cli import COMMANDS, NOUNS, RENAMED, main, preset_in, with_world
 from agcp_mj.presets import world_preset
-from agcp_mj.rl.train import TrainCfg
+from agcp_mj.rl.config import TrainCfg
 
 
 def help_of(capsys, *args: str) -> str:
@@ -14,7 +17,27 @@ def help_of(capsys, *args: str) -> str:
     return capsys.readouterr().out
 
 
-@pytest.mark.parametrize("command", [("demo",), ("view",), ("gen-traces",), ("gen-dataset",), ("bench", "physics")])
+@pytest.mark.parametrize("name", list(COMMANDS))
+def test_every_command_prints_its_help(capsys, name):
+    out = help_of(capsys, *name.split(" "))
+    assert f"usage: agcp {name}" in out and COMMANDS[name].summary in out
+
+
+def test_the_overview_lists_every_noun_and_command(capsys):
+    out = help_of(capsys)
+    assert all(f"{noun}: " in out for noun in NOUNS) and all(f"  {name} " in out for name in COMMANDS)
+    assert "rl train" in help_of(capsys, "rl") and "scene validate" not in help_of(capsys, "rl")
+
+
+def test_help_imports_neither_torch_nor_warp_nor_mujoco():
+    code = "import sys; from agcp_mj.cli import main\ntry: main(['rl', 'train', '--help'])\nexcept SystemExit: pass\n"
+    code += "print(sorted(m for m in ('torch', 'warp', 'mujoco', 'rsl_rl') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip().endswith("[]")
+
+
+@pytest.mark.parametrize("command", [("demo",), ("view",), ("traces", "record"), ("perception", "record"),
+                                     ("bench", "physics")])  # fmt: skip
 def test_a_preset_becomes_the_default_world_of_a_command(capsys, command):
     assert "expressway.xml" in help_of(capsys, *command)
     out = help_of(capsys, *command, "--world.preset", "urban")
@@ -22,15 +45,28 @@ def test_a_preset_becomes_the_default_world_of_a_command(capsys, command):
 
 
 def test_other_commands_keep_their_defaults_under_a_preset(capsys):
-    assert "--presets" in help_of(capsys, "scene-stats", "--world.preset=urban")
-    assert set(COMMANDS) >= {"demo", "view", "validate", "scene-stats", "bench", "gen-traces", "train"}
+    assert "--presets" in help_of(capsys, "scene", "stats", "--world.preset=urban")
 
 
-def test_unknown_preset_is_one_line_with_exit_status_2(capsys):
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["demo", "--world.preset", "mars"], "unknown preset 'mars'; known: expressway, expressway-dense, urban"),
+        (["rl", "fly"], "agcp rl: unknown verb 'fly'; known: train, eval, export, reproduce"),
+        (["gen-traces"], "'agcp gen-traces' is now 'agcp traces record'"),
+        (["paint"], "unknown command 'paint'"),
+    ],
+)
+def test_a_wrong_command_line_is_one_line_with_exit_status_2(capsys, argv, message):
     with pytest.raises(SystemExit) as info:
-        main(["demo", "--world.preset", "mars"])
+        main(argv)
     assert info.value.code == 2
-    assert "unknown preset 'mars'; known: expressway, expressway-dense, urban" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
+
+
+def test_every_former_name_points_at_a_command():
+    assert set(RENAMED.values()) <= set(COMMANDS)
 
 
 def test_preset_reaches_nested_worlds():

@@ -15,7 +15,7 @@ from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.perception.config import PerceptionTrainCfg
 from agcp_mj.plain import from_plain, to_plain
 from agcp_mj.presets import world_preset
-from agcp_mj.rl.train import TrainCfg
+from agcp_mj.rl.config import TrainCfg
 
 
 def test_type_codes_follow_the_papers_one_hot_order():

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from agcp_mj import World
+from agcp_mj.bench.config import ScenarioStatsCfg
 from agcp_mj.lidar import WorldLidar
 from agcp_mj.perception.config import BevGridCfg
-from agcp_mj.scene_stats import ScenarioStatsCfg, frame_counts, part_is_current, summarize, world_digest
+from agcp_mj.scene_stats import frame_counts, part_is_current, summarize, world_digest
 from tests.scene.factory import scene_xml, world_cfg, write_scene
 
 ROADS = (

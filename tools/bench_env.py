@@ -6,7 +6,8 @@ python tools/bench_env.py --device cuda --envs 1 4096 65536 --live-slots 20     
 
 import tyro
 
-from agcp_mj.bench.env import EnvBenchCfg, run_env_bench
+from agcp_mj.bench.config import EnvBenchCfg
+from agcp_mj.bench.env import run_env_bench
 
 if __name__ == "__main__":
     run_env_bench(tyro.cli(EnvBenchCfg))

@@ -6,7 +6,8 @@ python tools/bench_lidar.py --device cuda:0 --worlds 1 64 1024 --no-multiray   #
 
 import tyro
 
-from agcp_mj.bench.lidar import LidarBenchCfg, run_lidar_bench
+from agcp_mj.bench.config import LidarBenchCfg
+from agcp_mj.bench.lidar import run_lidar_bench
 
 if __name__ == "__main__":
     run_lidar_bench(tyro.cli(LidarBenchCfg))

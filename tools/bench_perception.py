@@ -5,7 +5,8 @@ python tools/bench_perception.py [--device cuda --lidar-device cuda:0] [--model 
 
 import tyro
 
-from agcp_mj.bench.perception import PerceptionBenchCfg, run_perception_bench
+from agcp_mj.bench.config import PerceptionBenchCfg
+from agcp_mj.bench.perception import run_perception_bench
 
 if __name__ == "__main__":
     run_perception_bench(tyro.cli(PerceptionBenchCfg))

@@ -5,7 +5,8 @@ python tools/bench_physics.py [--slots 100] [--repeats 3] [--out outputs/bench/p
 
 import tyro
 
-from agcp_mj.bench.physics import PhysicsBenchCfg, run_physics_bench
+from agcp_mj.bench.config import PhysicsBenchCfg
+from agcp_mj.bench.physics import run_physics_bench
 
 if __name__ == "__main__":
     run_physics_bench(tyro.cli(PhysicsBenchCfg))

@@ -7,7 +7,8 @@ python tools/bench_subsets.py --device cuda --lidar-device cuda:0
 
 import tyro
 
-from agcp_mj.bench.subsets import SubsetBenchCfg, run_subset_bench
+from agcp_mj.bench.config import SubsetBenchCfg
+from agcp_mj.bench.subsets import run_subset_bench
 
 if __name__ == "__main__":
     run_subset_bench(tyro.cli(SubsetBenchCfg))

@@ -1,4 +1,4 @@
-"""Scores ``agcp train`` runs the way ``agcp reproduce`` scores a table row: ``--eval-seeds`` x ``--envs``
+"""Scores ``agcp rl train`` runs the way ``agcp rl reproduce`` scores a table row: ``--eval-seeds`` x ``--envs``
 held-out test episodes (the same episodes as the tables' rows of that setting), deterministic policies,
 per-slot means +- 95 % confidence half-widths over the episodes. For experiments outside the tables.
 
@@ -15,7 +15,8 @@ from pathlib import Path
 import tyro
 
 from agcp_mj.paths import asset_path
-from agcp_mj.rl.reproduce import Cell, ReproduceCfg, evaluate_cell, summarize
+from agcp_mj.rl.config import ReproduceCfg
+from agcp_mj.rl.reproduce import Cell, evaluate_cell, summarize
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -35,7 +36,7 @@ def main(cfg: EvalRunsCfg) -> dict:
     results = {}
     for run in cfg.runs:
         if not (run / "last.pt").exists():
-            raise FileNotFoundError(f"{run}: no last.pt (not an agcp train run folder)")
+            raise FileNotFoundError(f"{run}: no last.pt (not an agcp rl train run folder)")
         result = evaluate_cell(Cell("-", str(run), "hppo-at", cfg.mask_ratio), rcfg, [run])
         stats = {k: summarize(v) for k, v in result["episodes"].items()}
         results[str(run)] = stats

@@ -2,8 +2,8 @@
 (``PerceptionCfg.heights``), then their single-agent AP on held-out frames: the experiment behind the
 "heights" paragraph of docs/perception.md.
 
-    agcp gen-dataset --out outputs/exp14/dataset_train --episodes 8 --seed 0 --workers 2
-    agcp gen-dataset --out outputs/full/dataset_test --episodes 4 --seed 100000 --workers 2
+    agcp perception record --out outputs/exp14/dataset_train --episodes 8 --seed 0 --workers 2
+    agcp perception record --out outputs/full/dataset_test --episodes 4 --seed 100000 --workers 2
     python tools/exp_heights.py --heights sensor --out docs/bench/perception_heights_sensor.json
     python tools/exp_heights.py --heights ground --out docs/bench/perception_heights_ground.json
 """

@@ -1,4 +1,4 @@
-"""Record decision-env traces from live mode (seeded, resumable). Same as ``agcp gen-traces``.
+"""Record decision-env traces from live mode (seeded, resumable). Same as ``agcp traces record``.
 
 python tools/gen_traces.py --model assets/models/perception_attention.pt --out assets/traces/attention \
     --episodes 8 --device cuda --lidar.device cuda:0
@@ -6,7 +6,8 @@ python tools/gen_traces.py --model assets/models/perception_attention.pt --out a
 
 import tyro
 
-from agcp_mj.env.record import TraceGenCfg, generate_traces
+from agcp_mj.env.config import TraceGenCfg
+from agcp_mj.env.record import generate_traces
 
 if __name__ == "__main__":
     generate_traces(tyro.cli(TraceGenCfg))

@@ -10,7 +10,7 @@ mkdir -p /root/pipe
 export PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=timestamp,utilization.gpu,memory.used --format=csv -l 10 > $OUT/smi.log 2>&1 &
 SMI=$!
-python3 -X faulthandler -m agcp_mj.cli perception-pipeline --root /root/pipe --export /root/pipe/export \
+python3 -X faulthandler -m agcp_mj.cli perception pipeline --root /root/pipe --export /root/pipe/export \
   --lidar-device cuda:0 --workers 16 --device cuda --test-episodes 4 --pretrain-steps $PS --coop-steps $CS \
   --train-episodes $TE --no-parallel --deadline-s $D --no-progress > /root/pipe/log.txt 2>&1 &
 P=$!
@@ -24,7 +24,7 @@ wait $P; echo "[watch] pipeline rc $?"
 LEFT=$((W + 25 - SECONDS))
 if [ -f /root/pipe/coop_attention/model.pt ] && [ $LEFT -gt 30 ]; then
   echo "[watch] single-agent eval, $LEFT s left"
-  timeout $LEFT python3 -m agcp_mj.cli eval-perception --model /root/pipe/coop_attention/model.pt \
+  timeout $LEFT python3 -m agcp_mj.cli perception eval --model /root/pipe/coop_attention/model.pt \
     --data /root/pipe/dataset_test --single-agent --device cuda --out /root/pipe/eval_single_attention.json \
     --no-progress > /root/pipe/log_single.txt 2>&1; echo "[watch] single rc $?"; tail -20 /root/pipe/log_single.txt
 fi

@@ -11,61 +11,16 @@ from __future__ import annotations
 
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 
-from agcp_mj.checks import check_min
+from agcp_mj.bench.config import EnvBenchCfg
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import load_trace_set, save_trace, synthetic_trace
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.output import machine, print_table, write_json
-from agcp_mj.paths import asset_path
-from agcp_mj.scene.config import WorldCfg
-
-
-@dataclass(frozen=True, kw_only=True)
-class EnvBenchCfg:
-    """Env benchmark settings."""
-
-    device: str = "cpu"
-    """Torch device of the trace replay (``cpu`` or ``cuda``)."""
-    envs: tuple[int, ...] = (1, 256, 4096)
-    """Numbers of envs replayed together."""
-    decisions: int = 30
-    """Timed decisions (steps) per env count, after 3 warm-up steps."""
-    traces: Path | None = None
-    """Trace folder; none: synthetic traces of the default layout."""
-    live_slots: int = 10
-    """Slots of the live-mode measurement (0: skip it)."""
-    live_model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
-    live_envs: tuple[int, ...] = (1,)
-    """Numbers of live worlds stepped together (each slot steps every world)."""
-    live_workers: tuple[int, ...] = (0,)
-    """Process counts of the live worlds (``ParallelLiveSource``); 0: all in this process (``LiveSource``).
-    Every count is timed at every world count."""
-    live_profile: bool = False
-    """After each live measurement, run as many slots again with per-stage timing (``LiveSource.profile``;
-    CUDA synchronized at every stage boundary) and report the milliseconds per world-slot of each stage."""
-    live_chunk: int = 16
-    """Subsets decoded per batch in live mode (across the worlds of a process; the APs do not depend on it;
-    ``LiveSource``'s default; the benchmarks before 2026-12-15 ran with 1)."""
-    live_ops: bool = False
-    """With ``live_profile``, in one process: also count each stage's torch operator calls per world-slot over
-    3 more slots under ``torch.profiler`` (top-level calls: on a GPU, what the stage dispatches and launches)."""
-    threads: int = 0
-    """torch CPU threads (0: torch's default)."""
-    seed: int = 0
-    out: Path = Path("outputs/bench/env.json")
-    env: EnvCfg = field(default_factory=EnvCfg)
-    world: WorldCfg = field(default_factory=WorldCfg)
-    """The live worlds (seeds from ``seed``); ``--world.preset`` picks a preset."""
-
-    def __post_init__(self) -> None:
-        check_min(self, ("decisions", "live_chunk"), 1)
-        check_min(self, ("live_slots",), 0)
 
 
 def _trace_rate(cfg: EnvBenchCfg, traces, num_envs: int) -> dict:

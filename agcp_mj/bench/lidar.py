@@ -12,46 +12,16 @@ from __future__ import annotations
 import gc
 import re
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 import warp as wp
 
+from agcp_mj.bench.config import LidarBenchCfg
 from agcp_mj.lidar import LidarCaster, get_pattern
 from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.lidar.reference import multiray_scan
 from agcp_mj.output import machine, print_table, write_json
 from agcp_mj.scene import World
-from agcp_mj.scene.config import WorldCfg
-
-
-@dataclass(frozen=True, kw_only=True)
-class LidarBenchCfg:
-    """LiDAR benchmark settings."""
-
-    device: str = "cpu"
-    """Warp device of the casters: ``cpu`` or ``cuda:0``."""
-    worlds: tuple[int, ...] = (1,)
-    """Numbers of worlds to scan together (e.g. ``1 64 1024`` on a GPU)."""
-    repeats: int = 5
-    """Timed repetitions; the median is reported."""
-    multiray: bool = True
-    """Measure the ``mj_multiRay`` anchor (single world, CPU)."""
-    mujoco_warp: bool = True
-    """Measure ``mujoco_warp.rays`` with its BVH when mujoco-warp is installed."""
-    sweep: bool = False
-    """Also time the sector caster at the largest world count over ray tiles (row order, 2 x 16, 4 x 8),
-    register caps (auto, 64, 80) and block sizes (128, 256) (``LidarCfg.ray_tile``, ``cuda_max_registers``,
-    ``cuda_block_dim``): for tuning on a GPU."""
-    warmup_slots: int = 5
-    """Slots the world is stepped before the scans (traffic in motion)."""
-    seed: int = 0
-    world: WorldCfg = field(default_factory=WorldCfg)
-    """The scanned world (its seed is replaced by ``seed``); ``--world.preset`` picks a preset."""
-    out: Path = Path("outputs/bench/lidar.json")
-    lidar: LidarCfg = field(default_factory=LidarCfg)
-    """Caster settings (``device`` is overridden by the field above)."""
 
 
 def _median_time(fn, repeats: int, sync) -> float:

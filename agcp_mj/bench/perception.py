@@ -8,40 +8,20 @@ attention cost the same whatever the weights; only decoding's NMS sees fewer box
 from __future__ import annotations
 
 import tempfile
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import torch
 
+from agcp_mj.bench.config import PerceptionBenchCfg
 from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.output import machine, print_table, to_jsonable, write_json
-from agcp_mj.perception.config import PerceptionCfg
-from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
+from agcp_mj.perception.config import DatasetCfg
+from agcp_mj.perception.dataset import generate_dataset
 from agcp_mj.perception.evaluate import timing
 from agcp_mj.perception.model import CoopDetector
 from agcp_mj.perception.runtime import device_name, load_model, resolve_device
 from agcp_mj.perception.samples import load_frames
-from agcp_mj.scene.config import WorldCfg
-
-
-@dataclass(frozen=True, kw_only=True)
-class PerceptionBenchCfg:
-    """Perception timing settings."""
-
-    model: Path | None = None
-    """Checkpoint to time; default: an untrained detector of ``arch``."""
-    arch: PerceptionCfg = field(default_factory=PerceptionCfg)
-    """Architecture of the untrained detector (default: the full config)."""
-    device: str = "auto"
-    lidar_device: str = "cpu"
-    """Warp device of the LiDAR that makes the frame."""
-    slots: int = 10
-    """Slots simulated before the frame is scanned."""
-    repeats: int = 10
-    seed: int = 0
-    world: WorldCfg = field(default_factory=WorldCfg)
-    """The world of the frame (its seed: ``seed``); ``--world.preset`` picks a preset."""
-    out: Path = Path("outputs/bench/perception.json")
 
 
 def run_perception_bench(cfg: PerceptionBenchCfg) -> dict:

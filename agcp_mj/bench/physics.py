@@ -11,35 +11,15 @@ change of the machine's speed during the run hits both alike.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from agcp_mj.checks import check_min
+from agcp_mj.bench.config import PhysicsBenchCfg
 from agcp_mj.output import machine, print_table, write_json
 from agcp_mj.presets import world_preset
 from agcp_mj.scene import World
 from agcp_mj.scene.config import WorldCfg
-
-
-@dataclass(frozen=True, kw_only=True)
-class PhysicsBenchCfg:
-    """Physics benchmark settings."""
-
-    slots: int = 100
-    """Slots per repetition (one 20 s episode)."""
-    repeats: int = 3
-    """Repetitions; the median is reported."""
-    seed: int = 0
-    world: WorldCfg = field(default_factory=WorldCfg)
-    """The world measured (its seed is replaced by ``seed``); ``--world.preset`` picks a preset."""
-    out: Path = Path("outputs/bench/physics.json")
-    """Where the JSON goes."""
-
-    def __post_init__(self) -> None:
-        check_min(self, ("slots", "repeats"), 1)
 
 
 def _time_world(cfg: WorldCfg, slots: int) -> tuple[float, float, World]:

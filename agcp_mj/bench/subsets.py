@@ -5,42 +5,19 @@ each subset in turn, on the same slot and in the same process; the APs of the tw
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import asdict
 
 import torch
 
+from agcp_mj.bench.config import SubsetBenchCfg
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.live import LiveSource
 from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.output import machine, print_table, to_jsonable, write_json
-from agcp_mj.paths import asset_path
 from agcp_mj.perception.ap import frame_ap
 from agcp_mj.perception.detector import decode
 from agcp_mj.perception.runtime import load_detector, resolve_device
 from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets, subset_aps
-from agcp_mj.scene.config import WorldCfg
-
-
-@dataclass(frozen=True, kw_only=True)
-class SubsetBenchCfg:
-    """Subset-fusion timing settings."""
-
-    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
-    mask_ratios: tuple[float, ...] = (0.98, 0.78, 0.0)
-    """Operating points timed (each its tau from the model's evaluation)."""
-    world_seed: int = 7
-    world: WorldCfg = field(default_factory=WorldCfg)
-    """The world (its seed: ``world_seed``); ``--world.preset`` picks a preset."""
-    slots: int = 3
-    """Slots simulated before the timed one."""
-    anchor: bool = True
-    """Also time the per-subset reference (slow at mask ratio 0: about a minute per operating point on CPU)."""
-    device: str = "auto"
-    lidar_device: str = "cpu"
-    threads: int = 1
-    chunk: int = 16
-    out: Path = Path("outputs/bench/subsets.json")
 
 
 @torch.no_grad()

@@ -10,7 +10,7 @@ machine. The anchor of the same run is the whole training's wall time.
 
 The training rollouts' distance falls as the policy's entropy falls, even where its most likely actions no
 longer change. With ``policy_every`` the run also keeps a checkpoint every ``policy_every`` iterations and
-scores each, deterministic, as ``agcp reproduce`` scores a row (``policy_seeds`` x ``policy_envs`` test
+scores each, deterministic, as ``agcp rl reproduce`` scores a row (``policy_seeds`` x ``policy_envs`` test
 episodes of ``policy_traces``, the same episodes for every checkpoint): the policy's time to converge is the
 wall time at the first checkpoint from which every later one is within ``tolerance`` x the last one's
 distance; entering that band only at one of the last two checkpoints counts as not converged.
@@ -20,34 +20,16 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 
+from agcp_mj.bench.config import TrainBenchCfg
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.output import machine, print_table, write_json
-from agcp_mj.paths import asset_path
 from agcp_mj.rl.evaluate import learned_policy
 from agcp_mj.rl.reproduce import score_episodes
-from agcp_mj.rl.train import TrainCfg, train_hierarchical
-
-
-@dataclass(frozen=True, kw_only=True)
-class TrainBenchCfg:
-    """Training-speed benchmark settings."""
-
-    train: TrainCfg = field(default_factory=lambda: TrainCfg(iterations=60, out=Path("outputs/bench/train_run")))
-    """The run (resumed if its folder holds one)."""
-    tolerance: float = 0.02
-    window: int = 5
-    policy_every: int = 0
-    """Keep and score the policy every this many iterations (0: the training curve only)."""
-    policy_traces: Path = field(default_factory=lambda: asset_path("traces/attention_test"))
-    """Test traces the checkpoints are scored on (held-out by default)."""
-    policy_seeds: int = 5
-    policy_envs: int = 8
-    out: Path = Path("outputs/bench/train.json")
+from agcp_mj.rl.train import train_hierarchical
 
 
 def time_to_converge(rows: list[dict], tolerance: float, window: int) -> dict:

@@ -7,10 +7,15 @@ chosen so that each constraint binds sometimes on the default expressway (see do
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from agcp_mj.checks import check, check_min
 from agcp_mj.comm.config import RadioCfg
 from agcp_mj.compute.config import ComputeCfg
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.paths import asset_path
+from agcp_mj.perception.operating_points import operating_point
+from agcp_mj.scene.config import WorldCfg
 
 AP_BOUNDS = ("subsets", "anchors")
 
@@ -85,3 +90,99 @@ class EnvCfg:
         """(lambda_AP, lambda_L), normalised to sum to 1."""
         total = sum(self.weights)
         return self.weights[0] / total, self.weights[1] / total
+
+
+POLICIES = ("no-coop", "full-coop", "frequent-random", "infrequent-random", "all-random", "fix-all")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TraceGenCfg:
+    """Trace recording (``agcp traces record``)."""
+
+    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
+    """Perception checkpoint (its held-out evaluation gives tau for each mask ratio)."""
+    out: Path = Path("outputs/traces/attention")
+    """Folder of ``episode_XXXXX.npz`` and ``meta.json``."""
+    episodes: int = 2
+    seed: int = 0
+    """World seed of episode 0; episode e uses seed + e."""
+    slots: int = 120
+    """Slots recorded per episode (>= the env's episode length; replays draw windows from them)."""
+    mask_ratios: tuple[float, ...] = (0.0, 0.78, 0.98)
+    """Operating points of tau (named by held-out mask ratio)."""
+    device: str = "auto"
+    """Torch device of the perception model."""
+    chunk: int = 16
+    """Subsets decoded per batch (bounds memory; the APs do not depend on it)."""
+    workers: int = 1
+    """Episodes recorded in parallel processes (they share the GPU)."""
+    threads: int = 1
+    """torch CPU threads per process."""
+    world: WorldCfg = field(default_factory=WorldCfg)
+    lidar: LidarCfg = field(default_factory=LidarCfg)
+    env: EnvCfg = field(default_factory=EnvCfg)
+    """Radio and compute ranges of the recorded run's parameters (stored for exact replays)."""
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_min(self, ("episodes", "slots", "chunk", "workers", "threads"), 1)
+        check_min(self, ("seed",), 0)
+        if operating_point(self.mask_ratios, self.env.mask_ratio) is None:
+            raise ValueError(
+                f"TraceGenCfg: the recording env's mask_ratio {self.env.mask_ratio} must be one of mask_ratios "
+                f"{self.mask_ratios} (pass --env.mask-ratio with one of them)"
+            )
+
+
+@dataclass(frozen=True, kw_only=True)
+class TraceMergeCfg:
+    """Trace sets of the same episodes recorded at different operating points, merged (``agcp traces merge``)."""
+
+    sets: tuple[Path, ...]
+    """Trace folders holding the same episode files (e.g. one recorded at 0.78 and 0.98, one at 0)."""
+    out: Path
+    """Folder of the merged episodes and ``meta.json`` (the sources' folders and ``meta.json`` files)."""
+    conf_atol: float = 1e-3
+    """Tolerance of the confidence summaries (sets recorded on two devices round differently)."""
+
+    def __post_init__(self) -> None:
+        if len(self.sets) < 2:
+            raise ValueError(f"TraceMergeCfg.sets: needs at least two trace folders, got {len(self.sets)}")
+        if self.out.resolve() in {s.resolve() for s in self.sets}:
+            raise ValueError(f"TraceMergeCfg.out: {self.out} is one of the sets; write the merge elsewhere")
+
+
+@dataclass(frozen=True, kw_only=True)
+class DemoCfg:
+    """One episode of the full scene on the shipped defaults."""
+
+    world: WorldCfg = field(default_factory=WorldCfg)
+    slots: int = 100
+    """Decision slots to simulate (100 x 200 ms = one 20 s episode)."""
+    out: Path | None = None
+    """Folder for ``summary.json`` and the resolved ``config.json``; nothing is written when omitted."""
+    progress: bool = True
+    """Show a progress bar."""
+    lidar_every: int = 5
+    """Scan every agent's LiDAR every this many slots (0: no LiDAR)."""
+    lidar: LidarCfg = field(default_factory=LidarCfg)
+    near_ego_m: float = 100.0
+    """Vehicles within this distance of the ego count for the visibility summary."""
+    decisions: bool = True
+    """Run the decision environment live: every slot every agent's LiDAR, the perception model (encode,
+    messages at tau, fusion of the chosen partners, AP against the ground truth), radio and compute latency,
+    the Tchebycheff reward, with ``policy`` choosing the interval and partners."""
+    policy: str = "full-coop"
+    """A non-learning policy of ``agcp_mj.env.policies.POLICIES``."""
+    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
+    """Perception checkpoint (its held-out evaluation gives tau for the mask ratio)."""
+    env: EnvCfg = field(default_factory=lambda: EnvCfg(ap_bounds="anchors"))
+    """Decision problem settings; ``anchors`` bounds need two fusions per slot instead of 2^C."""
+    report_every: int = 10
+    """Print AP, latency and Tchebycheff distance averaged over this many slots."""
+
+    def __post_init__(self) -> None:
+        check_min(self, ("slots", "report_every"), 1)
+        check_min(self, ("lidar_every",), 0)
+        if self.policy not in POLICIES:
+            raise ValueError(f"DemoCfg.policy: unknown policy {self.policy!r}; known: {', '.join(POLICIES)}")

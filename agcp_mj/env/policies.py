@@ -16,9 +16,7 @@ from __future__ import annotations
 
 import torch
 
-from agcp_mj.env.config import EnvCfg
-
-POLICIES = ("no-coop", "full-coop", "frequent-random", "infrequent-random", "all-random", "fix-all")
+from agcp_mj.env.config import POLICIES, EnvCfg
 
 
 class FixedRulePolicy:

@@ -1,75 +1,30 @@
-"""Recording traces from live mode (``agcp gen-traces``): per slot, the AP of every one of the 2^C partner
+"""Recording traces from live mode (``agcp traces record``): per slot, the AP of every one of the 2^C partner
 subsets at every operating point of tau, the payloads, confidence features, geometry and FLOP counts.
 
 Seeded (episode e is the world of seed ``seed + e``), resumable (finished episodes are skipped; each is
 written to a temporary file and renamed when complete), with a progress bar. Needs 2^C fusions per slot
 and operating point: on the GPU machine (``--device cuda --lidar.device cuda:0``) for the shipped models.
-Sets of the same episodes recorded at different operating points merge into one (``agcp merge-traces``).
+Sets of the same episodes recorded at different operating points merge into one (``agcp traces merge``).
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm import tqdm
 
-from agcp_mj.checks import check_min
-from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.config import TraceGenCfg, TraceMergeCfg
 from agcp_mj.env.live import LiveSource
 from agcp_mj.env.trace import TRACE_VERSION, TraceError, load_trace, merge_traces, save_trace, trace_paths
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import WorldLidar
-from agcp_mj.lidar.config import LidarCfg
-from agcp_mj.paths import asset_path
-from agcp_mj.perception.operating_points import operating_point
 from agcp_mj.perception.runtime import checkpoint_points, load_detector, resolve_device, weights_sha256
 from agcp_mj.perception.subsets import SubsetFuser, all_subsets, subset_aps
 from agcp_mj.plain import to_plain
 from agcp_mj.scene import World
-from agcp_mj.scene.config import WorldCfg
-
-
-@dataclass(frozen=True, kw_only=True)
-class TraceGenCfg:
-    """Trace recording (``agcp gen-traces``)."""
-
-    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
-    """Perception checkpoint (its held-out evaluation gives tau for each mask ratio)."""
-    out: Path = Path("outputs/traces/attention")
-    """Folder of ``episode_XXXXX.npz`` and ``meta.json``."""
-    episodes: int = 2
-    seed: int = 0
-    """World seed of episode 0; episode e uses seed + e."""
-    slots: int = 120
-    """Slots recorded per episode (>= the env's episode length; replays draw windows from them)."""
-    mask_ratios: tuple[float, ...] = (0.0, 0.78, 0.98)
-    """Operating points of tau (named by held-out mask ratio)."""
-    device: str = "auto"
-    """Torch device of the perception model."""
-    chunk: int = 16
-    """Subsets decoded per batch (bounds memory; the APs do not depend on it)."""
-    workers: int = 1
-    """Episodes recorded in parallel processes (they share the GPU)."""
-    threads: int = 1
-    """torch CPU threads per process."""
-    world: WorldCfg = field(default_factory=WorldCfg)
-    lidar: LidarCfg = field(default_factory=LidarCfg)
-    env: EnvCfg = field(default_factory=EnvCfg)
-    """Radio and compute ranges of the recorded run's parameters (stored for exact replays)."""
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        check_min(self, ("episodes", "slots", "chunk", "workers", "threads"), 1)
-        check_min(self, ("seed",), 0)
-        if operating_point(self.mask_ratios, self.env.mask_ratio) is None:
-            raise ValueError(
-                f"TraceGenCfg: the recording env's mask_ratio {self.env.mask_ratio} must be one of mask_ratios "
-                f"{self.mask_ratios} (pass --env.mask-ratio with one of them)"
-            )
 
 
 def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.ndarray]:
@@ -154,24 +109,6 @@ def _record(job: tuple[TraceGenCfg, Path]) -> int:
     data.update(fusion=np.array(model.cfg.fusion), model_sha256=np.array(weights_sha256(cfg.model)))
     save_trace(path, data)
     return 1
-
-
-@dataclass(frozen=True, kw_only=True)
-class TraceMergeCfg:
-    """Trace sets of the same episodes recorded at different operating points, merged (``agcp merge-traces``)."""
-
-    sets: tuple[Path, ...]
-    """Trace folders holding the same episode files (e.g. one recorded at 0.78 and 0.98, one at 0)."""
-    out: Path
-    """Folder of the merged episodes and ``meta.json`` (the sources' folders and ``meta.json`` files)."""
-    conf_atol: float = 1e-3
-    """Tolerance of the confidence summaries (sets recorded on two devices round differently)."""
-
-    def __post_init__(self) -> None:
-        if len(self.sets) < 2:
-            raise ValueError(f"TraceMergeCfg.sets: needs at least two trace folders, got {len(self.sets)}")
-        if self.out.resolve() in {s.resolve() for s in self.sets}:
-            raise ValueError(f"TraceMergeCfg.out: {self.out} is one of the sets; write the merge elsewhere")
 
 
 def merge_trace_sets(cfg: TraceMergeCfg) -> list[Path]:

@@ -1,4 +1,5 @@
-"""Settings of the detector: its BEV grid, its architecture and its training."""
+"""Settings of the detector and of its commands: BEV grid, architecture, dataset recording, training,
+evaluation and the whole pipeline."""
 
 from __future__ import annotations
 
@@ -6,6 +7,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from agcp_mj.checks import check, check_min
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.paths import asset_path
+from agcp_mj.scene.config import WorldCfg
 
 HEIGHTS = ("sensor", "ground")
 """Where the detector measures point and box heights from (``PerceptionCfg.heights``)."""
@@ -94,10 +98,10 @@ class PerceptionCfg:
 
 @dataclass(frozen=True, kw_only=True)
 class PerceptionTrainCfg:
-    """Detector training (``agcp train-perception``)."""
+    """Detector training (``agcp perception train``)."""
 
     data: Path = Path("outputs/dataset")
-    """Dataset folder written by ``agcp gen-dataset``."""
+    """Dataset folder written by ``agcp perception record``."""
     out: Path = Path("outputs/perception")
     """Run folder: config.json, metrics.jsonl, last.pt, model.pt."""
     init: Path | None = None
@@ -143,3 +147,94 @@ class PerceptionTrainCfg:
     @property
     def total_steps(self) -> int:
         return self.pretrain_steps + self.coop_steps
+
+
+@dataclass(frozen=True, kw_only=True)
+class DatasetCfg:
+    """Dataset generation (``agcp perception record``)."""
+
+    out: Path = Path("outputs/dataset")
+    """Folder of ``episode_XXXXX.npz`` files and ``meta.json``."""
+    episodes: int = 4
+    """Number of episodes (each a new seeded world)."""
+    slots_per_episode: int = 100
+    """Slots simulated per episode (100 = 20 s)."""
+    frame_every: int = 5
+    """A frame is recorded every this many slots."""
+    seed: int = 0
+    """Seed of episode 0; episode e uses seed + e."""
+    world: WorldCfg = field(default_factory=WorldCfg)
+    """World settings (its seed is replaced per episode)."""
+    lidar: LidarCfg = field(default_factory=LidarCfg)
+    grid: BevGridCfg = field(default_factory=BevGridCfg)
+    """The ego's BEV grid, for the cooperative ground truth."""
+    workers: int = 1
+    """Episodes recorded in parallel processes (each builds its own world and LiDAR caster)."""
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_min(self, ("episodes", "slots_per_episode", "frame_every", "workers"), 1)
+        check_min(self, ("seed",), 0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PerceptionEvalCfg:
+    """Evaluation of a detector checkpoint on held-out episodes (``agcp perception eval``)."""
+
+    model: Path = field(default_factory=lambda: asset_path("models", "perception_attention.pt"))
+    """Checkpoint (``model.pt`` of a run or a shipped file; default: the shipped attention model)."""
+    data: Path = Path("outputs/dataset_test")
+    """Held-out dataset folder (episodes made with other seeds than the training set)."""
+    out: Path | None = None
+    """Write the results here as JSON (default: print only)."""
+    device: str = "auto"
+    tau: float = 0.0
+    """Threshold of the partner-set table (0: partners send every cell)."""
+    taus: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5)
+    """Thresholds of the sweep (all partners)."""
+    mask_ratio_targets: tuple[float, ...] = (0.0, 0.78, 0.98)
+    """Mask ratios whose tau is found and evaluated (the paper's low / medium / high compression)."""
+    min_hits: int = 1
+    max_frames: int = 0
+    """Evaluate only the first this many frames (0: all)."""
+    timing_repeats: int = 10
+    timing_only: bool = False
+    """Only time encode and fuse on the first frame (no AP)."""
+    single_agent: bool = False
+    """Only the single-agent AP of each agent type (its own head, against the vehicles it hit)."""
+    progress: bool = True
+
+
+@dataclass(frozen=True, kw_only=True)
+class PipelineCfg:
+    """Datasets, training, evaluation and export of the perception models."""
+
+    root: Path = Path("outputs/perception_pipeline")
+    """Working folder (datasets, runs, evaluations)."""
+    export: Path = Path("assets/models")
+    """Where ``perception_{attention,max}.pt`` (float16) and their evaluations are written."""
+    train_episodes: int = 64
+    test_episodes: int = 8
+    slots_per_episode: int = 100
+    """Slots simulated per episode (100 = 20 s)."""
+    frame_every: int = 5
+    """A frame is recorded every this many slots."""
+    world: WorldCfg = field(default_factory=WorldCfg)
+    """The scene and its agents (``--world.scene`` for your own MJCF scene; the seed is set per episode)."""
+    seed: int = 0
+    """Training episodes use seeds seed..; held-out ones test_seed.."""
+    test_seed: int = 100_000
+    workers: int = 8
+    """Dataset processes."""
+    lidar_device: str = "cpu"
+    """Warp device of the dataset's LiDAR (``cuda:0`` on a GPU machine)."""
+    device: str = "auto"
+    """Torch device of training and evaluation."""
+    model: PerceptionCfg = field(default_factory=PerceptionCfg)
+    pretrain_steps: int = 2000
+    coop_steps: int = 1500
+    batch_frames: int = 4
+    parallel: bool = True
+    deadline_s: float = 0.0
+    """Stop the trainings (after checkpointing) when this much wall time has passed; 0: no limit."""
+    progress: bool = True

@@ -22,52 +22,21 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from agcp_mj.agents import type_code
-from agcp_mj.checks import check_min
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import Scan, WorldLidar
-from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.output import to_jsonable
-from agcp_mj.perception.config import BevGridCfg
+from agcp_mj.perception.config import BevGridCfg, DatasetCfg
 from agcp_mj.scene import World
-from agcp_mj.scene.config import WorldCfg
 from agcp_mj.scene.world import quat_to_mat
 
 DATASET_VERSION = 1
-
-
-@dataclass(frozen=True, kw_only=True)
-class DatasetCfg:
-    """Dataset generation (``agcp gen-dataset``)."""
-
-    out: Path = Path("outputs/dataset")
-    """Folder of ``episode_XXXXX.npz`` files and ``meta.json``."""
-    episodes: int = 4
-    """Number of episodes (each a new seeded world)."""
-    slots_per_episode: int = 100
-    """Slots simulated per episode (100 = 20 s)."""
-    frame_every: int = 5
-    """A frame is recorded every this many slots."""
-    seed: int = 0
-    """Seed of episode 0; episode e uses seed + e."""
-    world: WorldCfg = field(default_factory=WorldCfg)
-    """World settings (its seed is replaced per episode)."""
-    lidar: LidarCfg = field(default_factory=LidarCfg)
-    grid: BevGridCfg = field(default_factory=BevGridCfg)
-    """The ego's BEV grid, for the cooperative ground truth."""
-    workers: int = 1
-    """Episodes recorded in parallel processes (each builds its own world and LiDAR caster)."""
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        check_min(self, ("episodes", "slots_per_episode", "frame_every", "workers"), 1)
-        check_min(self, ("seed",), 0)
 
 
 def vehicle_hits(world: World, scan: Scan) -> np.ndarray:

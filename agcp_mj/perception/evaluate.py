@@ -1,4 +1,4 @@
-"""Held-out evaluation of a trained detector (``agcp eval-perception``): AP by partner set, mask ratio,
+"""Held-out evaluation of a trained detector (``agcp perception eval``): AP by partner set, mask ratio,
 payload and AP against the threshold tau, and encode / fuse time.
 
 Per test frame the dataset's ego (agent 0) is the ego; the ground truth is its cooperative ground truth
@@ -16,16 +16,14 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import asdict
 
 import torch
 from tqdm import tqdm
 
 from agcp_mj.output import to_jsonable
-from agcp_mj.paths import asset_path
 from agcp_mj.perception.ap import APAccumulator
-from agcp_mj.perception.config import BevGridCfg
+from agcp_mj.perception.config import BevGridCfg, PerceptionEvalCfg
 from agcp_mj.perception.detector import decode
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
 from agcp_mj.perception.runtime import device_name, load_model, resolve_device
@@ -41,34 +39,6 @@ PARTNER_SETS: dict[str, tuple[str, ...]] = {
 """Report rows: the agent types whose agents join the ego."""
 
 CONF_SAMPLES = 20_000
-
-
-@dataclass(frozen=True, kw_only=True)
-class PerceptionEvalCfg:
-    """Evaluation of a detector checkpoint on held-out episodes (``agcp eval-perception``)."""
-
-    model: Path = field(default_factory=lambda: asset_path("models", "perception_attention.pt"))
-    """Checkpoint (``model.pt`` of a run or a shipped file; default: the shipped attention model)."""
-    data: Path = Path("outputs/dataset_test")
-    """Held-out dataset folder (episodes made with other seeds than the training set)."""
-    out: Path | None = None
-    """Write the results here as JSON (default: print only)."""
-    device: str = "auto"
-    tau: float = 0.0
-    """Threshold of the partner-set table (0: partners send every cell)."""
-    taus: tuple[float, ...] = (0.0, 0.01, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5)
-    """Thresholds of the sweep (all partners)."""
-    mask_ratio_targets: tuple[float, ...] = (0.0, 0.78, 0.98)
-    """Mask ratios whose tau is found and evaluated (the paper's low / medium / high compression)."""
-    min_hits: int = 1
-    max_frames: int = 0
-    """Evaluate only the first this many frames (0: all)."""
-    timing_repeats: int = 10
-    timing_only: bool = False
-    """Only time encode and fuse on the first frame (no AP)."""
-    single_agent: bool = False
-    """Only the single-agent AP of each agent type (its own head, against the vehicles it hit)."""
-    progress: bool = True
 
 
 def tau_for_mask_ratio(confidence: torch.Tensor, ratio: float) -> float:

@@ -13,55 +13,17 @@ import dataclasses
 import json
 import multiprocessing
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 
 import torch
 
 from agcp_mj.lidar.config import LidarCfg
-from agcp_mj.perception.config import PerceptionCfg, PerceptionTrainCfg
-from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
-from agcp_mj.perception.evaluate import PerceptionEvalCfg, evaluate, report_table
+from agcp_mj.perception.config import DatasetCfg, PerceptionEvalCfg, PerceptionTrainCfg, PipelineCfg
+from agcp_mj.perception.dataset import generate_dataset
+from agcp_mj.perception.evaluate import evaluate, report_table
 from agcp_mj.perception.runtime import export_model
 from agcp_mj.perception.training import train
-from agcp_mj.scene.config import WorldCfg
 
 FUSIONS = ("attention", "max")
-
-
-@dataclass(frozen=True, kw_only=True)
-class PipelineCfg:
-    """Datasets, training, evaluation and export of the perception models."""
-
-    root: Path = Path("outputs/perception_pipeline")
-    """Working folder (datasets, runs, evaluations)."""
-    export: Path = Path("assets/models")
-    """Where ``perception_{attention,max}.pt`` (float16) and their evaluations are written."""
-    train_episodes: int = 64
-    test_episodes: int = 8
-    slots_per_episode: int = 100
-    """Slots simulated per episode (100 = 20 s)."""
-    frame_every: int = 5
-    """A frame is recorded every this many slots."""
-    world: WorldCfg = field(default_factory=WorldCfg)
-    """The scene and its agents (``--world.scene`` for your own MJCF scene; the seed is set per episode)."""
-    seed: int = 0
-    """Training episodes use seeds seed..; held-out ones test_seed.."""
-    test_seed: int = 100_000
-    workers: int = 8
-    """Dataset processes."""
-    lidar_device: str = "cpu"
-    """Warp device of the dataset's LiDAR (``cuda:0`` on a GPU machine)."""
-    device: str = "auto"
-    """Torch device of training and evaluation."""
-    model: PerceptionCfg = field(default_factory=PerceptionCfg)
-    pretrain_steps: int = 2000
-    coop_steps: int = 1500
-    batch_frames: int = 4
-    parallel: bool = True
-    deadline_s: float = 0.0
-    """Stop the trainings (after checkpointing) when this much wall time has passed; 0: no limit."""
-    progress: bool = True
 
 
 def _run_all(fn, cfgs: list, parallel: bool) -> None:

@@ -137,10 +137,12 @@ def frames_from_arrays(d: dict[str, np.ndarray], device: torch.device, heights: 
 
 
 def episode_paths(folder: str | Path) -> list[Path]:
-    """The episode files of a dataset folder (``agcp gen-dataset --out``), in order; none raises."""
+    """The episode files of a dataset folder (``agcp perception record --out``), in order; none raises."""
     paths = episode_files(folder)
     if not paths:
-        raise FileNotFoundError(f"{folder}: no episode_*.npz files (make them with `agcp gen-dataset --out {folder}`)")
+        raise FileNotFoundError(
+            f"{folder}: no episode_*.npz files (make them with `agcp perception record --out {folder}`)"
+        )
     return paths
 
 

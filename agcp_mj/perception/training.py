@@ -1,4 +1,4 @@
-"""Training the cooperative detector (``agcp train-perception``, ``train/perception.py``).
+"""Training the cooperative detector (``agcp perception train``, ``train/perception.py``).
 
 Two phases on one step counter:
 

@@ -3,7 +3,21 @@ for rsl-rl, the low-level attention actor-critic (Eqs. 19-22) and its MLP counte
 configurations of both levels, and the hierarchical runner (two rsl-rl PPOs, semi-Markov advantages). The
 CLI, baselines and evaluation are still to come."""
 
-from agcp_mj.rl.distributions import MASK_LOGIT, BernoulliDistribution, CategoricalDistribution
-from agcp_mj.rl.models import AttentionModel, MaskedMLPModel
+from agcp_mj.lazy import lazy_exports
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "agcp_mj.rl.distributions": (
+            "MASK_LOGIT",
+            "BernoulliDistribution",
+            "CategoricalDistribution",
+        ),
+        "agcp_mj.rl.models": (
+            "AttentionModel",
+            "MaskedMLPModel",
+        ),
+    },
+)
 
 __all__ = ["MASK_LOGIT", "AttentionModel", "BernoulliDistribution", "CategoricalDistribution", "MaskedMLPModel"]

@@ -10,9 +10,15 @@ lands).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from pathlib import Path
 
+from agcp_mj.agents import AGENT_NAMES
 from agcp_mj.checks import check, check_min
+from agcp_mj.env.config import POLICIES, EnvCfg
+from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.paths import asset_path
+from agcp_mj.scene.config import WorldCfg
 
 MODELS = "agcp_mj.rl.models"
 DISTRIBUTIONS = "agcp_mj.rl.distributions"
@@ -199,3 +205,244 @@ def low_level_train_cfg(ppo: PPOCfg, net: AttentionCfg, model: str = "attention"
         "actor": actor,
         "critic": critic,
     }
+
+
+OFF_POLICY_ALGOS = ("hdqn", "hsac", "hddpg", "htd3")
+
+
+@dataclass(frozen=True, kw_only=True)
+class OffPolicyCfg:
+    """Both levels of an off-policy hierarchical learner. One iteration = ``steps`` decisions of each of
+    ``num_envs`` envs (PPO's 256 x 16 = 4,096 decisions: the same budget per iteration)."""
+
+    algo: str = "hdqn"
+    num_envs: int = 16
+    steps: int = 256
+    buffer_size: int = 100_000
+    high_buffer_size: int = 25_000
+    batch_size: int = 128
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    hidden: tuple[int, ...] = (256, 256)
+    updates_per_step: int = 1
+    """Gradient steps per level after each env step (once ``warmup`` transitions are stored)."""
+    warmup: int = 1_000
+    target_update: int = 500
+    """HDQN: gradient steps between hard target-network updates (the actor-critics average theirs)."""
+    eps_start: float = 1.0
+    eps_end: float = 0.05
+    eps_decay: int = 50_000
+    """Decisions (over all envs) over which epsilon falls linearly from eps_start to eps_end."""
+
+    def __post_init__(self) -> None:
+        if self.algo not in OFF_POLICY_ALGOS:
+            raise ValueError(f"OffPolicyCfg.algo: unknown {self.algo!r}; available: {', '.join(OFF_POLICY_ALGOS)}")
+        check_min(self, ("num_envs", "steps", "buffer_size", "high_buffer_size", "batch_size", "eps_decay"), 1)
+        check_min(self, ("updates_per_step", "warmup", "target_update"), 0)
+
+    @property
+    def learner(self) -> str:
+        return self.algo
+
+
+@dataclass(frozen=True, kw_only=True)
+class HppoTrainCfg:
+    """Both levels of HPPO-AT (Table II defaults for each)."""
+
+    low: PPOCfg = field(default_factory=PPOCfg)
+    high: PPOCfg = field(default_factory=lambda: PPOCfg(train_batch_size=1024, minibatch_size=64))
+    """The high level decides about every P x mean(k) slots: fewer samples per rollout."""
+    attention: AttentionCfg = field(default_factory=AttentionCfg)
+    high_net: HighLevelCfg = field(default_factory=HighLevelCfg)
+    low_model: str = "attention"
+    """``attention`` (HPPO-AT) or ``mlp`` (the HPPO baseline)."""
+    objective: str = "ppo"
+    """``ppo`` (clipped surrogate) or ``vtrace`` (IMPALA's V-trace actor-critic: HIMPALA)."""
+    fix_interval: int | None = None
+    """An index into ``EnvCfg.intervals``: the high level is not learned and always picks it (the paper's
+    Fix-Frequency ablation: a learned low level under a fixed update interval)."""
+
+    def __post_init__(self) -> None:
+        if self.objective not in ("ppo", "vtrace"):
+            raise ValueError(f"HppoTrainCfg.objective: must be 'ppo' or 'vtrace', got {self.objective!r}")
+        if self.low_model not in ("attention", "mlp"):
+            raise ValueError(f"HppoTrainCfg.low_model: must be 'attention' or 'mlp', got {self.low_model!r}")
+
+    @property
+    def num_envs(self) -> int:
+        """Envs of one rollout (the low level's Table II batch)."""
+        return self.low.num_envs
+
+    @property
+    def learner(self) -> str:
+        """The method's name (``agcp rl train --algo``)."""
+        if self.objective == "vtrace":
+            return "himpala"
+        if self.fix_interval is not None:
+            return "fix-frequency"
+        if self.high_net.kind == "gru":
+            return "hppo-gru"
+        return "hppo" if self.low_model == "mlp" else "hppo-at"
+
+
+ALGOS = ("hppo-at", "hppo", "hppo-gru", "fix-frequency", "himpala", *OFF_POLICY_ALGOS)
+"""HPPO-AT; HPPO (MLP low level, no attention); HPPO-GRU (GRU high level, MLP low level); Fix-Frequency
+(HPPO-AT's low level, a fixed interval); HIMPALA (MLPs at both levels, V-trace, ``agcp_mj.rl.impala``);
+the off-policy learners of ``agcp_mj.rl.offpolicy`` (HDQN, HSAC, HDDPG, HTD3)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class LiveTrainCfg:
+    """Live mode of ``agcp rl train``: every env is a live world (``agcp_mj.env.live.LiveSource``: world seeds
+    ``seed, seed + 1, ...``, a new one at each reset). A slot costs the whole pipeline: about 1 s of one
+    world on the 2-core CPU with ``--env.ap-bounds anchors`` (``docs/PERFORMANCE.md``; the default
+    ``subsets`` bounds fuse every subset of the available partners), so Table II's 4,096 decisions of 1-5
+    slots per iteration take hours there; put the model and LiDAR on the GPU (``--live.device cuda
+    --live.lidar.device cuda:0``) or train on smaller batches (``--hppo.low.train-batch-size``)."""
+
+    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
+    """Perception checkpoint (its held-out evaluation gives tau for ``--env.mask-ratio``)."""
+    device: str = "cpu"
+    """Torch device of the perception model (``cuda`` on a GPU machine)."""
+    world: WorldCfg = field(default_factory=WorldCfg)
+    lidar: LidarCfg = field(default_factory=LidarCfg)
+    chunk: int = 16
+    """Subsets fused per batch for the AP bounds."""
+    workers: int = 0
+    """Processes stepping the worlds (``agcp_mj.env.live_parallel``, each with its copy of the model and
+    ``threads`` torch threads); 0: all worlds in the training process."""
+    threads: int = 1
+    """torch threads of each worker process."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainCfg:
+    """One training run of a hierarchical learner on traces (or live worlds)."""
+
+    algo: str = "hppo-at"
+    """Learner (``ALGOS``): ``hppo-at``, ``hppo``, ``hppo-gru``, ``fix-frequency``, ``himpala``, ``hdqn``,
+    ``hsac``, ``hddpg`` or ``htd3``."""
+    mode: str = "trace"
+    """``trace`` (replay ``traces``) or ``live`` (live worlds, ``live``; the learner on the CPU)."""
+    traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
+    """Folder of trace episodes (``agcp traces record``); trace mode."""
+    live: LiveTrainCfg = field(default_factory=LiveTrainCfg)
+    out: Path = Path("outputs/train/hppo-at")
+    iterations: int = 100
+    seed: int = 0
+    device: str = "cpu"
+    threads: int = 0
+    """torch CPU threads (0: torch's default)."""
+    checkpoint_every: int = 10
+    keep_every: int = 0
+    """Also keep the checkpoint after every ``keep_every`` iterations as ``it_NNNN.pt`` (N iterations done;
+    0: none), e.g. to evaluate the policy along the training (``agcp bench train --policy-every``)."""
+    env: EnvCfg = field(default_factory=EnvCfg)
+    hppo: HppoTrainCfg = field(default_factory=HppoTrainCfg)
+    offpolicy: OffPolicyCfg = field(default_factory=OffPolicyCfg)
+    """The off-policy learners' settings (their ``algo`` is set from ``algo``)."""
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"TrainCfg.algo: unknown learner {self.algo!r}; available: {', '.join(ALGOS)}")
+        check_min(self, ("iterations", "checkpoint_every"), 1)
+        check_min(self, ("seed", "threads", "keep_every"), 0)
+        check(self.mode in ("trace", "live"), self, "mode", f"must be 'trace' or 'live', got {self.mode!r}")
+        check(
+            self.mode == "trace" or self.device == "cpu",
+            self,
+            "device",
+            f"live mode trains on the CPU (its decision tensors live there), got {self.device!r}; "
+            "put the perception model on the GPU with --live.device cuda",
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class EvalCfg:
+    """Evaluation of policies on traces."""
+
+    traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
+    checkpoint: Path | None = None
+    """An ``agcp rl train`` run's ``last.pt`` (HPPO-AT, HPPO or Fix-Frequency); none: only the non-learning
+    policies."""
+    policies: tuple[str, ...] = POLICIES
+    envs: int = 8
+    """Replays (one episode each) per policy."""
+    seed: int = 123
+    """Seed of the episode windows and radio / compute draws (the same for every policy)."""
+    env: EnvCfg = field(default_factory=EnvCfg)
+    out: Path | None = None
+    """JSON file for the results."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExportCfg:
+    """Export of an ``agcp rl train`` checkpoint."""
+
+    checkpoint: Path
+    """``last.pt`` of an ``agcp rl train`` run."""
+    traces: Path | None = None
+    """Trace folder for the example observations (shapes only); none: the run's own (its config.json)."""
+    out: Path | None = None
+    """Output folder; none: ``export/`` next to the checkpoint."""
+    onnx: bool = True
+
+
+ALL_TYPES = AGENT_NAMES
+"""Every agent type: the partners of a row that restricts none."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReproduceCfg:
+    """The paper's evaluation (``agcp rl reproduce``)."""
+
+    traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
+    """Training traces of the attention model."""
+    test_traces: Path | None = None
+    """Held-out traces; none: the folder next to ``traces`` named ``<name>_test``."""
+    max_traces: Path | None = None
+    """Max-fusion training traces (NoFusionAT); none: ``max`` next to ``traces`` (rows skipped if absent)."""
+    max_test_traces: Path | None = None
+    """Max-fusion held-out traces; none: ``max_test`` next to ``traces``."""
+    out: Path = Path("outputs/reproduce")
+    results: Path = Path("docs/RESULTS.md")
+    """The report; its figures go to ``<results folder>/results/``."""
+    tables: tuple[str, ...] = ("III", "IV", "V")
+    mask_ratios: tuple[float, ...] = (0.98, 0.78)
+    """Operating points of Tables III and V (the paper's high and medium compression)."""
+    learners: tuple[str, ...] = ("hdqn", "himpala", "hsac", "hddpg", "htd3", "hppo-at", "hppo-gru", "hppo")
+    """Learned rows of Table III (the paper's order)."""
+    iterations: int = 40
+    """Training iterations per run (4,096 low-level decisions each)."""
+    train_seeds: tuple[int, ...] = (0,)
+    eval_seeds: int = 5
+    envs: int = 8
+    """Test episodes per evaluation seed."""
+    workers: int = 1
+    """Trainings run at once (processes)."""
+    threads: int = 0
+    """torch CPU threads per training process (0: torch's default)."""
+    device: str = "cpu"
+    env: EnvCfg = field(default_factory=EnvCfg)
+    hppo: HppoTrainCfg = field(default_factory=HppoTrainCfg)
+    offpolicy: OffPolicyCfg = field(default_factory=OffPolicyCfg)
+    """Settings of the off-policy learners (HDQN, HSAC, HDDPG, HTD3)."""
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_min(self, ("iterations", "eval_seeds", "envs", "workers"), 1)
+        check_min(self, ("threads",), 0)
+        unknown = set(self.tables) - {"III", "IV", "V"}
+        if unknown:
+            raise ValueError(f"ReproduceCfg.tables: unknown {sorted(unknown)}; available: III, IV, V")
+        if not self.train_seeds:
+            raise ValueError("ReproduceCfg.train_seeds: needs at least one seed")
+
+    def folder(self, fusion: str, test: bool) -> Path:
+        explicit = {("attention", False): self.traces, ("attention", True): self.test_traces,
+                    ("max", False): self.max_traces, ("max", True): self.max_test_traces}[(fusion, test)]  # fmt: skip
+        if explicit is not None:
+            return explicit
+        name = self.traces.name if fusion == "attention" else "max"
+        return self.traces.parent / (f"{name}_test" if test else name)

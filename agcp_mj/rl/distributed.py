@@ -2,7 +2,7 @@
 envs (its own seeds), both levels' gradients are averaged across processes after each backward pass
 (rsl-rl's ``PPO.reduce_parameters``) and rank 0's initial weights are broadcast to all.
 
-``torchrun --nproc_per_node=N -m agcp_mj.cli train --device cuda ...`` on N GPUs (NCCL; process r uses
+``torchrun --nproc_per_node=N -m agcp_mj.cli rl train --device cuda ...`` on N GPUs (NCCL; process r uses
 ``cuda:r``), or ``--device cpu`` with gloo (how the tests run it with 2 processes).
 """
 

@@ -1,45 +1,24 @@
-"""``agcp eval``: the non-learning policies and, given a checkpoint, HPPO-AT (deterministic), each over the
+"""``agcp rl eval``: the non-learning policies and, given a checkpoint, HPPO-AT (deterministic), each over the
 same replays of a trace set: ``envs`` envs x one episode, radio and compute parameters drawn from ``seed``;
 per-slot means of AP, end-to-end latency and Tchebycheff distance. Table + JSON.
 
 (The paper's full evaluation — several seeds on held-out traces, Tables III-V with confidence intervals —
-is ``agcp reproduce``, ``agcp_mj.rl.reproduce``.)
+is ``agcp rl reproduce``, ``agcp_mj.rl.reproduce``.)
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 
-from agcp_mj.env.config import EnvCfg
-from agcp_mj.env.policies import POLICIES, FixedRulePolicy
+from agcp_mj.env.policies import FixedRulePolicy
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.output import print_table
-from agcp_mj.paths import asset_path
-
-
-@dataclass(frozen=True, kw_only=True)
-class EvalCfg:
-    """Evaluation of policies on traces."""
-
-    traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
-    checkpoint: Path | None = None
-    """An ``agcp train`` run's ``last.pt`` (HPPO-AT, HPPO or Fix-Frequency); none: only the non-learning
-    policies."""
-    policies: tuple[str, ...] = POLICIES
-    envs: int = 8
-    """Replays (one episode each) per policy."""
-    seed: int = 123
-    """Seed of the episode windows and radio / compute draws (the same for every policy)."""
-    env: EnvCfg = field(default_factory=EnvCfg)
-    out: Path | None = None
-    """JSON file for the results."""
-
+from agcp_mj.rl.config import EvalCfg
 
 STEPWISE = ("ap", "latency_s", "tchebycheff", "partners", "k")
 """Per-slot quantities ``run_episodes`` returns."""
@@ -75,8 +54,8 @@ def episode_means(per_slot: dict[str, torch.Tensor]) -> dict[str, float]:
 
 
 def learned_policy(checkpoint: Path, env: AgcpVecEnv) -> tuple[str, Callable]:
-    """(learner name, act) of an ``agcp train`` checkpoint, deterministic."""
-    from agcp_mj.rl.runner import HppoTrainCfg
+    """(learner name, act) of an ``agcp rl train`` checkpoint, deterministic."""
+    from agcp_mj.rl.config import HppoTrainCfg
     from agcp_mj.rl.train import build_runner
 
     saved = torch.load(checkpoint, map_location="cpu", weights_only=False)

@@ -1,4 +1,4 @@
-"""``agcp export``: both levels of a trained hierarchical learner as deployable deterministic policies, in
+"""``agcp rl export``: both levels of a trained hierarchical learner as deployable deterministic policies, in
 TorchScript (``torch.jit.trace``) and ONNX.
 
 - ``low_policy.{pt,onnx}``: inputs ``low`` [N, C, 24] and ``available`` [N, C] (the ``AgcpVecEnv``
@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import json
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 from torch import nn
 
+from agcp_mj.rl.config import ExportCfg
 from agcp_mj.rl.runner import HierarchicalRunner
 
 
@@ -50,19 +50,6 @@ def policies(runner: HierarchicalRunner) -> dict[str, tuple[DeterministicPolicy,
         "low_policy": (DeterministicPolicy(runner.low.actor, low_groups), low_groups, "mask"),
         "high_policy": (DeterministicPolicy(high, high_groups, constant), high_groups, "interval"),
     }
-
-
-@dataclass(frozen=True, kw_only=True)
-class ExportCfg:
-    """Export of an ``agcp train`` checkpoint."""
-
-    checkpoint: Path
-    """``last.pt`` of an ``agcp train`` run."""
-    traces: Path | None = None
-    """Trace folder for the example observations (shapes only); none: the run's own (its config.json)."""
-    out: Path | None = None
-    """Output folder; none: ``export/`` next to the checkpoint."""
-    onnx: bool = True
 
 
 def export_policies(cfg: ExportCfg) -> dict[str, Path]:

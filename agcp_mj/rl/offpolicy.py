@@ -14,54 +14,16 @@ finite-horizon); the observation after it is the next episode's first and is not
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 from tensordict import TensorDict
 from torch import nn
 
-from agcp_mj.checks import check_min
 from agcp_mj.env.vec_env import AgcpVecEnv
+from agcp_mj.rl.config import OffPolicyCfg
 from agcp_mj.rl.distributions import MASK_LOGIT
 from agcp_mj.rl.models import mlp
-
-OFF_POLICY_ALGOS = ("hdqn", "hsac", "hddpg", "htd3")
-
-
-@dataclass(frozen=True, kw_only=True)
-class OffPolicyCfg:
-    """Both levels of an off-policy hierarchical learner. One iteration = ``steps`` decisions of each of
-    ``num_envs`` envs (PPO's 256 x 16 = 4,096 decisions: the same budget per iteration)."""
-
-    algo: str = "hdqn"
-    num_envs: int = 16
-    steps: int = 256
-    buffer_size: int = 100_000
-    high_buffer_size: int = 25_000
-    batch_size: int = 128
-    learning_rate: float = 3e-4
-    gamma: float = 0.99
-    hidden: tuple[int, ...] = (256, 256)
-    updates_per_step: int = 1
-    """Gradient steps per level after each env step (once ``warmup`` transitions are stored)."""
-    warmup: int = 1_000
-    target_update: int = 500
-    """HDQN: gradient steps between hard target-network updates (the actor-critics average theirs)."""
-    eps_start: float = 1.0
-    eps_end: float = 0.05
-    eps_decay: int = 50_000
-    """Decisions (over all envs) over which epsilon falls linearly from eps_start to eps_end."""
-
-    def __post_init__(self) -> None:
-        if self.algo not in OFF_POLICY_ALGOS:
-            raise ValueError(f"OffPolicyCfg.algo: unknown {self.algo!r}; available: {', '.join(OFF_POLICY_ALGOS)}")
-        check_min(self, ("num_envs", "steps", "buffer_size", "high_buffer_size", "batch_size", "eps_decay"), 1)
-        check_min(self, ("updates_per_step", "warmup", "target_update"), 0)
-
-    @property
-    def learner(self) -> str:
-        return self.algo
 
 
 class ReplayBuffer:

@@ -1,4 +1,4 @@
-"""The paper's published numbers (Tables III-V), printed next to ours by ``agcp reproduce``.
+"""The paper's published numbers (Tables III-V), printed next to ours by ``agcp rl reproduce``.
 
 Each entry is (AP, end-to-end latency in ms, Tchebycheff distance); Table IV gives no distance (None). The
 paper names its compression points by tau (0.9818 high, 0.981 medium, 0.01 low); this testbed names them by

@@ -1,4 +1,4 @@
-"""``docs/RESULTS.md`` and its figures from ``agcp reproduce``'s evaluations (tables with 95 % intervals next
+"""``docs/RESULTS.md`` and its figures from ``agcp rl reproduce``'s evaluations (tables with 95 % intervals next
 to the paper's numbers; PNG figures like the paper's Figs. 4 and 6-9)."""
 
 from __future__ import annotations
@@ -10,7 +10,8 @@ import time
 from pathlib import Path
 
 from agcp_mj.rl import paper
-from agcp_mj.rl.reproduce import Cell, ReproduceCfg, summarize
+from agcp_mj.rl.config import ReproduceCfg
+from agcp_mj.rl.reproduce import Cell, summarize
 
 NAMES = {"hdqn": "HDQN", "himpala": "HIMPALA", "hsac": "HSAC", "hddpg": "HDDPG", "htd3": "HTD3",
          "hppo-at": "HPPO-AT", "hppo-gru": "HPPO-GRU", "hppo": "HPPO", "fix-frequency": "Fix-Frequency",
@@ -109,7 +110,7 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
     """``cfg.results`` (Markdown) and its figures; ``skipped``: the rows not run, each with the reason."""
     figs = cfg.results.parent / "results"
     lines = ["# Results: the paper's Tables III-V regenerated on agcp-mj", ""]
-    cmd = "agcp reproduce " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if "reproduce" in sys.argv else ""
+    cmd = "agcp rl reproduce " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if "reproduce" in sys.argv else ""
     m = meta["machine"]
     run_s, runs = _run_seconds(cfg, rows)
     lines += [

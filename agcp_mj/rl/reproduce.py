@@ -1,6 +1,6 @@
-"""``agcp reproduce``: the paper's Tables III-V and Figs. 4 and 6-9 regenerated on this testbed's traces.
+"""``agcp rl reproduce``: the paper's Tables III-V and Figs. 4 and 6-9 regenerated on this testbed's traces.
 
-Every learned row is trained (``agcp train``, one run per method x operating point x weights x partner
+Every learned row is trained (``agcp rl train``, one run per method x operating point x weights x partner
 types x training seed, shared between the tables that need it) on the training traces, and every row,
 learned or not, is evaluated on held-out traces (other world seeds) over ``eval_seeds`` x ``envs`` test
 episodes of 100 slots with radio and compute parameters drawn per episode. Reported: per-slot means of AP,
@@ -17,27 +17,23 @@ import dataclasses
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 from tqdm import tqdm
 
-from agcp_mj.checks import check_min
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import TraceSet, load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.jobs import run_jobs
 from agcp_mj.output import machine
-from agcp_mj.paths import asset_path
+from agcp_mj.rl.config import ALGOS, ALL_TYPES, ReproduceCfg, TrainCfg
 from agcp_mj.rl.evaluate import learned_policy, rule_policy, run_episodes
-from agcp_mj.rl.offpolicy import OffPolicyCfg
-from agcp_mj.rl.runner import HppoTrainCfg
-from agcp_mj.rl.train import ALGOS, TrainCfg, train_hierarchical
+from agcp_mj.rl.train import train_hierarchical
 
 RULES = ("frequent-random", "infrequent-random", "full-coop", "no-coop", "all-random")
 """The non-learning rows of Table III (Fix-All is Table V's)."""
-ALL_TYPES = ("cav", "rsu", "uav")
 EVAL_SEED = 10_000
 """Test episodes of evaluation seed s draw their windows and parameters from EVAL_SEED + s."""
 
@@ -78,61 +74,6 @@ class Cell:
 
     def eval_key(self) -> str:
         return f"{self.method}_{self.setting()}"
-
-
-@dataclass(frozen=True, kw_only=True)
-class ReproduceCfg:
-    """The paper's evaluation (``agcp reproduce``)."""
-
-    traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
-    """Training traces of the attention model."""
-    test_traces: Path | None = None
-    """Held-out traces; none: the folder next to ``traces`` named ``<name>_test``."""
-    max_traces: Path | None = None
-    """Max-fusion training traces (NoFusionAT); none: ``max`` next to ``traces`` (rows skipped if absent)."""
-    max_test_traces: Path | None = None
-    """Max-fusion held-out traces; none: ``max_test`` next to ``traces``."""
-    out: Path = Path("outputs/reproduce")
-    results: Path = Path("docs/RESULTS.md")
-    """The report; its figures go to ``<results folder>/results/``."""
-    tables: tuple[str, ...] = ("III", "IV", "V")
-    mask_ratios: tuple[float, ...] = (0.98, 0.78)
-    """Operating points of Tables III and V (the paper's high and medium compression)."""
-    learners: tuple[str, ...] = ("hdqn", "himpala", "hsac", "hddpg", "htd3", "hppo-at", "hppo-gru", "hppo")
-    """Learned rows of Table III (the paper's order)."""
-    iterations: int = 40
-    """Training iterations per run (4,096 low-level decisions each)."""
-    train_seeds: tuple[int, ...] = (0,)
-    eval_seeds: int = 5
-    envs: int = 8
-    """Test episodes per evaluation seed."""
-    workers: int = 1
-    """Trainings run at once (processes)."""
-    threads: int = 0
-    """torch CPU threads per training process (0: torch's default)."""
-    device: str = "cpu"
-    env: EnvCfg = field(default_factory=EnvCfg)
-    hppo: HppoTrainCfg = field(default_factory=HppoTrainCfg)
-    offpolicy: OffPolicyCfg = field(default_factory=OffPolicyCfg)
-    """Settings of the off-policy learners (HDQN, HSAC, HDDPG, HTD3)."""
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        check_min(self, ("iterations", "eval_seeds", "envs", "workers"), 1)
-        check_min(self, ("threads",), 0)
-        unknown = set(self.tables) - {"III", "IV", "V"}
-        if unknown:
-            raise ValueError(f"ReproduceCfg.tables: unknown {sorted(unknown)}; available: III, IV, V")
-        if not self.train_seeds:
-            raise ValueError("ReproduceCfg.train_seeds: needs at least one seed")
-
-    def folder(self, fusion: str, test: bool) -> Path:
-        explicit = {("attention", False): self.traces, ("attention", True): self.test_traces,
-                    ("max", False): self.max_traces, ("max", True): self.max_test_traces}[(fusion, test)]  # fmt: skip
-        if explicit is not None:
-            return explicit
-        name = self.traces.name if fusion == "attention" else "max"
-        return self.traces.parent / (f"{name}_test" if test else name)
 
 
 def cells(cfg: ReproduceCfg) -> list[Cell]:
@@ -237,7 +178,7 @@ def run_reproduce(cfg: ReproduceCfg) -> dict[str, dict]:
             if not cfg.folder(fusion, test).exists():
                 missing[f"{fusion} {'test' if test else 'training'}"] = cfg.folder(fusion, test)
     if any(k.startswith("attention") for k in missing):
-        raise FileNotFoundError(f"agcp reproduce needs attention traces: missing {missing}")
+        raise FileNotFoundError(f"agcp rl reproduce needs attention traces: missing {missing}")
     skipped = [(c, f"missing traces {sorted(missing)}") for c in rows if c.fusion == "max" and missing]
     skipped += unrecorded_points(cfg, [c for c in rows if not (c.fusion == "max" and missing)])
     rows = [c for c in rows if c not in {s for s, _ in skipped}]

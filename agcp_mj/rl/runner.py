@@ -12,7 +12,6 @@ as rsl-rl does, a time-out adds gamma^duration V(s) of the decision's own state 
 from __future__ import annotations
 
 import types
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
@@ -21,8 +20,13 @@ from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
 from agcp_mj.env.vec_env import AgcpVecEnv
-from agcp_mj.rl.config import AttentionCfg, HighLevelCfg, PPOCfg, high_level_train_cfg, low_level_train_cfg
+from agcp_mj.rl.config import (
+    HppoTrainCfg,
+    high_level_train_cfg,
+    low_level_train_cfg,
+)
 from agcp_mj.rl.distributed import DistInfo, all_agree
+from agcp_mj.verbosity import quiet_unless_verbose
 
 
 def semi_mdp_gae(
@@ -70,46 +74,6 @@ def env_sequences(env_of: torch.Tensor, t_of: torch.Tensor) -> list[torch.Tensor
     return seqs
 
 
-@dataclass(frozen=True, kw_only=True)
-class HppoTrainCfg:
-    """Both levels of HPPO-AT (Table II defaults for each)."""
-
-    low: PPOCfg = field(default_factory=PPOCfg)
-    high: PPOCfg = field(default_factory=lambda: PPOCfg(train_batch_size=1024, minibatch_size=64))
-    """The high level decides about every P x mean(k) slots: fewer samples per rollout."""
-    attention: AttentionCfg = field(default_factory=AttentionCfg)
-    high_net: HighLevelCfg = field(default_factory=HighLevelCfg)
-    low_model: str = "attention"
-    """``attention`` (HPPO-AT) or ``mlp`` (the HPPO baseline)."""
-    objective: str = "ppo"
-    """``ppo`` (clipped surrogate) or ``vtrace`` (IMPALA's V-trace actor-critic: HIMPALA)."""
-    fix_interval: int | None = None
-    """An index into ``EnvCfg.intervals``: the high level is not learned and always picks it (the paper's
-    Fix-Frequency ablation: a learned low level under a fixed update interval)."""
-
-    def __post_init__(self) -> None:
-        if self.objective not in ("ppo", "vtrace"):
-            raise ValueError(f"HppoTrainCfg.objective: must be 'ppo' or 'vtrace', got {self.objective!r}")
-        if self.low_model not in ("attention", "mlp"):
-            raise ValueError(f"HppoTrainCfg.low_model: must be 'attention' or 'mlp', got {self.low_model!r}")
-
-    @property
-    def num_envs(self) -> int:
-        """Envs of one rollout (the low level's Table II batch)."""
-        return self.low.num_envs
-
-    @property
-    def learner(self) -> str:
-        """The method's name (``agcp train --algo``)."""
-        if self.objective == "vtrace":
-            return "himpala"
-        if self.fix_interval is not None:
-            return "fix-frequency"
-        if self.high_net.kind == "gru":
-            return "hppo-gru"
-        return "hppo" if self.low_model == "mlp" else "hppo-at"
-
-
 class HierarchicalRunner:
     """Trains both levels on an ``AgcpVecEnv`` (its ``num_envs`` envs, ``cfg.low.rollout_fragment_length``
     low-level decisions per env per iteration). With ``dist`` (under torchrun, ``agcp_mj.rl.distributed``)
@@ -127,8 +91,9 @@ class HierarchicalRunner:
         low_cfg = {**low_level_train_cfg(cfg.low, cfg.attention, cfg.low_model), "multi_gpu": multi}
         high_cfg = {**high_level_train_cfg(cfg.high, cfg.high_net, K), "multi_gpu": multi}
         low_cfg["num_steps_per_env"] = self.steps
-        self.low = PPO.construct_algorithm(obs, types.SimpleNamespace(num_envs=N, num_actions=C), low_cfg, device)
-        self.high = PPO.construct_algorithm(obs, types.SimpleNamespace(num_envs=N, num_actions=1), high_cfg, device)
+        with quiet_unless_verbose():  # rsl-rl prints every network it builds
+            self.low = PPO.construct_algorithm(obs, types.SimpleNamespace(num_envs=N, num_actions=C), low_cfg, device)
+            self.high = PPO.construct_algorithm(obs, types.SimpleNamespace(num_envs=N, num_actions=1), high_cfg, device)
         self.high_batches = high_cfg["algorithm"]["num_mini_batches"]
         if self.dist.enabled:  # every process starts from rank 0's weights
             self.low.broadcast_parameters()

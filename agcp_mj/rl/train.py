@@ -1,4 +1,4 @@
-"""``agcp train``: HPPO-AT on traces (trace mode, CPU by default) or on live worlds (``--mode live``: physics,
+"""``agcp rl train``: HPPO-AT on traces (trace mode, CPU by default) or on live worlds (``--mode live``: physics,
 LiDAR and perception every slot), with a progress bar, tensorboard logs, ``metrics.jsonl``, checkpoints and
 resume.
 
@@ -13,98 +13,21 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import asdict
 
 import torch
 from tqdm import tqdm
 
-from agcp_mj.checks import check, check_min
-from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
-from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.output import to_jsonable
-from agcp_mj.paths import asset_path
 from agcp_mj.rl import distributed
-from agcp_mj.rl.offpolicy import OFF_POLICY_ALGOS, OffPolicyCfg, OffPolicyRunner
-from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
-from agcp_mj.scene.config import WorldCfg
+from agcp_mj.rl.config import OFF_POLICY_ALGOS, HppoTrainCfg, OffPolicyCfg, TrainCfg
+from agcp_mj.rl.offpolicy import OffPolicyRunner
+from agcp_mj.rl.runner import HierarchicalRunner
 
 RANK_SEED = 7919
 """Process r of a torchrun run seeds its envs and sampling with seed + RANK_SEED * r."""
-
-ALGOS = ("hppo-at", "hppo", "hppo-gru", "fix-frequency", "himpala", *OFF_POLICY_ALGOS)
-"""HPPO-AT; HPPO (MLP low level, no attention); HPPO-GRU (GRU high level, MLP low level); Fix-Frequency
-(HPPO-AT's low level, a fixed interval); HIMPALA (MLPs at both levels, V-trace, ``agcp_mj.rl.impala``);
-the off-policy learners of ``agcp_mj.rl.offpolicy`` (HDQN, HSAC, HDDPG, HTD3)."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class LiveTrainCfg:
-    """Live mode of ``agcp train``: every env is a live world (``agcp_mj.env.live.LiveSource``: world seeds
-    ``seed, seed + 1, ...``, a new one at each reset). A slot costs the whole pipeline: about 1 s of one
-    world on the 2-core CPU with ``--env.ap-bounds anchors`` (``docs/PERFORMANCE.md``; the default
-    ``subsets`` bounds fuse every subset of the available partners), so Table II's 4,096 decisions of 1-5
-    slots per iteration take hours there; put the model and LiDAR on the GPU (``--live.device cuda
-    --live.lidar.device cuda:0``) or train on smaller batches (``--hppo.low.train-batch-size``)."""
-
-    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
-    """Perception checkpoint (its held-out evaluation gives tau for ``--env.mask-ratio``)."""
-    device: str = "cpu"
-    """Torch device of the perception model (``cuda`` on a GPU machine)."""
-    world: WorldCfg = field(default_factory=WorldCfg)
-    lidar: LidarCfg = field(default_factory=LidarCfg)
-    chunk: int = 16
-    """Subsets fused per batch for the AP bounds."""
-    workers: int = 0
-    """Processes stepping the worlds (``agcp_mj.env.live_parallel``, each with its copy of the model and
-    ``threads`` torch threads); 0: all worlds in the training process."""
-    threads: int = 1
-    """torch threads of each worker process."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class TrainCfg:
-    """One training run of a hierarchical learner on traces (or live worlds)."""
-
-    algo: str = "hppo-at"
-    """Learner (``ALGOS``): ``hppo-at``, ``hppo``, ``hppo-gru``, ``fix-frequency``, ``himpala``, ``hdqn``,
-    ``hsac``, ``hddpg`` or ``htd3``."""
-    mode: str = "trace"
-    """``trace`` (replay ``traces``) or ``live`` (live worlds, ``live``; the learner on the CPU)."""
-    traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
-    """Folder of trace episodes (``agcp gen-traces``); trace mode."""
-    live: LiveTrainCfg = field(default_factory=LiveTrainCfg)
-    out: Path = Path("outputs/train/hppo-at")
-    iterations: int = 100
-    seed: int = 0
-    device: str = "cpu"
-    threads: int = 0
-    """torch CPU threads (0: torch's default)."""
-    checkpoint_every: int = 10
-    keep_every: int = 0
-    """Also keep the checkpoint after every ``keep_every`` iterations as ``it_NNNN.pt`` (N iterations done;
-    0: none), e.g. to evaluate the policy along the training (``agcp bench train --policy-every``)."""
-    env: EnvCfg = field(default_factory=EnvCfg)
-    hppo: HppoTrainCfg = field(default_factory=HppoTrainCfg)
-    offpolicy: OffPolicyCfg = field(default_factory=OffPolicyCfg)
-    """The off-policy learners' settings (their ``algo`` is set from ``algo``)."""
-    progress: bool = True
-
-    def __post_init__(self) -> None:
-        if self.algo not in ALGOS:
-            raise ValueError(f"TrainCfg.algo: unknown learner {self.algo!r}; available: {', '.join(ALGOS)}")
-        check_min(self, ("iterations", "checkpoint_every"), 1)
-        check_min(self, ("seed", "threads", "keep_every"), 0)
-        check(self.mode in ("trace", "live"), self, "mode", f"must be 'trace' or 'live', got {self.mode!r}")
-        check(
-            self.mode == "trace" or self.device == "cpu",
-            self,
-            "device",
-            f"live mode trains on the CPU (its decision tensors live there), got {self.device!r}; "
-            "put the perception model on the GPU with --live.device cuda",
-        )
 
 
 def algo_cfg(cfg: TrainCfg) -> HppoTrainCfg | OffPolicyCfg:

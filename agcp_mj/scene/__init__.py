@@ -1,6 +1,21 @@
 """Scenes: MJCF composition, lanes, vehicle and quadrotor controllers, and the stepped ``World``."""
 
-from agcp_mj.scene.scenefile import SceneError, SceneInfo, read_scene
-from agcp_mj.scene.world import Agent, SimulationError, World
+from agcp_mj.lazy import lazy_exports
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "agcp_mj.scene.scenefile": (
+            "SceneError",
+            "SceneInfo",
+            "read_scene",
+        ),
+        "agcp_mj.scene.world": (
+            "Agent",
+            "SimulationError",
+            "World",
+        ),
+    },
+)
 
 __all__ = ["Agent", "SceneError", "SceneInfo", "SimulationError", "World", "read_scene"]

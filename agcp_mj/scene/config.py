@@ -10,6 +10,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Annotated
+
+import tyro
 
 from agcp_mj.checks import check, check_choice, check_min, check_range
 from agcp_mj.paths import asset_path
@@ -377,3 +380,15 @@ class WorldCfg:
     def replace(self, **changes: object) -> WorldCfg:
         """A copy with some fields changed (the config itself is frozen)."""
         return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ValidateCfg:
+    """Check scene files against the conventions of docs/scene-authoring.md."""
+
+    scenes: Annotated[tuple[Path, ...], tyro.conf.Positional] = ()
+    """Scene MJCF files to check."""
+    build: bool = True
+    """Also compose a world on each scene with ``world`` (agents spawned) and check the spawn."""
+    world: WorldCfg = field(default_factory=WorldCfg)
+    """World settings for the build check (its ``scene`` is replaced by each file)."""

@@ -1,5 +1,16 @@
 """Episodes in the rerun viewer (``agcp view``): ``record_episode`` writes a live episode to an ``.rrd``."""
 
-from agcp_mj.viz.recorder import EpisodeRecorder, ViewCfg, record_episode
+from agcp_mj.lazy import lazy_exports
+
+__getattr__, __dir__ = lazy_exports(
+    __name__,
+    {
+        "agcp_mj.viz.config": ("ViewCfg",),
+        "agcp_mj.viz.recorder": (
+            "EpisodeRecorder",
+            "record_episode",
+        ),
+    },
+)
 
 __all__ = ["EpisodeRecorder", "ViewCfg", "record_episode"]

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import dataclasses
 import uuid
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import mujoco
@@ -31,17 +30,13 @@ import numpy as np
 import torch
 
 from agcp_mj.agents import AGENT_TYPES
-from agcp_mj.checks import check_min
-from agcp_mj.env.config import EnvCfg
-from agcp_mj.lidar.config import LidarCfg
-from agcp_mj.paths import asset_path
 from agcp_mj.perception.ap import match_frame
 from agcp_mj.perception.detector import decode
 from agcp_mj.perception.model import model_heights_to_world
 from agcp_mj.perception.subsets import SubsetFuser
-from agcp_mj.scene.config import WorldCfg
 from agcp_mj.scene.junctions import GREEN, RED, YELLOW
 from agcp_mj.scene.world import quat_to_mat
+from agcp_mj.viz.config import ViewCfg
 
 TYPE_COLORS = {t.name: t.colour for t in AGENT_TYPES}
 """Agent-type colours of point clouds and links (the paper's Fig. 1: UAV orange, CAV blue, RSU red)."""
@@ -49,39 +44,6 @@ SIGNAL_COLORS = {GREEN: (40, 200, 60), YELLOW: (240, 200, 0), RED: (220, 30, 30)
 SIGNAL_HEIGHT_M = 5.0
 """Height of the drawn signal lights above their stop lines."""
 ROLE_COLORS = {"ego": (40, 200, 80), "cav": (40, 110, 255), "background": (150, 150, 150), "parked": (140, 100, 60)}
-
-
-@dataclass(frozen=True, kw_only=True)
-class ViewCfg:
-    """``agcp view``: one live episode recorded for the rerun viewer."""
-
-    out: Path = Path("outputs/view/episode.rrd")
-    """The ``.rrd`` file (open it with ``rerun FILE``)."""
-    connect: str | None = None
-    """Also stream to a running viewer at this gRPC URL (e.g. ``rerun+http://127.0.0.1:9876/proxy``)."""
-    traces: Path | None = None
-    """Replay a trace episode (a folder of ``agcp gen-traces``) instead of simulating live: agents, links,
-    metrics and decisions (a trace holds no point clouds, detections or BEV maps); ``world.scene`` must be
-    the trace's scene."""
-    slots: int = 100
-    policy: str = "full-coop"
-    """A non-learning policy (``agcp_mj.env.policies.POLICIES``), unless ``checkpoint`` is given."""
-    checkpoint: Path | None = None
-    """An ``agcp train`` run's ``last.pt``: its learner decides (deterministic)."""
-    model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
-    device: str = "cpu"
-    """Torch device of the detector."""
-    seed: int = 0
-    decimate: int = 4
-    """Log every n-th LiDAR return."""
-    score_min: float = 0.3
-    """Detections below this score are not drawn."""
-    env: EnvCfg = field(default_factory=lambda: EnvCfg(ap_bounds="anchors"))
-    world: WorldCfg = field(default_factory=WorldCfg)
-    lidar: LidarCfg = field(default_factory=LidarCfg)
-
-    def __post_init__(self) -> None:
-        check_min(self, ("slots", "decimate"), 1)
 
 
 def _quat_xyzw_of_yaw(yaw: np.ndarray) -> np.ndarray:

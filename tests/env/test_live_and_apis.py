@@ -199,7 +199,8 @@ def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(f
 
 @pytest.mark.parametrize("base", ["attention_8w", "attention_4w_test"])
 def test_the_shipped_zero_percent_sets_merge_with_their_worlds_into_three_operating_points(base, tmp_path):
-    from agcp_mj.env.record import TraceMergeCfg, merge_trace_sets
+    from agcp_mj.env.config import TraceMergeCfg
+    from agcp_mj.env.record import merge_trace_sets
     from agcp_mj.paths import asset_path
 
     merge_trace_sets(

@@ -55,8 +55,7 @@ def test_a_set_must_share_its_layout(tmp_path):
 
 def test_recording_needs_its_env_at_a_recorded_operating_point():
     """The live env that drives a recording runs at one of the recorded mask ratios, else it says which flag to pass."""
-    from agcp_mj.env.config import EnvCfg
-    from agcp_mj.env.record import TraceGenCfg
+    from agcp_mj.env.config import EnvCfg, TraceGenCfg
 
     with pytest.raises(ValueError, match=r"--env\.mask-ratio"):
         TraceGenCfg(mask_ratios=(0.0,), env=EnvCfg(mask_ratio=0.98))
@@ -76,7 +75,8 @@ def _split(trace: dict, points: list[int]) -> dict:
 def test_merging_two_recordings_of_an_episode_restores_all_operating_points(tmp_path):
     """A 3-point episode split into its 0 % point and the other two, then merged (in either order) is the
     episode again; a folder merge does the same per episode and keeps the sources in its meta.json."""
-    from agcp_mj.env.record import TraceMergeCfg, merge_trace_sets
+    from agcp_mj.env.config import TraceMergeCfg
+    from agcp_mj.env.record import merge_trace_sets
     from agcp_mj.env.trace import merge_traces
 
     full = synthetic_trace(3, taus=3)  # mask ratios 0, 0.49, 0.98
@@ -117,7 +117,8 @@ def test_merging_other_episodes_or_the_same_point_is_refused(change, message):
 
 
 def test_merging_folders_of_different_episodes_is_refused(tmp_path):
-    from agcp_mj.env.record import TraceMergeCfg, merge_trace_sets
+    from agcp_mj.env.config import TraceMergeCfg
+    from agcp_mj.env.record import merge_trace_sets
 
     save_trace(tmp_path / "a" / "episode_000000.npz", synthetic_trace(0))
     save_trace(tmp_path / "b" / "episode_000001.npz", synthetic_trace(1))

@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from agcp_mj.lidar.config import LidarCfg
-from agcp_mj.perception.config import BevGridCfg
-from agcp_mj.perception.dataset import DatasetCfg, generate_dataset, load_episode
+from agcp_mj.perception.config import BevGridCfg, DatasetCfg
+from agcp_mj.perception.dataset import generate_dataset, load_episode
 from tests.scene.factory import scene_xml, world_cfg, write_scene
 
 LANES = {"main": (np.array([[0.0, 0.0], [600.0, 0.0]]), ""), "side": (np.array([[0.0, 3.5], [600.0, 3.5]]), "")}

@@ -3,7 +3,8 @@ processes, held-out evaluation, float16 export; a second run finds every stage d
 
 import json
 
-from agcp_mj.perception.pipeline import FUSIONS, PipelineCfg, run_pipeline
+from agcp_mj.perception.config import PipelineCfg
+from agcp_mj.perception.pipeline import FUSIONS, run_pipeline
 from agcp_mj.perception.runtime import load_model
 from tests.perception.test_dataset import small_cfg
 from tests.perception.test_training_loop import TINY

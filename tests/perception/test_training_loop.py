@@ -6,16 +6,11 @@ import math
 import pytest
 import torch
 
-from agcp_mj.bench.perception import PerceptionBenchCfg, run_perception_bench
-from agcp_mj.perception.config import BevGridCfg, PerceptionCfg, PerceptionTrainCfg
-from agcp_mj.perception.dataset import DatasetCfg, generate_dataset
-from agcp_mj.perception.evaluate import (
-    PerceptionEvalCfg,
-    evaluate,
-    footprint_fraction,
-    report_table,
-    tau_for_mask_ratio,
-)
+from agcp_mj.bench.config import PerceptionBenchCfg
+from agcp_mj.bench.perception import run_perception_bench
+from agcp_mj.perception.config import BevGridCfg, DatasetCfg, PerceptionCfg, PerceptionEvalCfg, PerceptionTrainCfg
+from agcp_mj.perception.dataset import generate_dataset
+from agcp_mj.perception.evaluate import evaluate, footprint_fraction, report_table, tau_for_mask_ratio
 from agcp_mj.perception.runtime import export_model, load_model
 from agcp_mj.perception.samples import boxes_in_level_frame, episode_paths, load_frames, relative_poses
 from agcp_mj.perception.training import train

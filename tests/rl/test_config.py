@@ -47,7 +47,8 @@ def test_both_levels_build_as_rsl_rl_ppo_on_the_env(tmp_path):
 
 
 def test_the_adaptive_schedule_lowers_a_learning_rate_that_moves_the_policy_too_far(tmp_path):
-    from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
+    from agcp_mj.rl.config import HppoTrainCfg
+    from agcp_mj.rl.runner import HierarchicalRunner
 
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
     env = AgcpVecEnv.from_traces(load_trace_set(tmp_path), EnvCfg(episode_slots=30), num_envs=4, seed=0)
@@ -70,7 +71,8 @@ def test_the_adaptive_schedule_lowers_a_learning_rate_that_moves_the_policy_too_
 def test_linear_schedule_anneals_both_levels_over_the_run(tmp_path):
     """Under ``linear`` the rate of iteration i of N is lr x (1 - i / N) at both levels; the runner refuses
     to guess N."""
-    from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg
+    from agcp_mj.rl.config import HppoTrainCfg
+    from agcp_mj.rl.runner import HierarchicalRunner
 
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
     env = AgcpVecEnv.from_traces(load_trace_set(tmp_path), EnvCfg(episode_slots=30), num_envs=4, seed=0)

@@ -58,7 +58,7 @@ def test_agcp_train_runs_under_torchrun(tmp_path):
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", f"--master_port={free_port()}",
-           "-m", "agcp_mj.cli", "train", "--traces", str(tmp_path), "--out", str(out), "--iterations", "2",
+           "-m", "agcp_mj.cli", "rl", "train", "--traces", str(tmp_path), "--out", str(out), "--iterations", "2",
            "--threads", "1", "--no-progress", "--env.episode-slots", "20",
            "--hppo.low.train-batch-size", "64", "--hppo.low.minibatch-size", "16",
            "--hppo.low.rollout-fragment-length", "16", "--hppo.high.train-batch-size", "16",

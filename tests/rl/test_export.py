@@ -13,9 +13,10 @@ from tests.rl.tiny import TINY
 def test_exported_policies_act_like_the_runner(tmp_path, algo):
     from onnx.reference import ReferenceEvaluator
 
-    from agcp_mj.rl.export import ExportCfg, export_policies
+    from agcp_mj.rl.config import ExportCfg, TrainCfg
+    from agcp_mj.rl.export import export_policies
     from agcp_mj.rl.runner import HierarchicalRunner
-    from agcp_mj.rl.train import TrainCfg, algo_cfg, train_hierarchical
+    from agcp_mj.rl.train import algo_cfg, train_hierarchical
 
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
     cfg = TrainCfg(algo=algo, traces=tmp_path, out=tmp_path / "run", iterations=1, hppo=TINY,

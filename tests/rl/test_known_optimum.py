@@ -10,10 +10,8 @@ import torch
 
 from agcp_mj.env import AgcpVecEnv, EnvCfg, load_trace_set, save_trace
 from agcp_mj.env.trace import synthetic_trace
-from agcp_mj.rl.config import AttentionCfg, PPOCfg
-from agcp_mj.rl.offpolicy import OffPolicyCfg
-from agcp_mj.rl.runner import HppoTrainCfg
-from agcp_mj.rl.train import ALGOS, TrainCfg, algo_cfg, build_runner
+from agcp_mj.rl.config import ALGOS, AttentionCfg, HppoTrainCfg, OffPolicyCfg, PPOCfg, TrainCfg
+from agcp_mj.rl.train import algo_cfg, build_runner
 
 
 @pytest.fixture(scope="module")

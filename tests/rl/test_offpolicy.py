@@ -5,7 +5,8 @@ import torch
 
 from agcp_mj.env import AgcpVecEnv, EnvCfg, load_trace_set, save_trace
 from agcp_mj.env.trace import synthetic_trace
-from agcp_mj.rl.offpolicy import DQNLevel, OffPolicyCfg, OffPolicyRunner, ReplayBuffer
+from agcp_mj.rl.config import OffPolicyCfg
+from agcp_mj.rl.offpolicy import DQNLevel, OffPolicyRunner, ReplayBuffer
 
 
 def test_the_replay_buffer_wraps_around_and_samples_what_it_holds():
@@ -78,8 +79,9 @@ def test_each_off_policy_learner_trains_checkpoints_and_respects_availability(tm
 
 
 def test_agcp_train_and_eval_run_hdqn(tmp_path):
-    from agcp_mj.rl.evaluate import EvalCfg, evaluate_policies
-    from agcp_mj.rl.train import TrainCfg, train_hierarchical
+    from agcp_mj.rl.config import EvalCfg, TrainCfg
+    from agcp_mj.rl.evaluate import evaluate_policies
+    from agcp_mj.rl.train import train_hierarchical
 
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
     env = EnvCfg(episode_slots=20)

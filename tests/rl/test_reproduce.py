@@ -1,4 +1,4 @@
-"""agcp reproduce on tiny traces: trains the learned rows, evaluates every row, writes the report."""
+"""agcp rl reproduce on tiny traces: trains the learned rows, evaluates every row, writes the report."""
 
 import json
 
@@ -18,7 +18,8 @@ def test_t_quantiles_and_intervals():
 
 
 def test_reproduce_writes_tables_with_intervals_and_skips_missing_max_traces(tmp_path):
-    from agcp_mj.rl.reproduce import ReproduceCfg, run_reproduce
+    from agcp_mj.rl.config import ReproduceCfg
+    from agcp_mj.rl.reproduce import run_reproduce
 
     for name, seed in (("attention", 0), ("attention_test", 50)):
         save_trace(tmp_path / name / "episode_000000.npz", synthetic_trace(seed, slots=30, candidates=7, taus=3))
@@ -45,7 +46,8 @@ def test_reproduce_writes_tables_with_intervals_and_skips_missing_max_traces(tmp
 
 
 def test_rows_at_an_operating_point_the_traces_lack_are_reported_not_run(tmp_path):
-    from agcp_mj.rl.reproduce import ReproduceCfg, cells, unrecorded_points
+    from agcp_mj.rl.config import ReproduceCfg
+    from agcp_mj.rl.reproduce import cells, unrecorded_points
 
     for name in ("attention", "attention_test"):  # two operating points recorded: 0.78 and 0.98
         save_trace(tmp_path / name / "episode_000000.npz", synthetic_trace(0, slots=12, candidates=7, taus=2))

@@ -5,8 +5,8 @@ import torch
 
 from agcp_mj.env import AgcpVecEnv, EnvCfg, load_trace_set, save_trace
 from agcp_mj.env.trace import synthetic_trace
-from agcp_mj.rl.config import AttentionCfg, PPOCfg
-from agcp_mj.rl.runner import HierarchicalRunner, HppoTrainCfg, semi_mdp_gae
+from agcp_mj.rl.config import AttentionCfg, HppoTrainCfg, PPOCfg
+from agcp_mj.rl.runner import HierarchicalRunner, semi_mdp_gae
 from tests.rl.tiny import TINY
 
 
@@ -51,7 +51,8 @@ def test_a_few_iterations_run_and_checkpoint(tmp_path):
 
 
 def test_agcp_train_writes_its_run_and_resumes(tmp_path):
-    from agcp_mj.rl.train import TrainCfg, train_hierarchical
+    from agcp_mj.rl.config import TrainCfg
+    from agcp_mj.rl.train import train_hierarchical
 
     for s in range(2):
         save_trace(tmp_path / f"episode_{s:06d}.npz", synthetic_trace(s, slots=40, candidates=7, taus=3))
@@ -69,8 +70,9 @@ def test_agcp_train_writes_its_run_and_resumes(tmp_path):
 
 
 def test_agcp_eval_compares_a_checkpoint_with_the_rules(tmp_path):
-    from agcp_mj.rl.evaluate import EvalCfg, evaluate_policies
-    from agcp_mj.rl.train import TrainCfg, train_hierarchical
+    from agcp_mj.rl.config import EvalCfg, TrainCfg
+    from agcp_mj.rl.evaluate import evaluate_policies
+    from agcp_mj.rl.train import train_hierarchical
 
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
     env = EnvCfg(episode_slots=20)
@@ -85,7 +87,8 @@ def test_agcp_eval_compares_a_checkpoint_with_the_rules(tmp_path):
 
 @pytest.mark.parametrize("algo", ["hppo", "hppo-gru", "himpala", "fix-frequency"])
 def test_the_ablation_learners_train(tmp_path, algo):
-    from agcp_mj.rl.train import TrainCfg, algo_cfg, train_hierarchical
+    from agcp_mj.rl.config import TrainCfg
+    from agcp_mj.rl.train import algo_cfg, train_hierarchical
 
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
     cfg = TrainCfg(algo=algo, traces=tmp_path, out=tmp_path / "run", iterations=1, hppo=TINY,
@@ -119,8 +122,9 @@ def test_time_to_converge_finds_where_the_curve_settles():
 
 
 def test_policy_convergence_is_read_from_scored_checkpoints(tmp_path):
-    from agcp_mj.bench.train import TrainBenchCfg, policy_distance, policy_time_to_converge, run_train_bench
-    from agcp_mj.rl.train import TrainCfg
+    from agcp_mj.bench.config import TrainBenchCfg
+    from agcp_mj.bench.train import policy_distance, policy_time_to_converge, run_train_bench
+    from agcp_mj.rl.config import TrainCfg
 
     pts = [{"iteration": 5 * (i + 1), "seconds": 60.0 * (i + 1), "tchebycheff": t}
            for i, t in enumerate([0.20, 0.12, 0.101, 0.1005, 0.100])]  # fmt: skip

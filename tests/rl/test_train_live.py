@@ -1,4 +1,4 @@
-"""``agcp train --mode live``: the learner steps live worlds (physics, LiDAR, perception every slot)."""
+"""``agcp rl train --mode live``: the learner steps live worlds (physics, LiDAR, perception every slot)."""
 
 import json
 
@@ -7,9 +7,8 @@ import torch
 
 from agcp_mj.env import EnvCfg
 from agcp_mj.rl import train
-from agcp_mj.rl.config import AttentionCfg, PPOCfg
-from agcp_mj.rl.runner import HppoTrainCfg
-from agcp_mj.rl.train import LiveTrainCfg, TrainCfg, make_env, train_hierarchical
+from agcp_mj.rl.config import AttentionCfg, HppoTrainCfg, LiveTrainCfg, PPOCfg, TrainCfg
+from agcp_mj.rl.train import make_env, train_hierarchical
 from tests.env.conftest import SMALL_WORLD  # 2 CAVs, 1 UAV, 1 RSU: 3 candidates
 
 LIVE = HppoTrainCfg(

@@ -1,7 +1,6 @@
 """The smallest HPPO configuration the learning tests train with (seconds per iteration on a CPU)."""
 
-from agcp_mj.rl.config import AttentionCfg, PPOCfg
-from agcp_mj.rl.runner import HppoTrainCfg
+from agcp_mj.rl.config import AttentionCfg, HppoTrainCfg, PPOCfg
 
 TINY = HppoTrainCfg(
     low=PPOCfg(train_batch_size=64, minibatch_size=16, rollout_fragment_length=16),

@@ -150,7 +150,7 @@ def test_urban_traffic_for_40_s_keeps_the_rules():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4, 5, 6, 7])
 def test_urban_traffic_for_10_minutes_keeps_the_rules(seed):
     world = World.build(world_preset("urban", seed=seed))
     seen = drive_urban(world, 3000)

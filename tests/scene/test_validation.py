@@ -137,6 +137,7 @@ def test_validate_command(tmp_path, capsys):
     bad = write_scene(tmp_path, scene_xml({}, road=ROAD), "bad.xml")
     main(
         [
+            "scene",
             "validate",
             str(good),
             "--world.traffic.ego-lane",
@@ -153,33 +154,10 @@ def test_validate_command(tmp_path, capsys):
     )
     assert "OK: composed world with 3 vehicles" in capsys.readouterr().out
     with pytest.raises(SystemExit) as exit_info:
-        main(["validate", str(bad), "--no-build"])
+        main(["scene", "validate", str(bad), "--no-build"])
     assert exit_info.value.code == 1
     assert "bad.xml: no lane" in capsys.readouterr().err
-    main(["validate", str(asset_path("scenes", "expressway.xml"))])
-
-
-@pytest.mark.parametrize(
-    "command",
-    [
-        [],
-        ["demo"],
-        ["validate"],
-        ["bench"],
-        ["bench", "physics"],
-        ["bench", "lidar"],
-        ["bench", "perception"],
-        ["gen-dataset"],
-        ["train-perception"],
-        ["eval-perception"],
-        ["perception-pipeline"],
-    ],
-)
-def test_every_subcommand_has_help(command, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main([*command, "--help"])
-    assert exit_info.value.code == 0
-    assert "usage:" in capsys.readouterr().out
+    main(["scene", "validate", str(asset_path("scenes", "expressway.xml"))])
 
 
 def _junction_scene(tmp_path, lanes: dict, custom: str = "", body: str = ""):
@@ -256,7 +234,7 @@ def test_parking_and_cav_settings_the_scene_cannot_meet(tmp_path):
 
 
 def test_validate_summarizes_the_urban_scene(capsys):
-    main(["validate", str(asset_path("scenes", "urban.xml")), "--no-build"])
+    main(["scene", "validate", str(asset_path("scenes", "urban.xml")), "--no-build"])
     out = capsys.readouterr().out
     assert "160 lanes (" in out and "256 connectors through 16 junctions" in out
     assert "16 signalled junctions" in out and "16 RSU places" in out

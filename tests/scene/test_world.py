@@ -104,7 +104,8 @@ def test_smaller_worlds_from_config():
 
 
 def test_demo_summary_with_lidar(tmp_path):
-    from agcp_mj.demo import DemoCfg, run_demo
+    from agcp_mj.demo import run_demo
+    from agcp_mj.env.config import DemoCfg
 
     summary = run_demo(DemoCfg(slots=10, lidar_every=5, progress=False, out=tmp_path, decisions=False))
     assert summary["decisions"] is None
@@ -116,7 +117,8 @@ def test_demo_summary_with_lidar(tmp_path):
 
 
 def test_demo_runs_the_live_decision_env(capsys):
-    from agcp_mj.demo import DemoCfg, run_demo
+    from agcp_mj.demo import run_demo
+    from agcp_mj.env.config import DemoCfg
 
     summary = run_demo(DemoCfg(slots=3, lidar_every=0, progress=False, report_every=2, policy="no-coop"))
     d = summary["decisions"]

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from agcp_mj.viz.recorder import ViewCfg, record_episode
+from agcp_mj.viz.config import ViewCfg
+from agcp_mj.viz.recorder import record_episode
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,34 @@
+"""How much the software prints besides its results. Quiet by default: Warp's initialization and
+module-load lines and rsl-rl's printouts of every network are shown only when verbose (``agcp --verbose``,
+or ``set_verbose(True)`` in Python)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+from collections.abc import Iterator
+
+_verbose = False
+
+
+def set_verbose(on: bool) -> None:
+    """Turns the extra output on or off (Warp's included, which this imports)."""
+    global _verbose
+    _verbose = on
+    import warp
+
+    warp.config.quiet = not on
+
+
+def is_verbose() -> bool:
+    return _verbose
+
+
+@contextlib.contextmanager
+def quiet_unless_verbose() -> Iterator[None]:
+    """Swallows what the block prints to stdout unless verbose (for libraries that print as they build)."""
+    if _verbose:
+        yield
+        return
+    with contextlib.redirect_stdout(io.StringIO()):
+        yield
