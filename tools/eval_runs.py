@@ -16,7 +16,8 @@ import tyro
 
 from agcp_mj.paths import asset_path
 from agcp_mj.rl.config import ReproduceCfg
-from agcp_mj.rl.reproduce import Cell, evaluate_cell, summarize
+from agcp_mj.rl.reproduce import evaluate_cell
+from agcp_mj.rl.rows import Cell, summarize
 
 
 @dataclass(frozen=True, kw_only=True)

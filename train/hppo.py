@@ -75,7 +75,9 @@ def main(cfg: RecipeCfg) -> dict[str, dict[str, float]]:
         env = held_out()
         results[rule] = episode_means(run_episodes(env, rule_policy(rule, env, run.seed)))
     for name, r in results.items():
-        print(f"{name:>12}: AP {r['ap']:.4f}, latency {1e3 * r['latency_s']:.2f} ms, Tchebycheff {r['tchebycheff']:.4f}")
+        print(
+            f"{name:>12}: AP {r['ap']:.4f}, latency {1e3 * r['latency_s']:.2f} ms, Tchebycheff {r['tchebycheff']:.4f}"
+        )
     return results
 
 

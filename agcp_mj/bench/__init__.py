@@ -1,1 +1,1 @@
-"""Benchmarks behind ``agcp bench`` and ``tools/bench_*.py``: each prints a table and writes JSON."""
+"""Benchmarks behind ``agcp bench``: each prints a table and writes JSON."""

@@ -1,4 +1,4 @@
-"""The full perception recipe behind the shipped checkpoints (``tools/perception_pipeline.py``): training and
+"""The full perception recipe behind the shipped checkpoints (``agcp perception pipeline``): training and
 held-out datasets, single-agent pretraining, cooperative training of the attention and the max-fusion
 model from the same pretrained weights, their evaluation and the float16 export to ``assets/models``.
 

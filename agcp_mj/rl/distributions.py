@@ -161,3 +161,24 @@ class _Threshold(nn.Module):
 class _Argmax(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return x.argmax(-1).to(x.dtype)
+
+
+def mask_selection(out: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """Scores [N, heads, choices] with choice 1 (select) of the heads not in ``mask`` [N, heads] pushed down
+    by ``MASK_LOGIT`` (no mask: unchanged)."""
+    if mask is None:
+        return out
+    return torch.cat([out[..., :1], out[..., 1:] + (~mask[..., None]).float() * MASK_LOGIT], dim=-1)
+
+
+def epsilon_greedy(
+    a: torch.Tensor, mask: torch.Tensor | None, eps: float, choices: int, gen: torch.Generator
+) -> torch.Tensor:
+    """Greedy choices [N, heads] replaced, each with probability ``eps``, by a random one (0 where the mask
+    forbids selecting)."""
+    if eps <= 0:
+        return a
+    rand = torch.randint(choices, a.shape, generator=gen).to(a.device)
+    if mask is not None:
+        rand = rand * mask.long()
+    return torch.where((torch.rand(a.shape, generator=gen) < eps).to(a.device), rand, a)

@@ -26,8 +26,8 @@ import math
 import torch
 from torch import nn
 
+from agcp_mj.rl.distributions import epsilon_greedy, mask_selection
 from agcp_mj.rl.models import mlp
-from agcp_mj.rl.offpolicy import epsilon_greedy, mask_selection
 
 VARIANTS = ("sac", "ddpg", "td3")
 

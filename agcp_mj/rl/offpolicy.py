@@ -22,7 +22,8 @@ from torch import nn
 
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.rl.config import OffPolicyCfg
-from agcp_mj.rl.distributions import MASK_LOGIT
+from agcp_mj.rl.distributions import epsilon_greedy, mask_selection
+from agcp_mj.rl.gumbel import GumbelActorCritic
 from agcp_mj.rl.models import mlp
 
 
@@ -50,27 +51,6 @@ class ReplayBuffer:
     def sample(self, n: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
         idx = torch.randint(self.size, (n,), generator=generator).to(self.device)
         return {k: v[idx] for k, v in self.data.items()}
-
-
-def mask_selection(out: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
-    """Scores [N, heads, choices] with choice 1 (select) of the heads not in ``mask`` [N, heads] pushed down
-    by ``MASK_LOGIT`` (no mask: unchanged)."""
-    if mask is None:
-        return out
-    return torch.cat([out[..., :1], out[..., 1:] + (~mask[..., None]).float() * MASK_LOGIT], dim=-1)
-
-
-def epsilon_greedy(
-    a: torch.Tensor, mask: torch.Tensor | None, eps: float, choices: int, gen: torch.Generator
-) -> torch.Tensor:
-    """Greedy choices [N, heads] replaced, each with probability ``eps``, by a random one (0 where the mask
-    forbids selecting)."""
-    if eps <= 0:
-        return a
-    rand = torch.randint(choices, a.shape, generator=gen).to(a.device)
-    if mask is not None:
-        rand = rand * mask.long()
-    return torch.where((torch.rand(a.shape, generator=gen) < eps).to(a.device), rand, a)
 
 
 class DQNLevel(nn.Module):
@@ -148,8 +128,6 @@ class OffPolicyRunner:
         c = self.cfg
         if c.algo == "hdqn":
             return DQNLevel(in_dim, heads, choices, c.hidden, c.learning_rate)
-        from agcp_mj.rl.gumbel import GumbelActorCritic
-
         return GumbelActorCritic(c.algo[1:], in_dim, heads, choices, c.hidden, c.learning_rate)
 
     @property

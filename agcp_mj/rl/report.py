@@ -11,7 +11,7 @@ from pathlib import Path
 
 from agcp_mj.rl import paper
 from agcp_mj.rl.config import ReproduceCfg
-from agcp_mj.rl.reproduce import Cell, summarize
+from agcp_mj.rl.rows import Cell, summarize
 
 NAMES = {"hdqn": "HDQN", "himpala": "HIMPALA", "hsac": "HSAC", "hddpg": "HDDPG", "htd3": "HTD3",
          "hppo-at": "HPPO-AT", "hppo-gru": "HPPO-GRU", "hppo": "HPPO", "fix-frequency": "Fix-Frequency",

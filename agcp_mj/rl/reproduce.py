@@ -15,9 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -28,71 +26,11 @@ from agcp_mj.env.trace import TraceSet, load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.jobs import run_jobs
 from agcp_mj.output import machine
-from agcp_mj.rl.config import ALGOS, ALL_TYPES, ReproduceCfg, TrainCfg
+from agcp_mj.rl.config import ReproduceCfg, TrainCfg
 from agcp_mj.rl.evaluate import learned_policy, rule_policy, run_episodes
+from agcp_mj.rl.report import write_report
+from agcp_mj.rl.rows import EVAL_SEED, Cell, cells
 from agcp_mj.rl.train import train_hierarchical
-
-RULES = ("frequent-random", "infrequent-random", "full-coop", "no-coop", "all-random")
-"""The non-learning rows of Table III (Fix-All is Table V's)."""
-EVAL_SEED = 10_000
-"""Test episodes of evaluation seed s draw their windows and parameters from EVAL_SEED + s."""
-
-
-@dataclass(frozen=True)
-class Cell:
-    """One row of one table at one operating point."""
-
-    table: str
-    label: str
-    method: str
-    """A learner of ``ALGOS``, ``nofusion-at`` (HPPO-AT on max-fusion traces) or a rule policy."""
-    mask_ratio: float
-    weights: tuple[float, float] = (5.0, 1.0)
-    partners: tuple[str, ...] = ALL_TYPES
-
-    @property
-    def fusion(self) -> str:
-        return "max" if self.method == "nofusion-at" else "attention"
-
-    @property
-    def algo(self) -> str | None:
-        """The learner trained for this row (None for a rule)."""
-        if self.method == "nofusion-at":
-            return "hppo-at"
-        return self.method if self.method in ALGOS else None
-
-    def env(self, base: EnvCfg) -> EnvCfg:
-        return dataclasses.replace(base, mask_ratio=self.mask_ratio, weights=self.weights, partners=self.partners)
-
-    def setting(self) -> str:
-        """What identifies the environment of this row (shared by the rows evaluated on it)."""
-        w = f"{self.weights[0]:g}-{self.weights[1]:g}"
-        return f"{self.fusion}_mr{self.mask_ratio:g}_w{w}_{'-'.join(self.partners)}"
-
-    def run_key(self, seed: int) -> str:
-        return f"{self.algo}_{self.setting()}_s{seed}"
-
-    def eval_key(self) -> str:
-        return f"{self.method}_{self.setting()}"
-
-
-def cells(cfg: ReproduceCfg) -> list[Cell]:
-    """Every row of the requested tables."""
-    rows: list[Cell] = []
-    for mr in cfg.mask_ratios:
-        if "III" in cfg.tables:
-            rows += [Cell("III", m, m, mr) for m in (*cfg.learners, *RULES)]
-        if "V" in cfg.tables:
-            rows += [Cell("V", m, m, mr) for m in ("hppo-at", "hppo", "nofusion-at", "fix-frequency", "fix-all")]
-    if "IV" in cfg.tables:
-        medium = 0.78
-        for w in ((5.0, 1.0), (3.0, 1.0), (1.0, 1.0), (1.0, 3.0), (1.0, 5.0)):
-            rows.append(Cell("IV", f"weights {w[0]:g}:{w[1]:g}", "hppo-at", medium, weights=w))
-        for types in (("cav",), ("cav", "rsu"), ("cav", "uav"), ALL_TYPES):
-            rows.append(Cell("IV", f"partners {' '.join(types)}", "hppo-at", medium, partners=types))
-        for mr in (0.0, 0.78, 0.98):
-            rows.append(Cell("IV", f"mask ratio {mr:g}", "hppo-at", mr))
-    return rows
 
 
 def unrecorded_points(cfg: ReproduceCfg, rows: list[Cell]) -> list[tuple[Cell, str]]:
@@ -121,22 +59,6 @@ def _train_job(cfg: TrainCfg) -> int:
 def _finished(run: Path, iterations: int) -> bool:
     last = run / "last.pt"
     return last.exists() and torch.load(last, map_location="cpu", weights_only=False)["iteration"] >= iterations
-
-
-def t95(n: int) -> float:
-    """Two-sided 95 % Student-t quantile for n samples (n - 1 degrees of freedom)."""
-    table = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262, 10: 2.228,
-             12: 2.179, 15: 2.131, 20: 2.086, 25: 2.060, 30: 2.042, 40: 2.021, 60: 2.000, 120: 1.980}  # fmt: skip
-    dof = max(n - 1, 1)
-    return table[max(k for k in table if k <= dof)] if dof <= 120 else 1.960
-
-
-def summarize(per_episode: list[float]) -> tuple[float, float]:
-    """(mean, 95 % confidence half-width) of per-episode values."""
-    x = torch.tensor(per_episode, dtype=torch.float64)
-    if len(x) < 2:
-        return float(x.mean()), float("nan")
-    return float(x.mean()), t95(len(x)) * float(x.std()) / math.sqrt(len(x))
 
 
 def score_episodes(traces: TraceSet, env_cfg: EnvCfg, eval_seeds: int, envs: int, policies: list) -> dict:
@@ -212,8 +134,6 @@ def run_reproduce(cfg: ReproduceCfg) -> dict[str, dict]:
                 runs = [cfg.out / "runs" / c.run_key(s) for s in cfg.train_seeds] if c.algo else []
                 evals[key] = evaluate_cell(c, cfg, runs)
                 path.write_text(json.dumps(evals[key]))
-    from agcp_mj.rl.report import write_report
-
     meta = {"train_s": train_s, "total_s": time.monotonic() - t0, "machine": machine(),
             "missing": {k: str(v) for k, v in missing.items()}}  # fmt: skip
     write_report(cfg, rows, skipped, evals, meta)

@@ -10,7 +10,7 @@ from tests.rl.tiny import TINY
 
 
 def test_t_quantiles_and_intervals():
-    from agcp_mj.rl.reproduce import summarize, t95
+    from agcp_mj.rl.rows import summarize, t95
 
     assert t95(2) == pytest.approx(12.706) and t95(41) == pytest.approx(2.021) and t95(1000) == pytest.approx(1.96)
     mean, half = summarize([1.0, 2.0, 3.0])
@@ -47,7 +47,8 @@ def test_reproduce_writes_tables_with_intervals_and_skips_missing_max_traces(tmp
 
 def test_rows_at_an_operating_point_the_traces_lack_are_reported_not_run(tmp_path):
     from agcp_mj.rl.config import ReproduceCfg
-    from agcp_mj.rl.reproduce import cells, unrecorded_points
+    from agcp_mj.rl.reproduce import unrecorded_points
+    from agcp_mj.rl.rows import cells
 
     for name in ("attention", "attention_test"):  # two operating points recorded: 0.78 and 0.98
         save_trace(tmp_path / name / "episode_000000.npz", synthetic_trace(0, slots=12, candidates=7, taus=2))
