@@ -4,8 +4,8 @@
 
     agcp perception record --out outputs/exp14/dataset_train --episodes 8 --seed 0 --workers 2
     agcp perception record --out outputs/full/dataset_test --episodes 4 --seed 100000 --workers 2
-    python tools/exp_heights.py --heights sensor --out docs/bench/perception_heights_sensor.json
-    python tools/exp_heights.py --heights ground --out docs/bench/perception_heights_ground.json
+    python tools/exp_heights.py --heights sensor --out docs/experiments/bench/perception_heights_sensor.json
+    python tools/exp_heights.py --heights ground --out docs/experiments/bench/perception_heights_ground.json
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ The curve is the training rollouts' per-slot Tchebycheff distance (stochastic po
 ``window`` iterations; "final" is the mean of the last ``window`` iterations; the time to converge is the
 cumulative wall time (rollouts + updates) at the first iteration from which the smoothed curve stays within
 ``tolerance`` x final of it. A curve that enters that band only in its last two windows has not levelled
-off: the run is reported as not converged. Target (issue 7): <= 15 minutes on the 2-core development
+off: the run is reported as not converged. Target: <= 15 minutes on the 2-core development
 machine. The anchor of the same run is the whole training's wall time.
 
 The training rollouts' distance falls as the policy's entropy falls, even where its most likely actions no

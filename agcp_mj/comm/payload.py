@@ -1,4 +1,4 @@
-"""Payload of a sparse BEV message: the bits a partner actually sends (issue 4, point 6).
+"""Payload of a sparse BEV message: the bits a partner actually sends.
 
 Encoding: the values of the transmitted cells (``channels`` values of ``bits_per_value`` bits each, cell by
 cell in row-major order) plus an index telling the receiver which cells they are, in whichever of two

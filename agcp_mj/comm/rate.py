@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import torch
 
-from agcp_mj.agents import TYPE_CAV, TYPE_RSU, TYPE_UAV
+from agcp_mj.agents import AGENT_TYPES, TYPE_RSU, TYPE_UAV
 from agcp_mj.comm import links
 from agcp_mj.comm.channel import expected_rate_bps, mean_attenuation, received_from_attenuation, sinr
 from agcp_mj.comm.config import RadioCfg
@@ -81,7 +81,7 @@ def link_states(
     link_type = torch.as_tensor(link_type, device=tx_pos.device)
     if link_type.ndim == 1:  # one layout for every env: each model on its own columns only
         blocks, order = [], []
-        for kind in (TYPE_CAV, TYPE_RSU, TYPE_UAV):
+        for kind in range(len(AGENT_TYPES)):
             cols = torch.nonzero(link_type == kind).flatten()
             if len(cols):
                 blocks.append(_states_of_type(cfg, kind, tx_pos[:, cols], rx_pos, cav_state[:, cols]))
@@ -89,7 +89,7 @@ def link_states(
         inverse = torch.argsort(torch.cat(order))
         return LinkStates(*(torch.cat([b[i] for b in blocks], dim=1)[:, inverse] for i in range(3)))
     out = [torch.zeros(*tx_pos.shape[:2], 3, dtype=tx_pos.dtype, device=tx_pos.device) for _ in range(3)]
-    for kind in (TYPE_CAV, TYPE_RSU, TYPE_UAV):
+    for kind in range(len(AGENT_TYPES)):
         pick = (link_type == kind)[..., None]
         for buf, value in zip(out, _states_of_type(cfg, kind, tx_pos, rx_pos, cav_state), strict=True):
             buf += value * pick

@@ -1,4 +1,4 @@
-"""CAV-CAV link state from the scene's actual geometry (issue 4, point 4): the LiDAR caster's segment
+"""CAV-CAV link state from the scene's actual geometry: the LiDAR caster's segment
 query between the two antennas decides LoS / NLoSv / NLoS."""
 
 from __future__ import annotations

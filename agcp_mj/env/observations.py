@@ -17,6 +17,8 @@ import math
 
 import torch
 
+from agcp_mj.agents import AGENT_TYPES
+
 D_F, D_G, D_R = 9, 8, 7
 D_HIGH = D_F + D_G + D_R + 3
 
@@ -30,7 +32,8 @@ def spatial_features(
 ) -> torch.Tensor:
     """F [E, C, D_f] from the agents' positions [E, A, 3], (yaw, roll) [E, A, 2] and speeds [E, A]."""
     E, A = pos.shape[:2]
-    onehot = torch.nn.functional.one_hot(link_type, 3).to(torch.float32).expand(E, A - 1, 3)
+    types = len(AGENT_TYPES)
+    onehot = torch.nn.functional.one_hot(link_type, types).to(torch.float32).expand(E, A - 1, types)
     rel = (pos[:, 1:] - pos[:, :1]).float() / 100.0
     yaw = wrap(yaw_roll[:, 1:, 0] - yaw_roll[:, :1, 0]) / math.pi
     roll = yaw_roll[:, 1:, 1] / math.pi

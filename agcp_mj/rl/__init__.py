@@ -1,7 +1,7 @@
-"""Reinforcement learning on the decision environment (issue 7, in progress): discrete action distributions
-for rsl-rl, the low-level attention actor-critic (Eqs. 19-22) and its MLP counterpart, Table II
-configurations of both levels, and the hierarchical runner (two rsl-rl PPOs, semi-Markov advantages). The
-CLI, baselines and evaluation are still to come."""
+"""Reinforcement learning on the decision environment: discrete action distributions for rsl-rl, the
+low-level attention actor-critic (Eqs. 19-22) and its MLP counterpart, Table II configurations of both
+levels, the hierarchical runner (two rsl-rl PPOs, semi-Markov advantages), the paper's baselines, training,
+evaluation, export and the reproduction of its tables (docs/rl.md)."""
 
 from agcp_mj.lazy import lazy_exports
 

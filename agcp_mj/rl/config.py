@@ -362,7 +362,8 @@ class TrainCfg:
 class EvalCfg:
     """Evaluation of policies on traces."""
 
-    traces: Path = field(default_factory=lambda: asset_path("traces/attention"))
+    traces: Path = field(default_factory=lambda: asset_path("traces/attention_test"))
+    """Trace folder to replay (by default the shipped held-out worlds)."""
     checkpoint: Path | None = None
     """An ``agcp rl train`` run's ``last.pt`` (HPPO-AT, HPPO or Fix-Frequency); none: only the non-learning
     policies."""
@@ -406,7 +407,7 @@ class ReproduceCfg:
     max_test_traces: Path | None = None
     """Max-fusion held-out traces; none: ``max_test`` next to ``traces``."""
     out: Path = Path("outputs/reproduce")
-    results: Path = Path("docs/RESULTS.md")
+    results: Path = Path("outputs/reproduce/RESULTS.md")
     """The report; its figures go to ``<results folder>/results/``."""
     tables: tuple[str, ...] = ("III", "IV", "V")
     mask_ratios: tuple[float, ...] = (0.98, 0.78)

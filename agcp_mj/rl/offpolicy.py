@@ -1,4 +1,4 @@
-"""The hierarchical off-policy learners of the paper's Table III (issue 9), sharing one runner: replay buffers
+"""The hierarchical off-policy learners of the paper's Table III, sharing one runner: replay buffers
 at both levels, the env interface, masking and metrics of the PPO runner.
 
 - HDQN: a DQN high level over K and a factorized DQN low level (one pair of Q values per candidate,

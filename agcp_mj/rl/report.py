@@ -1,4 +1,4 @@
-"""``docs/RESULTS.md`` and its figures from ``agcp rl reproduce``'s evaluations (tables with 95 % intervals next
+"""The report (``RESULTS.md``) and its figures from ``agcp rl reproduce``'s evaluations (tables with 95 % intervals next
 to the paper's numbers; PNG figures like the paper's Figs. 4 and 6-9)."""
 
 from __future__ import annotations
@@ -130,7 +130,7 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
         "distance of the table.",
         "- The paper's columns are its published numbers (CARLA + AirSim, its own detector and radio "
         "settings): compare orderings and trends, not values.",
-        '- What the numbers say, and why they differ from the paper\'s: `docs/rl.md`, section "First results".',
+        '- What the numbers say, and why they differ from the paper\'s: `docs/rl.md`, section "Results".',
         "",
     ]
     by_table: dict[str, list[Cell]] = {}

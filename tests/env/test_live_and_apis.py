@@ -122,16 +122,16 @@ def test_the_shipped_trace_replays_and_cooperation_pays():
     cfg = dataclasses.replace(ENV, episode_slots=100)
     means = {}
     for name in ("no-coop", "full-coop"):
-        core = DecisionCore(cfg, TraceSource(traces, cfg, 1, seed=0))
+        core = DecisionCore(cfg, TraceSource(traces, cfg, 8, seed=0))  # windows of all eight worlds
         policy = FixedRulePolicy(name, cfg, 7)
-        done, ap, latency, slots = torch.zeros(1, dtype=torch.bool), 0.0, 0.0, 0
-        while not done.all():
+        finished, ap, latency, slots = torch.zeros(8, dtype=torch.bool), 0.0, 0.0, 0
+        while not finished.all():
             _, done, info = core.step(*policy(core.observe()))
-            ap, latency, slots = (
-                ap + float(info["ap"][0]),
-                latency + float(info["latency_s"][0]),
-                slots + int(info["slots"][0]),
-            )
+            live = ~finished
+            ap += float(info["ap"][live].sum())
+            latency += float(info["latency_s"][live].sum())
+            slots += int(info["slots"][live].sum())
+            finished |= done
         means[name] = (ap / slots, latency / slots)
     assert means["full-coop"][0] > means["no-coop"][0] + 0.05  # partners add what the ego misses
     assert means["full-coop"][1] > means["no-coop"][1]  # and cost latency
@@ -159,30 +159,23 @@ def test_the_high_level_history_keeps_the_states_of_past_decision_points(tmp_pat
 
 
 SHIPPED_TRACE_SETS = [
-    ("attention", "attention", [0.0, 0.78, 0.98]),
-    ("attention_test", "attention", [0.0, 0.78, 0.98]),
-    ("attention_3w", "attention", [0.0, 0.78, 0.98]),
-    ("attention_mr98", "attention", [0.98]),
-    ("attention_8w", "attention", [0.78, 0.98]),
-    ("attention_4w_test", "attention", [0.78, 0.98]),
-    ("max", "max", [0.0, 0.78, 0.98]),
-    ("max_test", "max", [0.0, 0.78, 0.98]),
-    ("max_8w", "max", [0.78, 0.98]),
-    ("max_4w_test", "max", [0.78, 0.98]),
-    ("attention_8w_mr0", "attention", [0.0]),
-    ("attention_4w_test_mr0", "attention", [0.0]),
+    ("attention", "attention", [0.0, 0.78, 0.98], 8),
+    ("attention_test", "attention", [0.0, 0.78, 0.98], 4),
+    ("max", "max", [0.78, 0.98], 8),
+    ("max_test", "max", [0.78, 0.98], 4),
 ]
+"""One training and one held-out set per fusion: (folder, fusion, operating points, worlds)."""
 
 
 def test_the_shipped_trace_sets_are_all_checked():
     from agcp_mj.paths import asset_path
 
     shipped = {p.name for p in asset_path("traces").iterdir() if p.is_dir()}
-    assert shipped == {folder for folder, _, _ in SHIPPED_TRACE_SETS}
+    assert shipped == {folder for folder, *_ in SHIPPED_TRACE_SETS}
 
 
-@pytest.mark.parametrize("folder, fusion, ratios", SHIPPED_TRACE_SETS)
-def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(folder, fusion, ratios):
+@pytest.mark.parametrize("folder, fusion, ratios, worlds", SHIPPED_TRACE_SETS)
+def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(folder, fusion, ratios, worlds):
     import numpy as np
 
     from agcp_mj.paths import asset_path
@@ -190,6 +183,7 @@ def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(f
 
     traces = load_trace_set(asset_path("traces", folder))
     assert traces.fusion == fusion and traces.mask_ratios.tolist() == ratios and traces.num_slots >= 100
+    assert traces.num_episodes == worlds
     sha = weights_sha256(asset_path("models", f"perception_{fusion}.pt"))
     for path in sorted(asset_path("traces", folder).glob("episode_*.npz")):
         assert str(np.load(path)["model_sha256"]) == sha, path.name
@@ -197,15 +191,20 @@ def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(f
     assert float(traces.ap.amax(-1).mean()) > float(traces.ap[..., 0].mean()) + 0.05
 
 
-@pytest.mark.parametrize("base", ["attention_8w", "attention_4w_test"])
-def test_the_shipped_zero_percent_sets_merge_with_their_worlds_into_three_operating_points(base, tmp_path):
+def test_a_trace_set_recorded_at_another_operating_point_merges_with_its_worlds(tmp_path):
     from agcp_mj.env.config import TraceMergeCfg
     from agcp_mj.env.record import merge_trace_sets
+    from agcp_mj.env.trace import PER_TAU, load_trace, save_trace
     from agcp_mj.paths import asset_path
 
-    merge_trace_sets(
-        TraceMergeCfg(sets=(asset_path("traces", base), asset_path("traces", f"{base}_mr0")), out=tmp_path)
-    )
-    merged, zero = load_trace_set(tmp_path), load_trace_set(asset_path("traces", f"{base}_mr0"))
+    # the shipped held-out set split into its 0 % point and the two others, then merged back
+    full = asset_path("traces", "attention_test")
+    for path in sorted(full.glob("episode_*.npz")):
+        data = load_trace(path)
+        for name, keep in (("high", [1, 2]), ("zero", [0])):
+            part = {k: np.take(v, keep, axis=PER_TAU[k]) if k in PER_TAU else v for k, v in data.items()}
+            save_trace(tmp_path / name / path.name, part)
+    merge_trace_sets(TraceMergeCfg(sets=(tmp_path / "high", tmp_path / "zero"), out=tmp_path / "merged"))
+    merged, shipped = load_trace_set(tmp_path / "merged"), load_trace_set(full)
     assert merged.mask_ratios.tolist() == [0.0, 0.78, 0.98]
-    assert torch.equal(merged.ap[..., merged.tau_index(0.0), :], zero.ap[..., 0, :])
+    assert torch.equal(merged.ap, shipped.ap) and torch.equal(merged.taus, shipped.taus)

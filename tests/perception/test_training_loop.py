@@ -210,7 +210,7 @@ def test_the_shipped_models_find_the_vehicles_of_an_unseen_live_frame(name, fusi
     from agcp_mj.perception.evaluate import fused_detections, partners_of
 
     path = asset_path("models", f"{name}.pt")
-    assert path.stat().st_size <= 5e6  # the limit per shipped checkpoint
+    assert path.stat().st_size <= 5e6  # the limit per shipped checkpoint
     model = load_model(path)
     assert model.cfg.fusion == fusion and model.cfg.features == 64 and (model.cfg.grid.nx, model.cfg.grid.ny) == cells
     assert model.cfg.heights == heights
