@@ -118,4 +118,3 @@ def compile_lidar(cfg: RecordingCfg) -> None:
     from agcp_mj.scene import World
 
     WorldLidar(World.build(cfg.world), cfg.lidar).scan()
-

@@ -76,3 +76,19 @@ def test_preset_reaches_nested_worlds():
     urban = world_preset("urban")
     cfg = with_world(TrainCfg(), urban)
     assert cfg.live.world == urban and cfg.env == TrainCfg().env
+
+
+def test_extra_output_is_quiet_unless_verbose(capsys):
+    import warp
+
+    from agcp_mj.verbosity import is_verbose, quiet_unless_verbose, set_verbose
+
+    try:
+        for verbose in (False, True):
+            set_verbose(verbose)
+            with quiet_unless_verbose():
+                print("Actor Model: MLP(...)")  # what rsl-rl prints as it builds a network
+            assert ("Actor Model" in capsys.readouterr().out) is verbose
+            assert warp.config.quiet is not verbose and is_verbose() is verbose
+    finally:
+        set_verbose(False)

@@ -15,6 +15,7 @@ from agcp_mj.compute.config import ComputeCfg
 from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.paths import asset_path
 from agcp_mj.perception.operating_points import operating_point
+from agcp_mj.recording import RecordingCfg
 from agcp_mj.scene.config import WorldCfg
 
 AP_BOUNDS = ("subsets", "anchors")
@@ -96,16 +97,15 @@ POLICIES = ("no-coop", "full-coop", "frequent-random", "infrequent-random", "all
 
 
 @dataclass(frozen=True, kw_only=True)
-class TraceGenCfg:
-    """Trace recording (``agcp traces record``)."""
+class TraceGenCfg(RecordingCfg):
+    """Trace recording (``agcp traces record``): per slot of each episode's world the AP of every partner
+    subset at every operating point (``agcp_mj.recording``: resumable, seeded, parallel)."""
 
+    out: Path = Path("outputs/traces/attention")
+    """Folder of ``episode_<seed>.npz`` files and ``meta.json``."""
+    episodes: int = 2
     model: Path = field(default_factory=lambda: asset_path("models/perception_attention.pt"))
     """Perception checkpoint (its held-out evaluation gives tau for each mask ratio)."""
-    out: Path = Path("outputs/traces/attention")
-    """Folder of ``episode_XXXXX.npz`` and ``meta.json``."""
-    episodes: int = 2
-    seed: int = 0
-    """World seed of episode 0; episode e uses seed + e."""
     slots: int = 120
     """Slots recorded per episode (>= the env's episode length; replays draw windows from them)."""
     mask_ratios: tuple[float, ...] = (0.0, 0.78, 0.98)
@@ -114,19 +114,16 @@ class TraceGenCfg:
     """Torch device of the perception model."""
     chunk: int = 16
     """Subsets decoded per batch (bounds memory; the APs do not depend on it)."""
-    workers: int = 1
-    """Episodes recorded in parallel processes (they share the GPU)."""
     threads: int = 1
     """torch CPU threads per process."""
-    world: WorldCfg = field(default_factory=WorldCfg)
-    lidar: LidarCfg = field(default_factory=LidarCfg)
     env: EnvCfg = field(default_factory=EnvCfg)
     """Radio and compute ranges of the recorded run's parameters (stored for exact replays)."""
-    progress: bool = True
+
+    RUN_ONLY = (*RecordingCfg.RUN_ONLY, "chunk")
 
     def __post_init__(self) -> None:
-        check_min(self, ("episodes", "slots", "chunk", "workers", "threads"), 1)
-        check_min(self, ("seed",), 0)
+        super().__post_init__()
+        check_min(self, ("slots", "chunk", "threads"), 1)
         if operating_point(self.mask_ratios, self.env.mask_ratio) is None:
             raise ValueError(
                 f"TraceGenCfg: the recording env's mask_ratio {self.env.mask_ratio} must be one of mask_ratios "

@@ -217,22 +217,12 @@ class ParallelLiveSource(LiveSource):
 
 
 def live_source(
-    cfg: EnvCfg,
-    model: str | Path,
-    num_envs: int = 1,
-    seed: int = 0,
-    world: WorldCfg | None = None,
-    lidar: LidarCfg | None = None,
-    chunk: int = 16,
-    workers: int = 0,
-    device: str = "cpu",
-    threads: int = 1,
+    cfg: EnvCfg, model: str | Path, workers: int = 0, device: str = "cpu", threads: int = 1, **options: object
 ) -> LiveSource:
     """Live worlds from a perception checkpoint: in this process (``workers`` 0, ``LiveSource``, the model on
-    ``device``) or in ``workers`` processes (``ParallelLiveSource``, ``threads`` torch threads each)."""
+    ``device``) or in ``workers`` processes (``ParallelLiveSource``, ``threads`` torch threads each);
+    ``options``: ``num_envs``, ``seed``, ``world``, ``lidar`` and ``chunk``, as both take them."""
     if workers:
-        return ParallelLiveSource(cfg, model, num_envs=num_envs, seed=seed, world=world, lidar=lidar, chunk=chunk,
-                                  workers=workers, device=device, threads=threads)  # fmt: skip
+        return ParallelLiveSource(cfg, model, workers=workers, device=device, threads=threads, **options)
     loaded = load_detector(model, device)
-    detector, taus = loaded.model, loaded.points.select((cfg.mask_ratio,))
-    return LiveSource(cfg, detector, taus, num_envs=num_envs, seed=seed, world=world, lidar=lidar, chunk=chunk)
+    return LiveSource(cfg, loaded.model, loaded.points.select((cfg.mask_ratio,)), **options)

@@ -14,17 +14,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from agcp_mj.env.config import TraceGenCfg, TraceMergeCfg
 from agcp_mj.env.live import LiveSource
 from agcp_mj.env.trace import TRACE_VERSION, TraceError, load_trace, merge_traces, save_trace, trace_paths
-from agcp_mj.jobs import run_jobs
-from agcp_mj.lidar import WorldLidar
+from agcp_mj.paths import portable_path
 from agcp_mj.perception.runtime import checkpoint_points, load_detector, resolve_device, weights_sha256
 from agcp_mj.perception.subsets import SubsetFuser, all_subsets, subset_aps
-from agcp_mj.plain import to_plain
-from agcp_mj.scene import World
+from agcp_mj.recording import compile_lidar, record_episodes, recording_meta
 
 
 def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.ndarray]:
@@ -75,35 +72,16 @@ def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.n
 def generate_traces(cfg: TraceGenCfg) -> list[Path]:
     """Records (or completes) ``cfg.episodes`` trace episodes under ``cfg.out``; returns their paths."""
     taus = checkpoint_points(cfg.model).select(cfg.mask_ratios)
-    cfg.out.mkdir(parents=True, exist_ok=True)
-    meta = {
-        "trace_version": TRACE_VERSION,
-        "config": to_plain(cfg, portable=True),
-        "taus": {str(k): v for k, v in taus.items()},
-        "model_sha256": weights_sha256(cfg.model),
-    }
-    (cfg.out / "meta.json").write_text(json.dumps(meta, indent=2))
-    paths = [cfg.out / f"episode_{cfg.seed + e:06d}.npz" for e in range(cfg.episodes)]
-    todo = [(cfg, p) for p in paths if not p.exists()]
-    bar = tqdm(total=len(todo), desc="trace episodes", unit="episode", disable=not cfg.progress)
-    if todo and cfg.workers > 1:
-        _compile_lidar(cfg)  # into Warp's kernel cache, once, before the workers start
-    run_jobs(_record, todo, cfg.workers, bar)
-    bar.close()
-    return paths
+    meta = recording_meta(cfg, trace_version=TRACE_VERSION, taus={str(k): v for k, v in taus.items()},
+                          model_sha256=weights_sha256(cfg.model))  # fmt: skip
+    return record_episodes(cfg, meta, _record, compile_lidar, "trace episodes")
 
 
-def _compile_lidar(cfg: TraceGenCfg) -> None:
-    world = World.build(cfg.world)
-    WorldLidar(world, cfg.lidar).scan()
-
-
-def _record(job: tuple[TraceGenCfg, Path]) -> int:
-    cfg, path = job
+def _record(job: tuple[TraceGenCfg, int, Path]) -> int:
+    cfg, seed, path = job
     torch.set_num_threads(max(1, cfg.threads))
     detector = load_detector(cfg.model, resolve_device(cfg.device))
     model, taus = detector.model, detector.points.select(cfg.mask_ratios)
-    seed = int(path.stem.split("_")[1])
     source = LiveSource(cfg.env, model, taus, seed=seed, world=cfg.world, lidar=cfg.lidar, chunk=cfg.chunk)
     data = record_episode(source, cfg.slots, cfg.chunk)
     data.update(fusion=np.array(model.cfg.fusion), model_sha256=np.array(weights_sha256(cfg.model)))
@@ -127,6 +105,6 @@ def merge_trace_sets(cfg: TraceMergeCfg) -> list[Path]:
                 raise TraceError(f"{s / name}: {exc}") from exc
         out.append(save_trace(cfg.out / name, merged))
     metas = [json.loads(m.read_text()) if (m := s / "meta.json").exists() else None for s in cfg.sets]
-    meta = {"trace_version": TRACE_VERSION, "merged_from": [str(s) for s in cfg.sets], "metas": metas}
+    meta = {"trace_version": TRACE_VERSION, "merged_from": [portable_path(s) for s in cfg.sets], "metas": metas}
     (cfg.out / "meta.json").write_text(json.dumps(meta, indent=2))
     return out

@@ -7,9 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from agcp_mj.checks import check, check_min
-from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.paths import asset_path
-from agcp_mj.scene.config import WorldCfg
+from agcp_mj.recording import RecordingCfg
 
 HEIGHTS = ("sensor", "ground")
 """Where the detector measures point and box heights from (``PerceptionCfg.heights``)."""
@@ -150,31 +149,22 @@ class PerceptionTrainCfg:
 
 
 @dataclass(frozen=True, kw_only=True)
-class DatasetCfg:
-    """Dataset generation (``agcp perception record``)."""
+class DatasetCfg(RecordingCfg):
+    """Dataset recording (``agcp perception record``): a frame of every agent's scan every ``frame_every``
+    slots of each episode's world (``agcp_mj.recording``: resumable, seeded, parallel)."""
 
     out: Path = Path("outputs/dataset")
-    """Folder of ``episode_XXXXX.npz`` files and ``meta.json``."""
-    episodes: int = 4
-    """Number of episodes (each a new seeded world)."""
+    """Folder of ``episode_<seed>.npz`` files and ``meta.json``."""
     slots_per_episode: int = 100
     """Slots simulated per episode (100 = 20 s)."""
     frame_every: int = 5
     """A frame is recorded every this many slots."""
-    seed: int = 0
-    """Seed of episode 0; episode e uses seed + e."""
-    world: WorldCfg = field(default_factory=WorldCfg)
-    """World settings (its seed is replaced per episode)."""
-    lidar: LidarCfg = field(default_factory=LidarCfg)
     grid: BevGridCfg = field(default_factory=BevGridCfg)
     """The ego's BEV grid, for the cooperative ground truth."""
-    workers: int = 1
-    """Episodes recorded in parallel processes (each builds its own world and LiDAR caster)."""
-    progress: bool = True
 
     def __post_init__(self) -> None:
-        check_min(self, ("episodes", "slots_per_episode", "frame_every", "workers"), 1)
-        check_min(self, ("seed",), 0)
+        super().__post_init__()
+        check_min(self, ("slots_per_episode", "frame_every"), 1)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -213,21 +203,15 @@ class PipelineCfg:
     """Working folder (datasets, runs, evaluations)."""
     export: Path = Path("assets/models")
     """Where ``perception_{attention,max}.pt`` (float16) and their evaluations are written."""
-    train_episodes: int = 64
+    data: DatasetCfg = field(default_factory=lambda: DatasetCfg(episodes=64, workers=8))
+    """The training dataset's recording (``--data.episodes``, ``--data.workers``, ``--data.lidar.device
+    cuda:0``, ``--data.world.scene`` for your own MJCF scene; its ``out`` and ``grid`` are set by the
+    pipeline); the held-out dataset is the same recording of other worlds."""
     test_episodes: int = 8
-    slots_per_episode: int = 100
-    """Slots simulated per episode (100 = 20 s)."""
-    frame_every: int = 5
-    """A frame is recorded every this many slots."""
-    world: WorldCfg = field(default_factory=WorldCfg)
-    """The scene and its agents (``--world.scene`` for your own MJCF scene; the seed is set per episode)."""
-    seed: int = 0
-    """Training episodes use seeds seed..; held-out ones test_seed.."""
     test_seed: int = 100_000
-    workers: int = 8
-    """Dataset processes."""
-    lidar_device: str = "cpu"
-    """Warp device of the dataset's LiDAR (``cuda:0`` on a GPU machine)."""
+    """World seed of the first held-out episode."""
+    seed: int = 0
+    """Seed of the trainings."""
     device: str = "auto"
     """Torch device of training and evaluation."""
     model: PerceptionCfg = field(default_factory=PerceptionCfg)

@@ -20,19 +20,16 @@ bar. Format (version ``DATASET_VERSION``), per episode with F frames, S agents, 
 
 from __future__ import annotations
 
-import json
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from agcp_mj.agents import type_code
-from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import Scan, WorldLidar
-from agcp_mj.output import to_jsonable
 from agcp_mj.perception.config import BevGridCfg, DatasetCfg
+from agcp_mj.recording import compile_lidar, record_episodes, recording_meta
 from agcp_mj.scene import World
 from agcp_mj.scene.world import quat_to_mat
 
@@ -123,36 +120,13 @@ def _write_episode(path: Path, frames: list[dict], agents, world: World, seed: i
 
 
 def generate_dataset(cfg: DatasetCfg) -> list[Path]:
-    """Generates (or completes) the dataset in ``cfg.out``; returns the episode files."""
-    cfg.out.mkdir(parents=True, exist_ok=True)
-    meta_path = cfg.out / "meta.json"
-    meta = {"version": DATASET_VERSION, "config": to_jsonable(asdict(cfg))}
-    meta["config"].pop("progress")
-    meta["config"].pop("episodes")  # more episodes may be added to the same dataset
-    meta["config"].pop("workers")
-    if meta_path.exists():
-        old = json.loads(meta_path.read_text())
-        if old != meta:
-            raise ValueError(
-                f"{meta_path}: the folder holds a dataset made with another configuration or version; "
-                "use another --out or delete it"
-            )
-    else:
-        meta_path.write_text(json.dumps(meta, indent=2))
-    paths = [cfg.out / f"episode_{e:05d}.npz" for e in range(cfg.episodes)]
-    todo = [(cfg, e, paths[e]) for e in range(cfg.episodes) if not paths[e].exists()]
-    bar = tqdm(total=len(todo), desc="dataset", unit="episode", disable=not cfg.progress)
-    if todo and cfg.workers > 1:
-        # the first episode in this process compiles the LiDAR kernels into Warp's cache for the workers
-        bar.update(_record_episode(todo.pop(0)))
-    run_jobs(_record_episode, todo, cfg.workers, bar)
-    bar.close()
-    return paths
+    """Records (or completes) the dataset in ``cfg.out``; returns the episode files."""
+    meta = recording_meta(cfg, format="agcp-dataset", version=DATASET_VERSION)
+    return record_episodes(cfg, meta, _record_episode, compile_lidar, "dataset")
 
 
 def _record_episode(job: tuple[DatasetCfg, int, Path]) -> int:
-    cfg, e, path = job
-    seed = cfg.seed + e
+    cfg, seed, path = job
     world = World.build(cfg.world.replace(seed=seed))
     lidar = WorldLidar(world, cfg.lidar, seed=seed)
     frames = []

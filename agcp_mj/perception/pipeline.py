@@ -16,8 +16,7 @@ import time
 
 import torch
 
-from agcp_mj.lidar.config import LidarCfg
-from agcp_mj.perception.config import DatasetCfg, PerceptionEvalCfg, PerceptionTrainCfg, PipelineCfg
+from agcp_mj.perception.config import PerceptionEvalCfg, PerceptionTrainCfg, PipelineCfg
 from agcp_mj.perception.dataset import generate_dataset
 from agcp_mj.perception.evaluate import evaluate, report_table
 from agcp_mj.perception.runtime import export_model
@@ -51,22 +50,13 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
     def done(stage: str) -> None:
         print(f"[pipeline] {stage} done at {time.monotonic() - t0:.0f} s", flush=True)
 
-    lidar = LidarCfg(device=cfg.lidar_device)
-    for name, episodes, seed in (("train", cfg.train_episodes, cfg.seed), ("test", cfg.test_episodes, cfg.test_seed)):
-        generate_dataset(
-            DatasetCfg(
-                out=root / f"dataset_{name}",
-                episodes=episodes,
-                seed=seed,
-                slots_per_episode=cfg.slots_per_episode,
-                frame_every=cfg.frame_every,
-                world=cfg.world,
-                lidar=lidar,
-                grid=cfg.model.grid,
-                workers=cfg.workers,
-                progress=cfg.progress,
-            )
-        )
+    for name, episodes, seed in (
+        ("train", cfg.data.episodes, cfg.data.seed),
+        ("test", cfg.test_episodes, cfg.test_seed),
+    ):
+        out = root / f"dataset_{name}"
+        generate_dataset(dataclasses.replace(cfg.data, out=out, episodes=episodes, seed=seed, grid=cfg.model.grid,
+                                             progress=cfg.progress))  # fmt: skip
         done(f"dataset_{name}")
     common = dict(data=root / "dataset_train", device=cfg.device, seed=cfg.seed, batch_frames=cfg.batch_frames)
     pre = PerceptionTrainCfg(

@@ -38,7 +38,7 @@ def small_cfg(tmp_path, **overrides) -> DatasetCfg:
 def test_generate_and_read_back(tmp_path):
     cfg = small_cfg(tmp_path)
     paths = generate_dataset(cfg)
-    assert [p.name for p in paths] == ["episode_00000.npz", "episode_00001.npz"]
+    assert [p.name for p in paths] == ["episode_000000.npz", "episode_000001.npz"]
     ep = load_episode(paths[0])
     assert ep.num_frames == 2 and ep.num_agents == 2
     pts = ep.points(1, 0)
@@ -76,8 +76,12 @@ def test_resume_skips_finished_episodes_and_refuses_another_config(tmp_path):
     stamp = first.stat().st_mtime_ns
     more = generate_dataset(small_cfg(tmp_path, episodes=2))
     assert more[0].stat().st_mtime_ns == stamp and more[1].exists()
-    with pytest.raises(ValueError, match="another configuration"):
+    with pytest.raises(ValueError, match=r"other settings \(config\.frame_every\)"):
         generate_dataset(small_cfg(tmp_path, frame_every=1))
+    # a folder that was moved is still the same recording: it can be extended where it is now
+    (tmp_path / "data").rename(tmp_path / "moved")
+    again = generate_dataset(small_cfg(tmp_path, episodes=3, out=tmp_path / "moved"))
+    assert again[0].stat().st_mtime_ns == stamp and [p.name for p in again][-1] == "episode_000002.npz"
 
 
 def test_bad_files_are_rejected(tmp_path):

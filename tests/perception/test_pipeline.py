@@ -3,7 +3,8 @@ processes, held-out evaluation, float16 export; a second run finds every stage d
 
 import json
 
-from agcp_mj.perception.config import PipelineCfg
+from agcp_mj.paths import portable_path
+from agcp_mj.perception.config import DatasetCfg, PipelineCfg
 from agcp_mj.perception.pipeline import FUSIONS, run_pipeline
 from agcp_mj.perception.runtime import load_model
 from tests.perception.test_dataset import small_cfg
@@ -15,12 +16,8 @@ def test_pipeline_trains_both_fusions_in_parallel_evaluates_exports_and_resumes(
     cfg = PipelineCfg(
         root=tmp_path / "run",
         export=tmp_path / "export",
-        train_episodes=2,
+        data=DatasetCfg(episodes=2, slots_per_episode=6, frame_every=2, world=world, workers=1),
         test_episodes=1,
-        slots_per_episode=6,
-        frame_every=2,
-        world=world,
-        workers=1,
         device="cpu",
         model=TINY,
         pretrain_steps=6,
@@ -40,7 +37,7 @@ def test_pipeline_trains_both_fusions_in_parallel_evaluates_exports_and_resumes(
         ]
         assert steps[-1] == 4  # the cooperative run: its own steps, from the pretrained weights
     meta = json.loads((cfg.root / "dataset_train" / "meta.json").read_text())
-    assert meta["config"]["slots_per_episode"] == 6 and meta["config"]["world"]["scene"] == str(world.scene)
+    assert meta["config"]["slots_per_episode"] == 6 and meta["config"]["world"]["scene"] == portable_path(world.scene)
     assert len(list((cfg.root / "dataset_train").glob("episode_*.npz"))) == 2
     capsys.readouterr()
     assert run_pipeline(cfg) == results  # every stage found done
