@@ -17,7 +17,7 @@ def set_verbose(on: bool) -> None:
     _verbose = on
     import warp
 
-    warp.config.quiet = not on
+    warp.config.log_level = warp.LOG_INFO if on else warp.LOG_ERROR
 
 
 def is_verbose() -> bool:

@@ -89,6 +89,6 @@ def test_extra_output_is_quiet_unless_verbose(capsys):
             with quiet_unless_verbose():
                 print("Actor Model: MLP(...)")  # what rsl-rl prints as it builds a network
             assert ("Actor Model" in capsys.readouterr().out) is verbose
-            assert warp.config.quiet is not verbose and is_verbose() is verbose
+            assert (warp.config.log_level <= warp.LOG_INFO) is verbose and is_verbose() is verbose
     finally:
         set_verbose(False)
