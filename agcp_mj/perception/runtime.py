@@ -11,16 +11,15 @@ fields, never imported.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
-import pickle
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import torch
 
+from agcp_mj import checkpoints
+from agcp_mj.checkpoints import CheckpointError
 from agcp_mj.perception.config import PerceptionCfg
 from agcp_mj.perception.model import CoopDetector
 from agcp_mj.perception.operating_points import OperatingPoints
@@ -28,11 +27,6 @@ from agcp_mj.plain import from_plain, to_plain
 
 CHECKPOINT_KIND = "agcp-perception"
 CHECKPOINT_VERSION = 2
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that cannot be used: missing, unreadable, of another kind or version. The message names
-    the file."""
 
 
 def resolve_device(device: str | torch.device) -> torch.device:
@@ -50,33 +44,24 @@ def device_name(device: torch.device) -> str:
     return torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
 
 
-def save_checkpoint(path: Path, **state: object) -> None:
-    """Writes a checkpoint atomically (a temporary file in the same folder, renamed into place); config
-    dataclasses among ``state`` are stored as plain data."""
-    plain = {k: to_plain(v) if dataclasses.is_dataclass(v) else v for k, v in state.items()}
-    tmp = path.with_suffix(".tmp")
-    torch.save({"kind": CHECKPOINT_KIND, "version": CHECKPOINT_VERSION, **plain}, tmp)
-    tmp.replace(path)
+def save_checkpoint(path: Path, backup: bool = False, **state: object) -> None:
+    """Writes a perception checkpoint atomically (``agcp_mj.checkpoints``; with ``backup`` the file it
+    replaces is kept); config dataclasses among ``state`` are stored as plain data."""
+    checkpoints.save_checkpoint(path, CHECKPOINT_KIND, CHECKPOINT_VERSION, backup=backup, **state)
 
 
 def read_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:
     """A perception checkpoint's contents, ``model_cfg`` as a ``PerceptionCfg`` (the rest plain data);
     ``CheckpointError`` naming the file if it is missing, unreadable or not a perception checkpoint."""
     path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: no such checkpoint")
     try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=True)
-    except pickle.UnpicklingError:
+        ckpt = checkpoints.read_checkpoint(path, CHECKPOINT_KIND, (CHECKPOINT_VERSION,), map_location)
+    except CheckpointError:
         ckpt = _read_first_format(path, map_location)
-    except (RuntimeError, EOFError, zipfile.BadZipFile, OSError) as exc:
-        raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc})") from None
-    if not isinstance(ckpt, dict) or "model" not in ckpt or "model_cfg" not in ckpt:
+        if ckpt is None:
+            raise
+    if "model" not in ckpt or "model_cfg" not in ckpt:
         raise CheckpointError(f"{path}: not a perception checkpoint (no model and model_cfg)")
-    if ckpt.get("kind", CHECKPOINT_KIND) != CHECKPOINT_KIND:
-        raise CheckpointError(f"{path}: a {ckpt.get('kind')!r} checkpoint, not a perception checkpoint")
-    if ckpt.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"{path}: checkpoint version {ckpt.get('version')}, this agcp-mj reads 1 and 2")
     try:
         ckpt["model_cfg"] = from_plain(PerceptionCfg, ckpt["model_cfg"])
     except (TypeError, ValueError) as exc:
@@ -101,17 +86,18 @@ _FIRST_FORMAT_CLASSES = (
 )
 
 
-def _read_first_format(path: Path, map_location: str | torch.device) -> dict:
+def _read_first_format(path: Path, map_location: str | torch.device) -> dict | None:
     """A version-1 checkpoint (configs pickled as classes) read with ``weights_only=True``, its configs as
-    plain data; the model config of one written before ``PerceptionCfg.heights`` existed gets ``sensor``."""
+    plain data (None if ``path`` is not one); the model config of one written before
+    ``PerceptionCfg.heights`` existed gets ``sensor``."""
     stand_ins = [(type(name.rsplit(".", 1)[1], (_Fields,), {}), name) for name in _FIRST_FORMAT_CLASSES]
     try:
         with torch.serialization.safe_globals(stand_ins):
             ckpt = torch.load(path, map_location=map_location, weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, zipfile.BadZipFile) as exc:
-        raise CheckpointError(f"{path}: not a perception checkpoint ({type(exc).__name__})") from None
-    if not isinstance(ckpt, dict) or ckpt.get("version") != 1:
-        raise CheckpointError(f"{path}: not a perception checkpoint")
+    except checkpoints.READ_ERRORS:
+        return None
+    if not isinstance(ckpt, dict) or ckpt.get("version") != 1 or "model_cfg" not in ckpt:
+        return None
     ckpt = {k: _fields_to_plain(v) for k, v in ckpt.items()}
     ckpt["model_cfg"].setdefault("heights", "sensor")
     if isinstance(ckpt.get("train_cfg"), dict):

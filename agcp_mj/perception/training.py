@@ -127,6 +127,7 @@ def train(cfg: PerceptionTrainCfg) -> Path:
     def checkpoint(metrics: dict | None = None) -> None:
         save_checkpoint(
             last,
+            backup=True,
             model=model.state_dict(),
             optimizer=opt.state_dict(),
             generator=gen.get_state(),

@@ -18,7 +18,8 @@ from agcp_mj.env.policies import FixedRulePolicy
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.output import print_table
-from agcp_mj.rl.config import EvalCfg, HppoTrainCfg
+from agcp_mj.rl.checkpoint import read_policy
+from agcp_mj.rl.config import EvalCfg
 from agcp_mj.rl.train import build_runner
 
 STEPWISE = ("ap", "latency_s", "tchebycheff", "partners", "k")
@@ -56,8 +57,7 @@ def episode_means(per_slot: dict[str, torch.Tensor]) -> dict[str, float]:
 
 def learned_policy(checkpoint: Path, env: AgcpVecEnv) -> tuple[str, Callable]:
     """(learner name, act) of an ``agcp rl train`` checkpoint, deterministic."""
-    saved = torch.load(checkpoint, map_location="cpu", weights_only=False)
-    runner = build_runner(env, saved.get("cfg", HppoTrainCfg()))  # the networks it was trained with
+    runner = build_runner(env, read_policy(checkpoint)["cfg"])  # the networks it was trained with
     runner.load(checkpoint)
 
     def act(obs):

@@ -19,6 +19,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from agcp_mj.rl.checkpoint import read_policy
 from agcp_mj.rl.config import ExportCfg
 from agcp_mj.rl.runner import HierarchicalRunner
 
@@ -59,7 +60,7 @@ def export_policies(cfg: ExportCfg) -> dict[str, Path]:
     from agcp_mj.env.vec_env import AgcpVecEnv
 
     traces = cfg.traces or Path(json.loads((cfg.checkpoint.parent / "config.json").read_text())["traces"])
-    saved = torch.load(cfg.checkpoint, map_location="cpu", weights_only=False)
+    saved = read_policy(cfg.checkpoint)
     env_cfg = saved.get("env_cfg", EnvCfg())
     env = AgcpVecEnv.from_traces(load_trace_set(traces), env_cfg, num_envs=2)
     if not hasattr(saved["cfg"], "low_model"):

@@ -21,6 +21,7 @@ from tensordict import TensorDict
 from torch import nn
 
 from agcp_mj.env.vec_env import AgcpVecEnv
+from agcp_mj.rl.checkpoint import read_policy, save_policy
 from agcp_mj.rl.config import OffPolicyCfg
 from agcp_mj.rl.distributions import epsilon_greedy, mask_selection
 from agcp_mj.rl.gumbel import GumbelActorCritic
@@ -210,12 +211,11 @@ class OffPolicyRunner:
 
     def save(self, path: str | Path) -> None:
         optimizers = [o.state_dict() for level in (self.low, self.high) for o in level.optimizers()]
-        torch.save({"low": self.low.state_dict(), "high": self.high.state_dict(), "iteration": self.iteration,
-                    "decisions": self.decisions, "cfg": self.cfg, "env_cfg": self.env.cfg,
-                    "optimizers": optimizers}, path)  # fmt: skip
+        save_policy(path, self.cfg, self.env.cfg, low=self.low.state_dict(), high=self.high.state_dict(),
+                    iteration=self.iteration, decisions=self.decisions, optimizers=optimizers)  # fmt: skip
 
     def load(self, path: str | Path) -> None:
-        ckpt = torch.load(path, map_location=self.device, weights_only=False)
+        ckpt = read_policy(path, self.device)
         self.low.load_state_dict(ckpt["low"])
         self.high.load_state_dict(ckpt["high"])
         optimizers = [o for level in (self.low, self.high) for o in level.optimizers()]

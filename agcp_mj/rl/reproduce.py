@@ -26,6 +26,7 @@ from agcp_mj.env.trace import TraceSet, load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.jobs import run_jobs
 from agcp_mj.output import machine
+from agcp_mj.rl.checkpoint import read_policy
 from agcp_mj.rl.config import ReproduceCfg, TrainCfg
 from agcp_mj.rl.evaluate import learned_policy, rule_policy, run_episodes
 from agcp_mj.rl.report import write_report
@@ -58,7 +59,7 @@ def _train_job(cfg: TrainCfg) -> int:
 
 def _finished(run: Path, iterations: int) -> bool:
     last = run / "last.pt"
-    return last.exists() and torch.load(last, map_location="cpu", weights_only=False)["iteration"] >= iterations
+    return last.exists() and read_policy(last)["iteration"] >= iterations
 
 
 def score_episodes(traces: TraceSet, env_cfg: EnvCfg, eval_seeds: int, envs: int, policies: list) -> dict:

@@ -20,6 +20,7 @@ from rsl_rl.storage import RolloutStorage
 from tensordict import TensorDict
 
 from agcp_mj.env.vec_env import AgcpVecEnv
+from agcp_mj.rl.checkpoint import read_policy, save_policy
 from agcp_mj.rl.config import (
     HppoTrainCfg,
     high_level_train_cfg,
@@ -263,19 +264,10 @@ class HierarchicalRunner:
         return self.history
 
     def save(self, path: str | Path) -> None:
-        torch.save(
-            {
-                "low": self.low.save(),
-                "high": self.high.save(),
-                "iteration": self.iteration,
-                "cfg": self.cfg,
-                "env_cfg": self.env.cfg,
-            },
-            path,
-        )
+        save_policy(path, self.cfg, self.env.cfg, low=self.low.save(), high=self.high.save(), iteration=self.iteration)
 
     def load(self, path: str | Path) -> None:
-        ckpt = torch.load(path, map_location=self.device, weights_only=False)
+        ckpt = read_policy(path, self.device)
         self.low.load(ckpt["low"], None, True)
         self.high.load(ckpt["high"], None, True)
         self.iteration = int(ckpt["iteration"])

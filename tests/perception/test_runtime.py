@@ -68,7 +68,7 @@ class _Payload:
 
 def test_a_checkpoint_that_would_run_code_is_refused_and_runs_nothing(tmp_path, capsys):
     torch.save({"version": 2, "model": {}, "model_cfg": _Payload()}, tmp_path / "evil.pt")
-    with pytest.raises(CheckpointError, match=r"evil\.pt: not a perception checkpoint"):
+    with pytest.raises(CheckpointError, match=r"evil\.pt: holds more than plain data"):
         read_checkpoint(tmp_path / "evil.pt")
     assert "ran code" not in capsys.readouterr().out
 
