@@ -59,9 +59,17 @@ def print_table(rows: list[dict], columns: list[str]) -> None:
         print("  ".join(str(r[c]).ljust(w) for c, w in zip(columns, widths, strict=True)))
 
 
+def write_text_atomic(path: Path, text: str) -> None:
+    """Writes ``text`` to a temporary file beside ``path`` and renames it into place: a kill leaves the
+    previous file or the new one, never part of one."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def write_json(path: Path | str, payload: dict) -> None:
-    """Writes ``payload`` as indented JSON (creating the folder) and says where."""
+    """Writes ``payload`` as indented JSON (creating the folder, atomically) and says where."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(payload, indent=2))
+    write_text_atomic(path, json.dumps(payload, indent=2))
     print(f"wrote {path}")

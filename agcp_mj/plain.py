@@ -55,3 +55,13 @@ def _value(hint: object, value: object) -> object:
             return tuple(_value(args[0], v) for v in value)
         return tuple(_value(a, v) for a, v in zip(args, value, strict=True)) if args else tuple(value)
     return value
+
+
+def differences(a: object, b: object, prefix: str = "") -> list[str]:
+    """The dotted names of the settings in which two plain-data configs differ (a key only one has counts)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b)):
+            out += differences(a[k], b[k], f"{prefix}{k}.") if k in a and k in b else [prefix + k]
+        return out
+    return [] if a == b else [prefix.rstrip(".")]

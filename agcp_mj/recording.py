@@ -21,7 +21,8 @@ from tqdm import tqdm
 from agcp_mj.checks import check_min
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar.config import LidarCfg
-from agcp_mj.plain import to_plain
+from agcp_mj.output import write_text_atomic
+from agcp_mj.plain import differences, to_plain
 from agcp_mj.scene.config import WorldCfg
 
 
@@ -67,26 +68,15 @@ def check_meta(out: Path, meta: dict) -> None:
     differing settings otherwise."""
     path = out / "meta.json"
     if not path.exists():
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(meta, indent=2))
-        tmp.replace(path)
+        write_text_atomic(path, json.dumps(meta, indent=2))
         return
     old = json.loads(path.read_text())
     if old != meta:
-        differ = sorted(_differences(old, meta))
+        differ = sorted(differences(old, meta))
         raise ValueError(
             f"{path}: the folder holds a recording with other settings ({', '.join(differ)}); "
             "use another --out or delete it"
         )
-
-
-def _differences(a: object, b: object, prefix: str = "") -> list[str]:
-    if isinstance(a, dict) and isinstance(b, dict):
-        out = []
-        for k in sorted(set(a) | set(b)):
-            out += _differences(a.get(k), b.get(k), f"{prefix}{k}.") if k in a and k in b else [prefix + k]
-        return out
-    return [] if a == b else [prefix.rstrip(".")]
 
 
 def record_episodes(

@@ -342,6 +342,11 @@ class TrainCfg:
     offpolicy: OffPolicyCfg = field(default_factory=OffPolicyCfg)
     """The off-policy learners' settings (their ``algo`` is set from ``algo``)."""
     progress: bool = True
+    allow_changed: bool = False
+    """Resume a run in ``out`` even where these settings differ from the run's (named when refused)."""
+
+    RUN_ONLY = ("out", "iterations", "threads", "checkpoint_every", "keep_every", "progress", "allow_changed")
+    """Settings a resumed run may change."""
 
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:

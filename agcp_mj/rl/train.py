@@ -13,14 +13,16 @@ from __future__ import annotations
 import dataclasses
 import json
 import time
-from dataclasses import asdict
+from pathlib import Path
 
 import torch
 from tqdm import tqdm
 
+from agcp_mj.checkpoints import backup_path
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
-from agcp_mj.output import to_jsonable
+from agcp_mj.output import write_text_atomic
+from agcp_mj.plain import differences, to_plain
 from agcp_mj.rl import distributed
 from agcp_mj.rl.config import OFF_POLICY_ALGOS, HppoTrainCfg, OffPolicyCfg, TrainCfg
 from agcp_mj.rl.offpolicy import OffPolicyRunner
@@ -70,6 +72,38 @@ def make_env(cfg: TrainCfg, num_envs: int, seed: int, device: str) -> AgcpVecEnv
     return AgcpVecEnv(cfg.env, source)
 
 
+def check_resume(cfg: TrainCfg) -> None:
+    """Refuses to resume the run in ``cfg.out`` with other settings than its ``config.json`` (besides
+    ``TrainCfg.RUN_ONLY``), naming them, unless ``cfg.allow_changed``."""
+    path = cfg.out / "config.json"
+    if not path.exists():
+        return
+    changed = [
+        k for k in differences(json.loads(path.read_text()), to_plain(cfg)) if k.split(".")[0] not in cfg.RUN_ONLY
+    ]
+    if changed and not cfg.allow_changed:
+        raise ValueError(f"{cfg.out}: resuming a run made with other settings ({', '.join(changed)}); use another "
+                         "--out, or --allow-changed to resume with these")  # fmt: skip
+    if changed:
+        print(f"{cfg.out}: resuming with changed settings: {', '.join(changed)}")
+
+
+def keep_metrics(path: Path, iterations: int) -> None:
+    """Drops the rows of ``metrics.jsonl`` from iteration ``iterations`` on (and a line cut short by a
+    kill): a resumed run logs those iterations again."""
+    if not path.exists():
+        return
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if row.get("iteration", -1) < iterations:
+            rows.append(line)
+    write_text_atomic(path, "".join(r + "\n" for r in rows))
+
+
 def train_hierarchical(cfg: TrainCfg) -> list[dict]:
     """Trains (or resumes) and returns the per-iteration metrics of this run. Under torchrun every process
     trains on its own envs (seeds offset by rank) and rank 0 logs the means over processes and checkpoints
@@ -81,16 +115,21 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed + RANK_SEED * info.rank)
+    last = cfg.out / "last.pt"
+    resuming = last.exists() or backup_path(last).exists()
     if info.is_main:
         cfg.out.mkdir(parents=True, exist_ok=True)
-        (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
+        if resuming:
+            check_resume(cfg)
+        write_text_atomic(cfg.out / "config.json", json.dumps(to_plain(cfg), indent=2))
     env_seed = cfg.seed + RANK_SEED * info.rank
     runner_cfg = algo_cfg(cfg)
     env = make_env(cfg, runner_cfg.num_envs, env_seed, device)
     runner = build_runner(env, runner_cfg, device=device, dist=info, seed=cfg.seed)
-    last = cfg.out / "last.pt"
-    if last.exists():
+    if resuming:
         runner.load(last)
+        if info.is_main:
+            keep_metrics(cfg.out / "metrics.jsonl", runner.iteration)
         # fresh episode draws for the remaining iterations (a resumed run is not bit-identical to an
         # uninterrupted one: the env's generators are not checkpointed)
         env.source.reseed(env_seed + 1_000_003 * runner.iteration)

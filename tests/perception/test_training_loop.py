@@ -83,7 +83,7 @@ def test_a_tiny_training_run_lowers_the_loss_and_writes_its_outputs(tiny_data, t
 def test_resuming_is_bit_identical_to_an_uninterrupted_run(tiny_data, tmp_path):
     whole = load_model(train(train_cfg(tiny_data, tmp_path / "whole")))
     stopped = train(train_cfg(tiny_data, tmp_path / "parts", stop_at_step=14))
-    assert stopped.name == "last.pt" and torch.load(stopped, weights_only=False)["step"] == 14
+    assert stopped.name == "last.pt" and torch.load(stopped, weights_only=True)["step"] == 14
     parts = load_model(train(train_cfg(tiny_data, tmp_path / "parts")))
     for (name, a), b in zip(whole.state_dict().items(), parts.state_dict().values(), strict=True):
         assert torch.equal(a, b), name
@@ -102,7 +102,7 @@ def test_checkpoints_round_trip_and_export_halves_the_file(tiny_data, tmp_path):
     with torch.no_grad():
         c = load_model(small).encode(frame.points, frame.types).head
     assert torch.allclose(a, c, atol=0.05 * float(a.abs().max()))
-    bad = torch.load(small, weights_only=False) | {"version": 99}
+    bad = torch.load(small, weights_only=True) | {"version": 99}
     torch.save(bad, tmp_path / "bad.pt")
     with pytest.raises(ValueError, match="checkpoint version 99"):
         load_model(tmp_path / "bad.pt")

@@ -68,4 +68,4 @@ def test_agcp_train_runs_under_torchrun(tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
     lines = (out / "metrics.jsonl").read_text().splitlines()
     assert len(lines) == 2  # rank 0 alone logs (the means over both processes)
-    assert torch.load(out / "last.pt", weights_only=False)["iteration"] == 2
+    assert torch.load(out / "last.pt", weights_only=True)["iteration"] == 2

@@ -63,7 +63,7 @@ def test_agcp_train_writes_its_run_and_resumes(tmp_path):
     assert [r["iteration"] for r in rows] == [2]
     lines = (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
     assert len(lines) == 3 and (tmp_path / "run" / "config.json").exists() and any((tmp_path / "run" / "tb").iterdir())
-    assert torch.load(tmp_path / "run" / "last.pt", weights_only=False)["iteration"] == 3
+    assert torch.load(tmp_path / "run" / "last.pt", weights_only=True)["iteration"] == 3
     assert [p.name for p in sorted((tmp_path / "run").glob("it_*.pt"))] == ["it_0002.pt"]  # kept after 2 iterations
     with pytest.raises(ValueError, match="unknown learner"):
         TrainCfg(algo="not-a-learner")
