@@ -290,7 +290,7 @@ def overview(noun: str | None = None) -> str:
         previous = group
         summary = COMMANDS[name].summary
         lines.append(f"  {name.ljust(width)}{summary[:100] + ('...' if len(summary) > 100 else '')}")
-    lines += ["", "global options: --world.preset NAME (a preset's world as the defaults), --verbose"]
+    lines += ["", "global options: --world.preset NAME (a preset's world as the defaults), --verbose, --debug"]
     return "\n".join(lines)
 
 
@@ -372,17 +372,55 @@ def parse(name: str, args: list[str]) -> object:
     return tyro.cli(cls, args=args, default=default, prog=f"agcp {name}", description=inspect.cleandoc(doc or ""))
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Entry point of the ``agcp`` console script."""
-    args = sys.argv[1:] if argv is None else list(argv)
-    verbose = "--verbose" in args
-    args = [a for a in args if a != "--verbose"]
-    name, rest = find_command(args)
-    cfg = parse(name, rest)
-    from agcp_mj.verbosity import set_verbose
+OUTPUT_FIELDS = ("out", "root", "export", "results", "doc")
+"""Config fields that name where a command writes: checked writable before the work starts."""
 
-    set_verbose(verbose)
-    COMMANDS[name].run(cfg)
+
+def check_outputs(cfg: object) -> None:
+    """Creates the output folders of ``cfg`` (the folder of an output file) and writes a probe file in each,
+    so that a path that cannot be written fails now, not after the work."""
+    for name in OUTPUT_FIELDS:
+        path = getattr(cfg, name, None)
+        if path is None:
+            continue
+        folder = path.parent if path.suffix else path
+        existing = next(p for p in (folder, *folder.parents) if p.exists())
+        if not existing.is_dir():
+            raise NotADirectoryError(f"--{name} {path}: {existing} is a file, not a folder")
+        probe = folder / ".agcp-write-check"
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            probe.write_text("")
+            probe.unlink()
+        except OSError as exc:
+            raise OSError(f"--{name.replace('_', '-')} {path}: cannot be written ({exc.strerror or exc})") from None
+
+
+def is_user_error(exc: BaseException) -> bool:
+    """Errors of the project's own checks, bad inputs and the file system (one line each on the command
+    line); anything else is a bug and keeps its traceback."""
+    return isinstance(exc, ValueError | OSError) or type(exc).__name__ == "SimulationError"
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``agcp`` console script. An error of the user's input or the file system prints
+    one line and exits with status 2 (``--debug``: the traceback instead)."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    verbose, debug = "--verbose" in args, "--debug" in args
+    args = [a for a in args if a not in ("--verbose", "--debug")]
+    name, rest = find_command(args)
+    try:
+        cfg = parse(name, rest)
+        check_outputs(cfg)
+        from agcp_mj.verbosity import set_verbose
+
+        set_verbose(verbose)
+        COMMANDS[name].run(cfg)
+    except Exception as exc:
+        if debug or not is_user_error(exc):
+            raise
+        print(f"error: {' '.join(str(exc).split())} (--debug shows where)", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 if __name__ == "__main__":

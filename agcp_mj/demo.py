@@ -154,7 +154,7 @@ def run_demo(cfg: DemoCfg) -> dict:
             u.name: float(e) for u, e in zip(world.plan.uavs, world.uav_tracking_rms_m(), strict=True)
         },
         "mujoco_warnings": world.warnings(),
-        "lidar": lidar.summary() if lidar is not None else None,
+        "lidar": lidar.summary() if lidar is not None and lidar.returns else None,
         "decisions": None
         if core is None
         else {

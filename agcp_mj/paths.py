@@ -30,6 +30,21 @@ def portable_path(path: str | Path) -> str:
         return str(path)
 
 
+def read_npz(path: str | Path, what: str, error: type[Exception] = ValueError) -> dict:
+    """Every array of an ``.npz`` file (no pickled objects); ``error`` naming the file and ``what`` it
+    should have been when it is missing, cut short, corrupt or not an ``.npz`` at all."""
+    import zipfile
+    import zlib
+
+    import numpy as np
+
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            return {k: f[k] for k in f.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        raise error(f"{path}: cannot be read as {what} ({type(exc).__name__}: {exc})") from None
+
+
 def episode_files(folder: str | Path) -> list[Path]:
     """The ``episode_*.npz`` files of a folder in name order, without the ``.tmp.npz`` of unfinished ones
     (datasets and traces are written to a temporary file and renamed when complete)."""

@@ -34,7 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agcp_mj.paths import episode_files
+from agcp_mj.paths import episode_files, read_npz
 from agcp_mj.perception.operating_points import OperatingPoints, operating_point
 
 TRACE_VERSION = 1
@@ -135,11 +135,7 @@ def save_trace(path: str | Path, data: dict[str, np.ndarray]) -> Path:
 
 def load_trace(path: str | Path) -> dict[str, np.ndarray]:
     """One validated episode."""
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-    except (OSError, ValueError) as exc:
-        raise TraceError(f"{path}: cannot be read as a trace ({exc})") from exc
+    data = read_npz(path, "a trace", TraceError)
     validate(data, str(path))
     return data
 

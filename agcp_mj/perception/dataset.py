@@ -28,6 +28,7 @@ import numpy as np
 
 from agcp_mj.agents import type_code
 from agcp_mj.lidar import Scan, WorldLidar
+from agcp_mj.paths import read_npz
 from agcp_mj.perception.config import BevGridCfg, DatasetCfg
 from agcp_mj.recording import compile_lidar, record_episodes, recording_meta
 from agcp_mj.scene import World
@@ -183,8 +184,7 @@ REQUIRED = (
 
 def load_episode(path: str | Path) -> Episode:
     """Loads and checks an episode file; a wrong version or a missing field raises ``ValueError``."""
-    with np.load(path) as f:
-        data = {k: f[k] for k in f.files}
+    data = read_npz(path, "a dataset episode")
     missing = [k for k in REQUIRED if k not in data]
     if missing:
         raise ValueError(f"{path}: not an agcp-mj dataset episode (missing {', '.join(missing)})")

@@ -381,6 +381,12 @@ class EvalCfg:
     out: Path | None = None
     """JSON file for the results."""
 
+    def __post_init__(self) -> None:
+        check_min(self, ("envs",), 1)
+        check_min(self, ("seed",), 0)
+        unknown = [p for p in self.policies if p not in POLICIES]
+        check(not unknown, self, "policies", f"unknown {unknown}; known: {', '.join(POLICIES)}")
+
 
 @dataclass(frozen=True, kw_only=True)
 class ExportCfg:
