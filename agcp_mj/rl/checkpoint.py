@@ -34,3 +34,34 @@ def read_policy(path: str | Path, map_location: str | torch.device = "cpu") -> d
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"{path}: its configs do not load ({exc})") from None
     return ckpt
+
+
+def env_state(env: object) -> dict:
+    """What a trace-mode training run needs to continue exactly where it stopped: every tensor and generator
+    of the vec env, its decision core and its slot source, and torch's global generator (the policies'
+    sampling)."""
+    parts = {"env": env, "core": env.core, "source": env.source}
+    return {"torch_rng": torch.get_rng_state(), **{name: _tensors(obj) for name, obj in parts.items()}}
+
+
+def load_env_state(env: object, state: dict) -> None:
+    """Puts ``env`` (and torch's global generator) back into a state of ``env_state``."""
+    torch.set_rng_state(state["torch_rng"])
+    for name, obj in {"env": env, "core": env.core, "source": env.source}.items():
+        for key, value in state[name].items():
+            current = getattr(obj, key)
+            if isinstance(current, torch.Generator):
+                current.set_state(value["generator_state"])
+            else:
+                setattr(obj, key, value.to(current.device))
+    env.core._cache = None  # recomputed from the restored state
+
+
+def _tensors(obj: object) -> dict:
+    out = {}
+    for key, value in vars(obj).items():
+        if isinstance(value, torch.Tensor):
+            out[key] = value
+        elif isinstance(value, torch.Generator):
+            out[key] = {"generator_state": value.get_state()}
+    return out

@@ -209,12 +209,15 @@ class OffPolicyRunner:
                 print(f"[{cfg.algo}] it {row['iteration']:4d}  T {row['tchebycheff']:.3f}  eps {self.epsilon:.2f}")
         return self.history
 
-    def save(self, path: str | Path) -> None:
+    def save(self, path: str | Path, **extra: object) -> None:
+        """Both levels, their optimizers, the counters and ``extra`` as a policy checkpoint (not the replay
+        buffers: a resumed run refills them)."""
         optimizers = [o.state_dict() for level in (self.low, self.high) for o in level.optimizers()]
         save_policy(path, self.cfg, self.env.cfg, low=self.low.state_dict(), high=self.high.state_dict(),
-                    iteration=self.iteration, decisions=self.decisions, optimizers=optimizers)  # fmt: skip
+                    iteration=self.iteration, decisions=self.decisions, optimizers=optimizers, **extra)  # fmt: skip
 
-    def load(self, path: str | Path) -> None:
+    def load(self, path: str | Path) -> dict:
+        """Restores both levels, their optimizers and the counters; returns the whole checkpoint."""
         ckpt = read_policy(path, self.device)
         self.low.load_state_dict(ckpt["low"])
         self.high.load_state_dict(ckpt["high"])
@@ -222,6 +225,7 @@ class OffPolicyRunner:
         for o, state in zip(optimizers, ckpt["optimizers"], strict=True):
             o.load_state_dict(state)
         self.iteration, self.decisions = int(ckpt["iteration"]), int(ckpt["decisions"])
+        return ckpt
 
     @torch.no_grad()
     def act(self, obs: TensorDict) -> torch.Tensor:

@@ -263,14 +263,18 @@ class HierarchicalRunner:
                 )
         return self.history
 
-    def save(self, path: str | Path) -> None:
-        save_policy(path, self.cfg, self.env.cfg, low=self.low.save(), high=self.high.save(), iteration=self.iteration)
+    def save(self, path: str | Path, **extra: object) -> None:
+        """Both levels, the iteration and ``extra`` (e.g. the env's state) as a policy checkpoint."""
+        save_policy(path, self.cfg, self.env.cfg, low=self.low.save(), high=self.high.save(), iteration=self.iteration,
+                    **extra)  # fmt: skip
 
-    def load(self, path: str | Path) -> None:
+    def load(self, path: str | Path) -> dict:
+        """Restores both levels and the iteration; returns the whole checkpoint."""
         ckpt = read_policy(path, self.device)
         self.low.load(ckpt["low"], None, True)
         self.high.load(ckpt["high"], None, True)
         self.iteration = int(ckpt["iteration"])
+        return ckpt
 
     @torch.no_grad()
     def act(self, obs: TensorDict) -> torch.Tensor:

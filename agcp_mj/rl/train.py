@@ -24,6 +24,7 @@ from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.output import write_text_atomic
 from agcp_mj.plain import differences, to_plain
 from agcp_mj.rl import distributed
+from agcp_mj.rl.checkpoint import env_state, load_env_state
 from agcp_mj.rl.config import OFF_POLICY_ALGOS, HppoTrainCfg, OffPolicyCfg, TrainCfg
 from agcp_mj.rl.offpolicy import OffPolicyRunner
 from agcp_mj.rl.runner import HierarchicalRunner
@@ -126,14 +127,20 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
     runner_cfg = algo_cfg(cfg)
     env = make_env(cfg, runner_cfg.num_envs, env_seed, device)
     runner = build_runner(env, runner_cfg, device=device, dist=info, seed=cfg.seed)
+    exact = cfg.mode == "trace" and cfg.algo not in OFF_POLICY_ALGOS
     if resuming:
-        runner.load(last)
+        ckpt = runner.load(last)
         if info.is_main:
             keep_metrics(cfg.out / "metrics.jsonl", runner.iteration)
-        # fresh episode draws for the remaining iterations (a resumed run is not bit-identical to an
-        # uninterrupted one: the env's generators are not checkpointed)
-        env.source.reseed(env_seed + 1_000_003 * runner.iteration)
-        env.core.reset(torch.arange(env.num_envs, device=env.device))
+        if exact and "env_state" in ckpt:  # where the run stopped: its curve goes on as if never stopped
+            load_env_state(env, ckpt["env_state"])
+        else:  # live worlds and replay buffers are not checkpointed: fresh episodes for what is left
+            env.source.reseed(env_seed + 1_000_003 * runner.iteration)
+            env.core.reset(torch.arange(env.num_envs, device=env.device))
+
+    def save(path: Path) -> None:
+        runner.save(path, **({"env_state": env_state(env)} if exact else {}))
+
     runner.planned_iterations = cfg.iterations
     todo = max(cfg.iterations - runner.iteration, 0)
     rows = []
@@ -155,11 +162,11 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
                 if key != "iteration":
                     writer.add_scalar(key if "/" in key else f"Train/{key}", value, row["iteration"])
             if runner.iteration % cfg.checkpoint_every == 0:
-                runner.save(last)
+                save(last)
             if cfg.keep_every and runner.iteration % cfg.keep_every == 0:
-                runner.save(cfg.out / f"it_{runner.iteration:04d}.pt")
+                save(cfg.out / f"it_{runner.iteration:04d}.pt")
     if info.is_main:
-        runner.save(last)
+        save(last)
         writer.close()
         log.close()
     distributed.teardown(info)

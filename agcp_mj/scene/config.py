@@ -15,6 +15,7 @@ from typing import Annotated
 import tyro
 
 from agcp_mj.checks import check, check_choice, check_min, check_range
+from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.paths import asset_path
 
 UAV_MODES = ("escort", "patrol")
@@ -392,3 +393,6 @@ class ValidateCfg:
     """Also compose a world on each scene with ``world`` (agents spawned) and check the spawn."""
     world: WorldCfg = field(default_factory=WorldCfg)
     """World settings for the build check (its ``scene`` is replaced by each file)."""
+    lidar: LidarCfg = field(default_factory=LidarCfg)
+    """LiDAR settings of the build check: every agent's sensor is set up on the composed world, which refuses
+    geoms it cannot scan (heightfields in a scanned geom group)."""

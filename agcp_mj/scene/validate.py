@@ -1,10 +1,12 @@
 """``agcp scene validate``: scene files checked against the conventions of docs/scene-authoring.md and,
-optionally, composed into a world."""
+optionally, composed into a world whose every LiDAR is set up (what ``agcp demo`` and the recordings do
+first)."""
 
 from __future__ import annotations
 
 import sys
 
+from agcp_mj.lidar import WorldLidar
 from agcp_mj.scene.config import ValidateCfg
 from agcp_mj.scene.scenefile import SceneError, SceneInfo, read_scene
 from agcp_mj.scene.world import World
@@ -24,9 +26,11 @@ def validate_scenes(cfg: ValidateCfg) -> None:
             print(f"{path}: OK: {_scene_summary(info)}")
             if cfg.build:
                 world = World.from_mjcf(path, cfg.world)
+                lidar = WorldLidar(world, cfg.lidar)
                 print(
                     f"{path}: OK: composed world with {len(world.plan.vehicles)} vehicles, "
-                    f"{len(world.plan.uavs)} UAVs, {len(world.plan.rsus)} RSUs ({world.model.nbody} bodies)"
+                    f"{len(world.plan.uavs)} UAVs, {len(world.plan.rsus)} RSUs ({world.model.nbody} bodies), "
+                    f"{len(lidar.agents)} LiDARs"
                 )
         except (SceneError, ValueError) as exc:
             failed += 1

@@ -43,3 +43,15 @@ def test_a_resume_with_another_objective_is_refused_naming_it(run):
     train_hierarchical(dataclasses.replace(other, allow_changed=True))
     assert _iterations(run) == [0, 1, 2]
     assert json.loads((run.out / "config.json").read_text())["env"]["weights"] == [1.0, 5.0]
+
+
+def test_a_resumed_run_follows_the_uninterrupted_curve_exactly(run, tmp_path):
+    def curve(cfg: TrainCfg) -> list[dict]:
+        rows = [json.loads(line) for line in (cfg.out / "metrics.jsonl").read_text().splitlines()]
+        return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
+
+    whole = dataclasses.replace(run, out=tmp_path / "whole", iterations=4)
+    train_hierarchical(whole)
+    train_hierarchical(dataclasses.replace(run, iterations=2))  # stopped after its checkpoint at 2
+    train_hierarchical(dataclasses.replace(run, iterations=4))  # and resumed
+    assert curve(run) == curve(whole)

@@ -158,6 +158,17 @@ def test_validate_command(tmp_path, capsys):
     assert exit_info.value.code == 1
     assert "bad.xml: no lane" in capsys.readouterr().err
     main(["scene", "validate", str(asset_path("scenes", "expressway.xml"))])
+    # a heightfield the LiDAR would have to scan: refused here, not by the first demo on it
+    hill = '<geom name="hill" type="hfield" hfield="hill" pos="150 30 0" group="0"/>'
+    xml = scene_xml(LANE, road=ROAD, body=hill).replace(
+        "<worldbody>", '<asset><hfield name="hill" nrow="2" ncol="2" size="5 5 1 0.1"/></asset><worldbody>'
+    )
+    small = ["--world.traffic.ego-lane", "main", "--world.traffic.num-cavs", "1", "--world.traffic.num-background",
+             "2", "--world.uav.num-uavs", "0", "--world.rsu.num-rsus", "0"]  # fmt: skip
+    with pytest.raises(SystemExit) as exit_info:
+        main(["scene", "validate", str(write_scene(tmp_path, xml, "hill.xml")), *small])
+    assert exit_info.value.code == 1
+    assert "heightfield geoms are not supported (geom 'hill')" in capsys.readouterr().err
 
 
 def _junction_scene(tmp_path, lanes: dict, custom: str = "", body: str = ""):
