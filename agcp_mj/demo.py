@@ -12,7 +12,7 @@ import numpy as np
 from tqdm import tqdm
 
 from agcp_mj.env.config import DemoCfg
-from agcp_mj.output import to_jsonable
+from agcp_mj.output import to_jsonable, write_text_atomic
 from agcp_mj.scene import World
 
 
@@ -170,8 +170,8 @@ def run_demo(cfg: DemoCfg) -> dict:
     _print_summary(summary, agents, cfg)
     if cfg.out is not None:
         cfg.out.mkdir(parents=True, exist_ok=True)
-        (cfg.out / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=2))
-        (cfg.out / "config.json").write_text(json.dumps(to_jsonable(asdict(cfg)), indent=2))
+        write_text_atomic(cfg.out / "summary.json", json.dumps(to_jsonable(summary), indent=2))
+        write_text_atomic(cfg.out / "config.json", json.dumps(to_jsonable(asdict(cfg)), indent=2))
     return summary
 
 

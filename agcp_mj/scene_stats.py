@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -36,7 +35,7 @@ from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
 from agcp_mj.comm.visibility import cav_link_states
 from agcp_mj.jobs import run_jobs
 from agcp_mj.lidar import WorldLidar
-from agcp_mj.output import machine, print_table, to_jsonable
+from agcp_mj.output import machine, print_table, to_jsonable, write_text_atomic
 from agcp_mj.perception.config import BevGridCfg
 from agcp_mj.perception.dataset import in_ego_grid, vehicle_hits
 from agcp_mj.presets import PRESET_SUMMARIES, world_preset
@@ -116,9 +115,7 @@ def _job(job: tuple[ScenarioStatsCfg, str, int, Path]) -> int:
         "red_crossings": len(world.controller.stop_lines.red_crossings),
         "warnings": world.warnings(),
     }
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(to_jsonable(result)))
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(to_jsonable(result)))
     return 1
 
 
@@ -186,7 +183,7 @@ def run_scenario_stats(cfg: ScenarioStatsCfg) -> dict:
     meta = cfg.out / "meta.json"
     if meta.exists() and json.loads(meta.read_text()) != to_jsonable(key):
         raise ValueError(f"{meta}: the folder holds statistics made with other settings; use another --out")
-    meta.write_text(json.dumps(to_jsonable(key), indent=2))
+    write_text_atomic(meta, json.dumps(to_jsonable(key), indent=2))
     jobs = [(cfg, p, cfg.seed + k, parts_dir / f"{p}_seed{cfg.seed + k}.json")
             for p in cfg.presets for k in range(cfg.seeds)]  # fmt: skip
     todo = [j for j in jobs if not part_is_current(j[3], j[1], j[2])]
@@ -198,12 +195,12 @@ def run_scenario_stats(cfg: ScenarioStatsCfg) -> dict:
     summary = summarize([json.loads(j[3].read_text()) for j in jobs])
     payload = {"benchmark": "scene-stats", "machine": machine(), "config": to_jsonable(key) | {
         "presets": list(cfg.presets), "seeds": cfg.seeds, "seed": cfg.seed}, "presets": summary}  # fmt: skip
-    (cfg.out / "scenarios.json").write_text(json.dumps(payload, indent=2))
+    write_text_atomic(cfg.out / "scenarios.json", json.dumps(payload, indent=2))
     _print(summary)
     print(f"wrote {cfg.out / 'scenarios.json'}")
     if cfg.doc is not None:
         cfg.doc.parent.mkdir(parents=True, exist_ok=True)
-        cfg.doc.write_text(scenarios_markdown(payload, cfg))
+        write_text_atomic(cfg.doc, scenarios_markdown(payload, cfg))
         print(f"wrote {cfg.doc}")
     return payload
 

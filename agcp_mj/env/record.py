@@ -18,6 +18,7 @@ import torch
 from agcp_mj.env.config import TraceGenCfg, TraceMergeCfg
 from agcp_mj.env.live import LiveSource
 from agcp_mj.env.trace import TRACE_VERSION, TraceError, load_trace, merge_traces, save_trace, trace_paths
+from agcp_mj.output import write_text_atomic
 from agcp_mj.paths import portable_path
 from agcp_mj.perception.runtime import checkpoint_points, load_detector, resolve_device, weights_sha256
 from agcp_mj.perception.subsets import SubsetFuser, all_subsets, subset_aps
@@ -106,5 +107,5 @@ def merge_trace_sets(cfg: TraceMergeCfg) -> list[Path]:
         out.append(save_trace(cfg.out / name, merged))
     metas = [json.loads(m.read_text()) if (m := s / "meta.json").exists() else None for s in cfg.sets]
     meta = {"trace_version": TRACE_VERSION, "merged_from": [portable_path(s) for s in cfg.sets], "metas": metas}
-    (cfg.out / "meta.json").write_text(json.dumps(meta, indent=2))
+    write_text_atomic(cfg.out / "meta.json", json.dumps(meta, indent=2))
     return out

@@ -21,7 +21,7 @@ from dataclasses import asdict
 import torch
 from tqdm import tqdm
 
-from agcp_mj.output import to_jsonable
+from agcp_mj.output import to_jsonable, write_text_atomic
 from agcp_mj.perception.ap import APAccumulator
 from agcp_mj.perception.config import BevGridCfg, PerceptionEvalCfg
 from agcp_mj.perception.detector import decode
@@ -136,7 +136,7 @@ def evaluate(cfg: PerceptionEvalCfg) -> dict:
         result |= {"data": str(cfg.data), "frames": len(frames), **_cooperative_results(model, frames, cfg, device)}
     if cfg.out is not None:
         cfg.out.parent.mkdir(parents=True, exist_ok=True)
-        cfg.out.write_text(json.dumps(result, indent=2))
+        write_text_atomic(cfg.out, json.dumps(result, indent=2))
     return result
 
 

@@ -16,6 +16,7 @@ import time
 
 import torch
 
+from agcp_mj.output import write_text_atomic
 from agcp_mj.perception.config import PerceptionEvalCfg, PerceptionTrainCfg, PipelineCfg
 from agcp_mj.perception.dataset import generate_dataset
 from agcp_mj.perception.evaluate import evaluate, report_table
@@ -110,6 +111,6 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
         result = json.loads(e.out.read_text())
         results[f] = result
         dst = export_model(c.out / "model.pt", cfg.export / f"perception_{f}.pt", evaluation=result)
-        (cfg.export / f"perception_{f}.eval.json").write_text(json.dumps(result, indent=2))
+        write_text_atomic(cfg.export / f"perception_{f}.eval.json", json.dumps(result, indent=2))
         print(f"\n## {f} fusion ({dst}, {dst.stat().st_size / 1e6:.2f} MB)\n\n{report_table(result)}")
     return results

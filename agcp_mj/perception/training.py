@@ -28,6 +28,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
+from agcp_mj.output import write_text_atomic
 from agcp_mj.perception.config import PerceptionTrainCfg
 from agcp_mj.perception.model import CoopDetector
 from agcp_mj.perception.runtime import device_name, read_checkpoint, resolve_device, save_checkpoint
@@ -95,7 +96,7 @@ def train(cfg: PerceptionTrainCfg) -> Path:
     t0 = time.monotonic()
     device = resolve_device(cfg.device)
     cfg.out.mkdir(parents=True, exist_ok=True)
-    (cfg.out / "config.json").write_text(json.dumps(to_plain(cfg), indent=2))
+    write_text_atomic(cfg.out / "config.json", json.dumps(to_plain(cfg), indent=2))
     frames = load_frames(episode_paths(cfg.data), device, cfg.model.heights)
     print(f"[train] {cfg.out}: {len(frames)} frames on {device} after {time.monotonic() - t0:.0f} s", flush=True)
     torch.manual_seed(cfg.seed)  # parameter initialization

@@ -17,7 +17,7 @@ import torch
 from agcp_mj.env.policies import FixedRulePolicy
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
-from agcp_mj.output import print_table
+from agcp_mj.output import print_table, write_text_atomic
 from agcp_mj.rl.checkpoint import read_policy
 from agcp_mj.rl.config import EvalCfg
 from agcp_mj.rl.train import build_runner
@@ -94,6 +94,7 @@ def evaluate_policies(cfg: EvalCfg) -> dict[str, dict[str, float]]:
     print_table(rows, ["policy", "AP", "latency ms", "Tchebycheff", "partners"])
     if cfg.out is not None:
         cfg.out.parent.mkdir(parents=True, exist_ok=True)
-        cfg.out.write_text(json.dumps({"traces": str(cfg.traces), "mask_ratio": cfg.env.mask_ratio, "seed": cfg.seed,
-                                       "envs": cfg.envs, "results": results}, indent=2))  # fmt: skip
+        payload = {"traces": str(cfg.traces), "mask_ratio": cfg.env.mask_ratio, "seed": cfg.seed, "envs": cfg.envs,
+                   "results": results}  # fmt: skip
+        write_text_atomic(cfg.out, json.dumps(payload, indent=2))
     return results

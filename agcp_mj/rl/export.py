@@ -19,6 +19,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from agcp_mj.output import write_text_atomic
 from agcp_mj.rl.checkpoint import read_policy
 from agcp_mj.rl.config import ExportCfg
 from agcp_mj.rl.runner import HierarchicalRunner
@@ -95,12 +96,13 @@ def export_policies(cfg: ExportCfg) -> dict[str, Path]:
                 verbose=False,
             )
             written[f"{name}.onnx"] = out / f"{name}.onnx"
-    (out / "policies.json").write_text(
+    write_text_atomic(
+        out / "policies.json",
         json.dumps(
             {name: {"inputs": inputs, "output": output} for name, (_, inputs, output) in levels.items()}
             | {"learner": runner.cfg.learner, "intervals": list(env_cfg.intervals), "checkpoint": str(cfg.checkpoint)},
             indent=2,
-        )
+        ),
     )
     for path in written.values():
         print(f"wrote {path}")

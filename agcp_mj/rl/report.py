@@ -9,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+from agcp_mj.output import write_text_atomic
 from agcp_mj.rl import paper
 from agcp_mj.rl.config import ReproduceCfg
 from agcp_mj.rl.rows import Cell, summarize
@@ -168,7 +169,7 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
         lines += [f"![{p.stem}](results/{p.name})" for p in pngs]
         lines += [""]
     cfg.results.parent.mkdir(parents=True, exist_ok=True)
-    cfg.results.write_text("\n".join(lines))
+    write_text_atomic(cfg.results, "\n".join(lines))
     print(f"wrote {cfg.results}")
     return cfg.results
 

@@ -25,7 +25,7 @@ from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.trace import TraceSet, load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.jobs import run_jobs
-from agcp_mj.output import machine
+from agcp_mj.output import machine, write_text_atomic
 from agcp_mj.rl.checkpoint import read_policy
 from agcp_mj.rl.config import ReproduceCfg, TrainCfg
 from agcp_mj.rl.evaluate import learned_policy, rule_policy, run_episodes
@@ -134,7 +134,7 @@ def run_reproduce(cfg: ReproduceCfg) -> dict[str, dict]:
             else:
                 runs = [cfg.out / "runs" / c.run_key(s) for s in cfg.train_seeds] if c.algo else []
                 evals[key] = evaluate_cell(c, cfg, runs)
-                path.write_text(json.dumps(evals[key]))
+                write_text_atomic(path, json.dumps(evals[key]))
     meta = {"train_s": train_s, "total_s": time.monotonic() - t0, "machine": machine(),
             "missing": {k: str(v) for k, v in missing.items()}}  # fmt: skip
     write_report(cfg, rows, skipped, evals, meta)
