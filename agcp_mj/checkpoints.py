@@ -15,6 +15,7 @@ import contextlib
 import dataclasses
 import os
 import pickle
+import shutil
 import sys
 import zipfile
 from pathlib import Path
@@ -48,11 +49,21 @@ def save_checkpoint(path: str | Path, kind: str, version: int, backup: bool = Fa
     except (OSError, RuntimeError) as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
-        raise CheckpointError(f"{path}: could not be written ({exc}); the previous file is kept") from None
+        free = _free_mb(path.parent)
+        disk = f"; {free:.0f} MB free on its disk" if free is not None else ""
+        raise CheckpointError(f"{path}: could not be written ({' '.join(str(exc).split())}{disk}); the previous "
+                              "file is kept") from None  # fmt: skip
     if backup and path.exists():
         os.replace(path, backup_path(path))
     os.replace(tmp, path)
     return path
+
+
+def _free_mb(folder: Path) -> float | None:
+    try:
+        return shutil.disk_usage(folder).free / 1e6
+    except OSError:
+        return None
 
 
 def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") -> dict:

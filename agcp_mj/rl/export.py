@@ -60,8 +60,8 @@ def export_policies(cfg: ExportCfg) -> dict[str, Path]:
     from agcp_mj.env.trace import load_trace_set
     from agcp_mj.env.vec_env import AgcpVecEnv
 
+    saved = read_policy(cfg.checkpoint)  # refuses a file that is not a learner's checkpoint, by name
     traces = cfg.traces or Path(json.loads((cfg.checkpoint.parent / "config.json").read_text())["traces"])
-    saved = read_policy(cfg.checkpoint)
     env_cfg = saved.get("env_cfg", EnvCfg())
     env = AgcpVecEnv.from_traces(load_trace_set(traces), env_cfg, num_envs=2)
     if not hasattr(saved["cfg"], "low_model"):

@@ -22,6 +22,7 @@ Entities (world frame, Z up, metres; timelines ``slot`` (sequence) and ``sim_tim
 from __future__ import annotations
 
 import dataclasses
+import os
 import uuid
 from pathlib import Path
 
@@ -312,7 +313,8 @@ def record_episode(cfg: ViewCfg, slot_log: list | None = None) -> Path:
 
     cfg.out.parent.mkdir(parents=True, exist_ok=True)
     rec = rr.RecordingStream("agcp-mj", recording_id=str(uuid.UUID(int=cfg.seed)), send_properties=False)
-    sinks = [rr.FileSink(str(cfg.out))] + ([rr.GrpcSink(cfg.connect)] if cfg.connect else [])
+    partial = cfg.out.with_name(cfg.out.name + ".tmp")  # renamed to cfg.out once the episode is complete
+    sinks = [rr.FileSink(str(partial))] + ([rr.GrpcSink(cfg.connect)] if cfg.connect else [])
     rec.set_sinks(*sinks, default_blueprint=blueprint(names[1:], live=cfg.traces is None))
     rec.set_log_time_enabled(False)
     recorder = EpisodeRecorder(rec, env.core, cfg, names, types, scene_world)
@@ -329,4 +331,5 @@ def record_episode(cfg: ViewCfg, slot_log: list | None = None) -> Path:
             break
     rec.flush()
     rec.disconnect()
+    os.replace(partial, cfg.out)
     return cfg.out
