@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from agcp_mj.checks import check_min
+from agcp_mj.checks import check, check_min
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.paths import asset_path
@@ -83,6 +83,11 @@ class LidarBenchCfg:
     lidar: LidarCfg = field(default_factory=LidarCfg)
     """Caster settings (``device`` is overridden by the field above)."""
 
+    def __post_init__(self) -> None:
+        check(len(self.worlds) > 0 and min(self.worlds) >= 1, self, "worlds", f"needs counts >= 1, got {self.worlds}")
+        check_min(self, ("repeats",), 1)
+        check_min(self, ("warmup_slots", "seed"), 0)
+
 
 @dataclass(frozen=True, kw_only=True)
 class PerceptionBenchCfg:
@@ -102,6 +107,10 @@ class PerceptionBenchCfg:
     world: WorldCfg = field(default_factory=WorldCfg)
     """The world of the frame (its seed: ``seed``); ``--world.preset`` picks a preset."""
     out: Path = Path("outputs/bench/perception.json")
+
+    def __post_init__(self) -> None:
+        check_min(self, ("slots", "repeats"), 1)
+        check_min(self, ("seed",), 0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -142,6 +151,17 @@ class SubsetBenchCfg:
     chunk: int = 16
     out: Path = Path("outputs/bench/subsets.json")
 
+    def __post_init__(self) -> None:
+        check_min(self, ("slots", "threads", "chunk"), 1)
+        check_min(self, ("world_seed",), 0)
+        ratios = self.mask_ratios
+        check(
+            len(ratios) > 0 and all(0.0 <= r < 1.0 for r in ratios),
+            self,
+            "mask_ratios",
+            f"needs ratios in [0, 1), got {ratios}",
+        )
+
 
 @dataclass(frozen=True, kw_only=True)
 class TrainBenchCfg:
@@ -158,6 +178,11 @@ class TrainBenchCfg:
     policy_seeds: int = 5
     policy_envs: int = 8
     out: Path = Path("outputs/bench/train.json")
+
+    def __post_init__(self) -> None:
+        check(0.0 < self.tolerance < 1.0, self, "tolerance", f"must lie in (0, 1), got {self.tolerance}")
+        check_min(self, ("window", "policy_seeds", "policy_envs"), 1)
+        check_min(self, ("policy_every",), 0)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -194,6 +194,14 @@ class PerceptionEvalCfg:
     """Only the single-agent AP of each agent type (its own head, against the vehicles it hit)."""
     progress: bool = True
 
+    def __post_init__(self) -> None:
+        check_min(self, ("min_hits", "timing_repeats"), 1)
+        check_min(self, ("max_frames",), 0)
+        check(0.0 <= self.tau <= 1.0, self, "tau", f"must lie in [0, 1], got {self.tau}")
+        check(all(0.0 <= t <= 1.0 for t in self.taus), self, "taus", f"must lie in [0, 1], got {self.taus}")
+        ratios = self.mask_ratio_targets
+        check(all(0.0 <= r < 1.0 for r in ratios), self, "mask_ratio_targets", f"must lie in [0, 1), got {ratios}")
+
 
 @dataclass(frozen=True, kw_only=True)
 class PipelineCfg:
@@ -222,3 +230,7 @@ class PipelineCfg:
     deadline_s: float = 0.0
     """Stop the trainings (after checkpointing) when this much wall time has passed; 0: no limit."""
     progress: bool = True
+
+    def __post_init__(self) -> None:
+        check_min(self, ("test_episodes", "batch_frames"), 1)
+        check_min(self, ("test_seed", "seed", "pretrain_steps", "coop_steps", "deadline_s"), 0)

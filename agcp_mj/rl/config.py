@@ -314,6 +314,10 @@ class LiveTrainCfg:
     threads: int = 1
     """torch threads of each worker process."""
 
+    def __post_init__(self) -> None:
+        check_min(self, ("chunk", "threads"), 1)
+        check_min(self, ("workers",), 0)
+
 
 @dataclass(frozen=True, kw_only=True)
 class TrainCfg:
