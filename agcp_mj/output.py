@@ -67,6 +67,22 @@ def write_text_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def keep_rows(path: Path, keep: Callable[[dict], bool]) -> None:
+    """Rewrites a JSON-lines log with the rows ``keep`` accepts (and without a line cut short by a kill):
+    a resumed run drops what it logged after its last checkpoint, then logs it again."""
+    if not path.exists():
+        return
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        if keep(row):
+            rows.append(line)
+    write_text_atomic(path, "".join(r + "\n" for r in rows))
+
+
 def write_json(path: Path | str, payload: dict) -> None:
     """Writes ``payload`` as indented JSON (creating the folder, atomically) and says where."""
     path = Path(path)

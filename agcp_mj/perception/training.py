@@ -28,7 +28,7 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
-from agcp_mj.output import write_text_atomic
+from agcp_mj.output import keep_rows, write_text_atomic
 from agcp_mj.perception.config import PerceptionTrainCfg
 from agcp_mj.perception.model import CoopDetector
 from agcp_mj.perception.runtime import device_name, read_checkpoint, resolve_device, save_checkpoint
@@ -103,7 +103,7 @@ def train(cfg: PerceptionTrainCfg) -> Path:
     model = CoopDetector(cfg.model).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     gen = torch.Generator().manual_seed(cfg.seed)
-    step, trained_s = 0, 0.0
+    step, trained_s, window = 0, 0.0, []
     last = cfg.out / "last.pt"
     if last.exists():
         ckpt = read_checkpoint(last)
@@ -113,6 +113,8 @@ def train(cfg: PerceptionTrainCfg) -> Path:
         opt.load_state_dict(ckpt["optimizer"])
         gen.set_state(ckpt["generator"])
         step, trained_s = ckpt["step"], ckpt["train_s"]
+        window = [float(x) for x in ckpt.get("log_window", [])]  # losses since the last metrics row
+        keep_rows(cfg.out / "metrics.jsonl", lambda row: row.get("step", 0) <= step)
     elif cfg.init is not None:
         init = read_checkpoint(cfg.init)
         init_heights = init["model_cfg"].heights
@@ -137,12 +139,12 @@ def train(cfg: PerceptionTrainCfg) -> Path:
             model_cfg=cfg.model,
             train_cfg=cfg,
             metrics=metrics,
+            log_window=list(window),
         )
 
     t_start = time.monotonic()
     bar = tqdm(total=cfg.total_steps, initial=step, desc="train", unit="step", disable=not cfg.progress)
     log = (cfg.out / "metrics.jsonl").open("a")
-    window: list[float] = []
     model.train()
     while step < cfg.total_steps:
         timed_out = cfg.time_limit_s and time.monotonic() - t0 > cfg.time_limit_s

@@ -21,7 +21,7 @@ from tqdm import tqdm
 from agcp_mj.checkpoints import backup_path
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
-from agcp_mj.output import write_text_atomic
+from agcp_mj.output import keep_rows, write_text_atomic
 from agcp_mj.plain import differences, to_plain
 from agcp_mj.rl import distributed
 from agcp_mj.rl.checkpoint import env_state, load_env_state
@@ -89,22 +89,6 @@ def check_resume(cfg: TrainCfg) -> None:
         print(f"{cfg.out}: resuming with changed settings: {', '.join(changed)}")
 
 
-def keep_metrics(path: Path, iterations: int) -> None:
-    """Drops the rows of ``metrics.jsonl`` from iteration ``iterations`` on (and a line cut short by a
-    kill): a resumed run logs those iterations again."""
-    if not path.exists():
-        return
-    rows = []
-    for line in path.read_text().splitlines():
-        try:
-            row = json.loads(line)
-        except json.JSONDecodeError:
-            continue
-        if row.get("iteration", -1) < iterations:
-            rows.append(line)
-    write_text_atomic(path, "".join(r + "\n" for r in rows))
-
-
 def train_hierarchical(cfg: TrainCfg) -> list[dict]:
     """Trains (or resumes) and returns the per-iteration metrics of this run. Under torchrun every process
     trains on its own envs (seeds offset by rank) and rank 0 logs the means over processes and checkpoints
@@ -131,7 +115,7 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
     if resuming:
         ckpt = runner.load(last)
         if info.is_main:
-            keep_metrics(cfg.out / "metrics.jsonl", runner.iteration)
+            keep_rows(cfg.out / "metrics.jsonl", lambda row: row.get("iteration", -1) < runner.iteration)
         if exact and "env_state" in ckpt:  # where the run stopped: its curve goes on as if never stopped
             load_env_state(env, ckpt["env_state"])
         else:  # live worlds and replay buffers are not checkpointed: fresh episodes for what is left

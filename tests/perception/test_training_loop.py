@@ -84,9 +84,17 @@ def test_resuming_is_bit_identical_to_an_uninterrupted_run(tiny_data, tmp_path):
     whole = load_model(train(train_cfg(tiny_data, tmp_path / "whole")))
     stopped = train(train_cfg(tiny_data, tmp_path / "parts", stop_at_step=14))
     assert stopped.name == "last.pt" and torch.load(stopped, weights_only=True)["step"] == 14
+    with (tmp_path / "parts" / "metrics.jsonl").open("a") as log:  # logged after the checkpoint, then killed
+        log.write('{"step": 15, "loss": 9.9}\n{"step": 2')
     parts = load_model(train(train_cfg(tiny_data, tmp_path / "parts")))
     for (name, a), b in zip(whole.state_dict().items(), parts.state_dict().values(), strict=True):
         assert torch.equal(a, b), name
+
+    def steps(run: str) -> list[tuple[int, float]]:
+        rows = [json.loads(x) for x in (tmp_path / run / "metrics.jsonl").read_text().splitlines()]
+        return [(r["step"], r["loss"]) for r in rows]
+
+    assert steps("parts") == steps("whole")  # no row twice, none from before the resume
 
 
 def test_checkpoints_round_trip_and_export_halves_the_file(tiny_data, tmp_path):
