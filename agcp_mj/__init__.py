@@ -2,7 +2,7 @@
 
 from agcp_mj.lazy import lazy_exports
 
-__getattr__, __dir__ = lazy_exports(
+__getattr__, __dir__, __all__ = lazy_exports(
     __name__,
     {
         "agcp_mj.scene": (
@@ -17,4 +17,4 @@ __getattr__, __dir__ = lazy_exports(
 )
 
 __version__ = "0.1.0"
-__all__ = ["Agent", "SceneError", "SimulationError", "World", "WorldCfg", "__version__", "read_scene"]
+__all__ += ["__version__"]

@@ -8,9 +8,10 @@ import sys
 from collections.abc import Callable
 
 
-def lazy_exports(package: str, exports: dict[str, tuple[str, ...]]) -> tuple[Callable, Callable]:
-    """The ``__getattr__`` and ``__dir__`` of ``package``: ``exports`` maps each submodule to the names it
-    provides; a name is imported from its submodule when first asked for and then kept in the package."""
+def lazy_exports(package: str, exports: dict[str, tuple[str, ...]]) -> tuple[Callable, Callable, list[str]]:
+    """The ``__getattr__``, ``__dir__`` and ``__all__`` of ``package``: ``exports`` maps each submodule to the
+    names it provides; a name is imported from its submodule when first asked for and then kept in the
+    package."""
     home = {name: module for module, names in exports.items() for name in names}
 
     def get_attribute(name: str) -> object:
@@ -23,4 +24,4 @@ def lazy_exports(package: str, exports: dict[str, tuple[str, ...]]) -> tuple[Cal
     def names() -> list[str]:
         return sorted(set(vars(sys.modules[package])) | set(home))
 
-    return get_attribute, names
+    return get_attribute, names, sorted(home)

@@ -3,7 +3,7 @@ bandwidth, Eq. 6 SINR and rate, payload bits, and CAV-CAV visibility from the sc
 
 from agcp_mj.lazy import lazy_exports
 
-__getattr__, __dir__ = lazy_exports(
+__getattr__, __dir__, __all__ = lazy_exports(
     __name__,
     {
         "agcp_mj.agents": (
@@ -36,24 +36,3 @@ __getattr__, __dir__ = lazy_exports(
         ),
     },
 )
-
-__all__ = [
-    "TYPE_CAV",
-    "TYPE_RSU",
-    "TYPE_UAV",
-    "EpisodeParams",
-    "LinkStates",
-    "comm_latency_s",
-    "dbm_to_w",
-    "expected_rate_bps",
-    "expected_received_power_w",
-    "fair_share_bandwidth_hz",
-    "free_space_loss_db",
-    "link_rate_bps",
-    "link_states",
-    "mask_payload_bits",
-    "payload_bits",
-    "sample_episode_params",
-    "shadowed_attenuation",
-    "sinr",
-]

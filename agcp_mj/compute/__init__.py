@@ -2,7 +2,7 @@
 
 from agcp_mj.lazy import lazy_exports
 
-__getattr__, __dir__ = lazy_exports(
+__getattr__, __dir__, __all__ = lazy_exports(
     __name__,
     {
         "agcp_mj.compute.flops": (
@@ -21,16 +21,3 @@ __getattr__, __dir__ = lazy_exports(
         ),
     },
 )
-
-__all__ = [
-    "comp_latency_s",
-    "count_flops",
-    "data_ready_latency_s",
-    "ego_flops",
-    "fusion_flops_table",
-    "sender_flops",
-    "sender_task_latency_s",
-    "switching_latency_s",
-    "total_latency_s",
-    "workload_flops",
-]

@@ -4,7 +4,7 @@ the non-learning policies. See docs/env.md."""
 
 from agcp_mj.lazy import lazy_exports
 
-__getattr__, __dir__ = lazy_exports(
+__getattr__, __dir__, __all__ = lazy_exports(
     __name__,
     {
         "agcp_mj.env.config": (
@@ -26,19 +26,3 @@ __getattr__, __dir__ = lazy_exports(
         "agcp_mj.env.vec_env": ("AgcpVecEnv",),
     },
 )
-
-__all__ = [
-    "POLICIES",
-    "TRACE_VERSION",
-    "AgcpEnv",
-    "AgcpVecEnv",
-    "DecisionCore",
-    "EnvCfg",
-    "FixedRulePolicy",
-    "TraceError",
-    "TraceSet",
-    "TraceSource",
-    "load_trace",
-    "load_trace_set",
-    "save_trace",
-]

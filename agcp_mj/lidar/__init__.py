@@ -2,7 +2,7 @@
 
 from agcp_mj.lazy import lazy_exports
 
-__getattr__, __dir__ = lazy_exports(
+__getattr__, __dir__, __all__ = lazy_exports(
     __name__,
     {
         "agcp_mj.lidar.caster": (
@@ -21,16 +21,3 @@ __getattr__, __dir__ = lazy_exports(
         ),
     },
 )
-
-__all__ = [
-    "BLOCKER_DYNAMIC",
-    "BLOCKER_NONE",
-    "BLOCKER_STATIC",
-    "PATTERNS",
-    "LidarCaster",
-    "Scan",
-    "ScanPattern",
-    "SegmentHits",
-    "WorldLidar",
-    "get_pattern",
-]

@@ -3,7 +3,7 @@ the submodules (docs/perception.md)."""
 
 from agcp_mj.lazy import lazy_exports
 
-__getattr__, __dir__ = lazy_exports(
+__getattr__, __dir__, __all__ = lazy_exports(
     __name__,
     {
         "agcp_mj.perception.ap": (
@@ -21,15 +21,3 @@ __getattr__, __dir__ = lazy_exports(
         ),
     },
 )
-
-__all__ = [
-    "IOU_THRESHOLDS",
-    "APAccumulator",
-    "bev_corners",
-    "bev_iou",
-    "frame_ap",
-    "frame_aps",
-    "match_frame",
-    "rotated_nms",
-    "voc_ap",
-]

@@ -5,7 +5,7 @@ evaluation, export and the reproduction of its tables (docs/rl.md)."""
 
 from agcp_mj.lazy import lazy_exports
 
-__getattr__, __dir__ = lazy_exports(
+__getattr__, __dir__, __all__ = lazy_exports(
     __name__,
     {
         "agcp_mj.rl.distributions": (
@@ -19,5 +19,3 @@ __getattr__, __dir__ = lazy_exports(
         ),
     },
 )
-
-__all__ = ["MASK_LOGIT", "AttentionModel", "BernoulliDistribution", "CategoricalDistribution", "MaskedMLPModel"]

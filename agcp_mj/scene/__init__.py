@@ -2,7 +2,7 @@
 
 from agcp_mj.lazy import lazy_exports
 
-__getattr__, __dir__ = lazy_exports(
+__getattr__, __dir__, __all__ = lazy_exports(
     __name__,
     {
         "agcp_mj.scene.scenefile": (
@@ -17,5 +17,3 @@ __getattr__, __dir__ = lazy_exports(
         ),
     },
 )
-
-__all__ = ["Agent", "SceneError", "SceneInfo", "SimulationError", "World", "read_scene"]

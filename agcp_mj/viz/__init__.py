@@ -2,7 +2,7 @@
 
 from agcp_mj.lazy import lazy_exports
 
-__getattr__, __dir__ = lazy_exports(
+__getattr__, __dir__, __all__ = lazy_exports(
     __name__,
     {
         "agcp_mj.viz.config": ("ViewCfg",),
@@ -12,5 +12,3 @@ __getattr__, __dir__ = lazy_exports(
         ),
     },
 )
-
-__all__ = ["EpisodeRecorder", "ViewCfg", "record_episode"]
