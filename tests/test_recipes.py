@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import pytest
 import torch
 
 from agcp_mj.env.config import EnvCfg
@@ -32,6 +33,7 @@ def test_the_hppo_recipe_trains_and_scores_the_learner_beside_the_rules(tmp_path
     assert (tmp_path / "last.pt").exists() and "iteration 0:" in capsys.readouterr().out
 
 
+@pytest.mark.slow  # the default suite stays under 5 minutes on the 2-core CPU
 def test_the_table_recipe_reports_every_row_with_an_interval(tmp_path, capsys):
     run = ReproduceCfg(traces=asset_path("traces/attention"), out=tmp_path, learners=("hppo",), iterations=1,
                        eval_seeds=2, envs=2, env=SHORT, hppo=TINY, progress=False)  # fmt: skip

@@ -3,6 +3,8 @@ processes, held-out evaluation, float16 export; a second run finds every stage d
 
 import json
 
+import pytest
+
 from agcp_mj.paths import portable_path
 from agcp_mj.perception.config import DatasetCfg, PipelineCfg
 from agcp_mj.perception.pipeline import FUSIONS, run_pipeline
@@ -11,6 +13,7 @@ from tests.perception.test_dataset import small_cfg
 from tests.perception.test_training_loop import TINY
 
 
+@pytest.mark.slow  # the default suite stays under 5 minutes on the 2-core CPU
 def test_pipeline_trains_both_fusions_in_parallel_evaluates_exports_and_resumes(tmp_path, capsys):
     world = small_cfg(tmp_path).world
     cfg = PipelineCfg(

@@ -5,6 +5,7 @@ import socket
 import subprocess
 import sys
 
+import pytest
 import torch
 import torch.multiprocessing as mp
 
@@ -54,6 +55,7 @@ def test_two_processes_start_equal_and_stay_equal(tmp_path):
     assert moved  # they did train (each on its own envs' data)
 
 
+@pytest.mark.slow  # the default suite stays under 5 minutes on the 2-core CPU
 def test_agcp_train_runs_under_torchrun(tmp_path):
     save_trace(tmp_path / "episode_000000.npz", synthetic_trace(0, slots=40, candidates=7, taus=3))
     out = tmp_path / "run"
