@@ -252,6 +252,10 @@ COMMANDS: dict[str, Command] = {
         "agcp_mj.bench.config:EnvBenchCfg",
         _bench("agcp_mj.bench.env", "run_env_bench", "Decision-env slot-steps per second in trace and live mode."),
     ),
+    "bench power": Command(
+        "agcp_mj.bench.config:PowerBenchCfg",
+        _bench("agcp_mj.bench.power", "run_power_bench", "How much the partner choice can matter on trace sets."),
+    ),
     "bench train": Command(
         "agcp_mj.bench.config:TrainBenchCfg",
         _bench("agcp_mj.bench.train", "run_train_bench", "HPPO-AT's time to converge in trace mode."),

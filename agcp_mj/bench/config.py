@@ -215,3 +215,25 @@ class ScenarioStatsCfg:
         for name in self.presets:
             if name not in PRESET_NAMES:
                 raise ValueError(f"ScenarioStatsCfg.presets: unknown preset {name!r}; known: {', '.join(PRESET_NAMES)}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PowerBenchCfg:
+    """How much the partner choice can matter on trace sets (``agcp bench power``)."""
+
+    traces: tuple[Path, ...] = field(
+        default_factory=lambda: (asset_path("traces/attention"), asset_path("traces/attention_test"))
+    )
+    """Trace folders to measure."""
+    near_best: float = 0.01
+    """A subset counts as near the best of its slot within this much AP@0.5."""
+    envs: int = 8
+    """Replays per operating point for Full-Coop's AP in the decision env (radio draws, constraints)."""
+    seed: int = 123
+    out: Path = Path("outputs/bench/power.json")
+
+    def __post_init__(self) -> None:
+        check(len(self.traces) > 0, self, "traces", "needs at least one trace folder")
+        check(0.0 <= self.near_best < 1.0, self, "near_best", f"must lie in [0, 1), got {self.near_best}")
+        check_min(self, ("envs",), 1)
+        check_min(self, ("seed",), 0)
