@@ -57,6 +57,12 @@ class EnvCfg:
     """Per-slot AP_max / AP_min of d_AP: ``subsets`` = over every subset of the available candidates
     (exact; trace mode, or live mode at 2^C fusions per slot); ``anchors`` = over the ego alone and all
     available candidates (two fusions; fast live mode)."""
+    pose_error_m: float = 0.0
+    """Live mode: standard deviation of the error of each partner's position (x and y) as the ego knows it
+    when it warps the partner's features into its frame (0: exact poses, the paper's model; V2XSet's noisy
+    setting: 0.2 m). Drawn per slot and partner from the episode's seed (the same in every batching)."""
+    pose_error_deg: float = 0.0
+    """Live mode: standard deviation of the error of each partner's yaw as the ego knows it (V2XSet: 0.2)."""
     radio: RadioCfg = field(default_factory=RadioCfg)
     compute: ComputeCfg = field(default_factory=ComputeCfg)
 
@@ -68,6 +74,7 @@ class EnvCfg:
             f"needs positive slot counts, got {self.intervals}",
         )
         check(len(set(self.intervals)) == len(self.intervals), self, "intervals", f"repeats values: {self.intervals}")
+        check_min(self, ("pose_error_m", "pose_error_deg"), 0)
         check_min(self, ("high_level_period", "episode_slots", "high_history"), 1)
         check(
             len(self.weights) == 2 and min(self.weights) >= 0 and sum(self.weights) > 0,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -241,7 +242,7 @@ class LiveSource:
         with stage("encode all agents"):
             enc = model.encode([p for f in frames for p in f.points], [t for f in frames for t in f.types])
         with stage("messages"):
-            poses = torch.cat([relative_poses(f.poses[0], f.poses[1:]) for f in frames])
+            poses = torch.cat([self._known_poses(e, raw, f) for e, raw, f in zip(envs, raws, frames, strict=True)])
             partners = [i * A + k for i in range(n) for k in range(1, A)]
             batched = [partner_messages(model, enc, 0, partners, tau, poses) for tau in self.taus]
         for i, (e, raw, frame) in enumerate(zip(envs, raws, frames, strict=True)):
@@ -250,6 +251,20 @@ class LiveSource:
                     for m in batched]  # fmt: skip
             world_enc = AgentFeatures(enc.features[own], enc.head[own], enc.confidence[own])
             self.slots[e] = self._slot(e, raw, frame, world_enc, msgs)
+
+    def _known_poses(self, e: int, raw: dict, frame: Frame) -> torch.Tensor:
+        """The partners' poses [A - 1, 3] (x, y, yaw) in the ego's frame as the ego knows them: exact, or with
+        the Gaussian errors of ``EnvCfg.pose_error_m`` / ``pose_error_deg``, drawn from a generator keyed by
+        the episode's seed and the slot's time (so a world's errors do not depend on the batch it is in)."""
+        poses = relative_poses(frame.poses[0], frame.poses[1:])
+        std_m, std_deg = self.cfg.pose_error_m, self.cfg.pose_error_deg
+        if std_m == 0.0 and std_deg == 0.0:
+            return poses
+        slot_ms = round(float(raw["time_s"]) * 1e3)
+        generator = torch.Generator().manual_seed(self.episode_seed[e] * 1_000_003 + slot_ms)
+        noise = torch.randn(poses.shape, generator=generator, dtype=torch.float64)
+        scale = torch.tensor([std_m, std_m, math.radians(std_deg)], dtype=torch.float64)
+        return poses + (noise * scale).to(poses)
 
     def _slot(self, e: int, raw: dict, frame: Frame, enc: AgentFeatures, msgs: list[PartnerMessages]) -> LiveSlot:
         """Env ``e``'s slot state from its frame, its agents' features and its messages at every tau."""
