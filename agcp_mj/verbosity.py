@@ -6,18 +6,26 @@ from __future__ import annotations
 
 import contextlib
 import io
+import sys
 from collections.abc import Iterator
 
 _verbose = False
 
 
 def set_verbose(on: bool) -> None:
-    """Turns the extra output on or off (Warp's included, which this imports)."""
+    """Turns the extra output on or off (Warp's too, now if it is imported, else when the LiDAR imports it:
+    a command that never scans does not pay for importing Warp)."""
     global _verbose
     _verbose = on
+    if "warp" in sys.modules:
+        configure_warp()
+
+
+def configure_warp() -> None:
+    """Warp's log level from the verbosity (called by the LiDAR caster, the package's first use of Warp)."""
     import warp
 
-    warp.config.log_level = warp.LOG_INFO if on else warp.LOG_ERROR
+    warp.config.log_level = warp.LOG_INFO if _verbose else warp.LOG_ERROR
 
 
 def is_verbose() -> bool:

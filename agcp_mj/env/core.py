@@ -62,6 +62,9 @@ class DecisionCore:
     """Batched state of the two levels: slot index, interval in effect, position in the high-level period,
     the previous cooperation set and the history features of the high-level state."""
 
+    DERIVED = ("intervals",)
+    """Tensors made from the config (left out of a training checkpoint's state)."""
+
     def __init__(self, cfg: EnvCfg, source: SlotSource):
         self.cfg = cfg
         self.source = source

@@ -22,6 +22,9 @@ PARAMS = ("sampled", "recorded")
 class TraceSource:
     """Replays a ``TraceSet`` in ``num_envs`` envs on the trace set's device."""
 
+    DERIVED = ("link_type", "state_prob", "attenuation")
+    """Tensors made from the traces when the source is built (left out of a training checkpoint's state)."""
+
     def __init__(
         self,
         traces: TraceSet,

@@ -13,6 +13,9 @@ import warp as wp
 from agcp_mj.lidar import kernels
 from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.lidar.patterns import ScanPattern, get_pattern
+from agcp_mj.verbosity import configure_warp
+
+configure_warp()  # quiet unless verbose, before the first kernel loads
 
 _LUMA = np.array([0.2126, 0.7152, 0.0722])
 

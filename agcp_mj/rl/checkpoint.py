@@ -40,14 +40,13 @@ def env_state(env: object) -> dict:
     """What a trace-mode training run needs to continue exactly where it stopped: every tensor and generator
     of the vec env, its decision core and its slot source, and torch's global generator (the policies'
     sampling)."""
-    parts = {"env": env, "core": env.core, "source": env.source}
-    return {"torch_rng": torch.get_rng_state(), **{name: _tensors(obj) for name, obj in parts.items()}}
+    return {"torch_rng": torch.get_rng_state(), **{name: _tensors(obj) for name, obj in _parts(env).items()}}
 
 
 def load_env_state(env: object, state: dict) -> None:
     """Puts ``env`` (and torch's global generator) back into a state of ``env_state``."""
     torch.set_rng_state(state["torch_rng"])
-    for name, obj in {"env": env, "core": env.core, "source": env.source}.items():
+    for name, obj in _parts(env).items():
         for key, value in state[name].items():
             current = getattr(obj, key)
             if isinstance(current, torch.Generator):
@@ -57,9 +56,18 @@ def load_env_state(env: object, state: dict) -> None:
     env.core._cache = None  # recomputed from the restored state
 
 
+def _parts(env: object) -> dict[str, object]:
+    return {"env": env, "core": env.core, "source": env.source}
+
+
 def _tensors(obj: object) -> dict:
+    """Every tensor and generator of ``obj`` but those its class names ``DERIVED`` (made from the traces or
+    the config, not changed by stepping)."""
+    derived = getattr(type(obj), "DERIVED", ())
     out = {}
     for key, value in vars(obj).items():
+        if key in derived:
+            continue
         if isinstance(value, torch.Tensor):
             out[key] = value
         elif isinstance(value, torch.Generator):
