@@ -20,7 +20,14 @@ from agcp_mj.env.live import LiveSource
 from agcp_mj.env.trace import TRACE_VERSION, TraceError, load_trace, merge_traces, save_trace, trace_paths
 from agcp_mj.output import write_text_atomic
 from agcp_mj.paths import portable_path
-from agcp_mj.perception.runtime import checkpoint_points, load_detector, resolve_device, weights_sha256
+from agcp_mj.perception.runtime import (
+    checkpoint_points,
+    checkpoint_sha256,
+    detector_from_checkpoint,
+    read_checkpoint,
+    resolve_device,
+    weights_sha256,
+)
 from agcp_mj.perception.subsets import SubsetFuser, all_subsets, subset_aps
 from agcp_mj.recording import compile_lidar, record_episodes, recording_meta
 
@@ -81,11 +88,12 @@ def generate_traces(cfg: TraceGenCfg) -> list[Path]:
 def _record(job: tuple[TraceGenCfg, int, Path]) -> int:
     cfg, seed, path = job
     torch.set_num_threads(max(1, cfg.threads))
-    detector = load_detector(cfg.model, resolve_device(cfg.device))
+    ckpt = read_checkpoint(cfg.model)  # once: the detector and its fingerprint
+    detector = detector_from_checkpoint(ckpt, cfg.model, resolve_device(cfg.device))
     model, taus = detector.model, detector.points.select(cfg.mask_ratios)
     source = LiveSource(cfg.env, model, taus, seed=seed, world=cfg.world, lidar=cfg.lidar, chunk=cfg.chunk)
     data = record_episode(source, cfg.slots, cfg.chunk)
-    data.update(fusion=np.array(model.cfg.fusion), model_sha256=np.array(weights_sha256(cfg.model)))
+    data.update(fusion=np.array(model.cfg.fusion), model_sha256=np.array(checkpoint_sha256(ckpt)))
     save_trace(path, data)
     return 1
 

@@ -26,7 +26,6 @@ agents 1..C the candidates, C = A - 1), T operating points of tau, D_g confidenc
 
 from __future__ import annotations
 
-import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -81,14 +80,6 @@ def confidence_features(conf: torch.Tensor) -> torch.Tensor:
     flat = conf.flatten(-2).float()
     levels = [(flat > t).float().mean(-1) for t in CONF_LEVELS]
     return torch.stack([flat.amax(-1), flat.mean(-1), flat.std(-1), *levels], dim=-1)
-
-
-def file_sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def validate(data: dict[str, np.ndarray], source: str = "trace") -> None:

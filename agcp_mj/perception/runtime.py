@@ -151,7 +151,11 @@ def load_detector(path: str | Path, device: str | torch.device = "cpu") -> Detec
 def weights_sha256(path: str | Path) -> str:
     """SHA-256 of a checkpoint's model config and weights (names, dtypes, shapes, bytes): what traces record
     as the detector they were made with; unchanged when only the file's format or other contents change."""
-    ckpt = read_checkpoint(path)
+    return checkpoint_sha256(read_checkpoint(path))
+
+
+def checkpoint_sha256(ckpt: dict) -> str:
+    """``weights_sha256`` of a checkpoint already read by ``read_checkpoint``."""
     h = hashlib.sha256(json.dumps(to_plain(ckpt["model_cfg"]), sort_keys=True).encode())
     for name in sorted(ckpt["model"]):
         tensor = ckpt["model"][name].contiguous()
