@@ -28,7 +28,8 @@ from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.paths import asset_path
 from agcp_mj.rl.config import TrainCfg
-from agcp_mj.rl.evaluate import episode_means, rule_policy, run_episodes
+from agcp_mj.rl.evaluate import episode_means, learned_policy, rule_policy, run_episodes
+from agcp_mj.rl.rows import EVAL_SEED
 from agcp_mj.rl.train import algo_cfg, build_runner
 
 
@@ -64,13 +65,11 @@ def main(cfg: RecipeCfg) -> dict[str, dict[str, float]]:
     traces = load_trace_set(cfg.test_traces)
 
     def held_out() -> AgcpVecEnv:
-        return AgcpVecEnv.from_traces(traces, run.env, num_envs=cfg.test_envs, seed=run.seed + 10_000)
+        return AgcpVecEnv.from_traces(traces, run.env, num_envs=cfg.test_envs, seed=EVAL_SEED + run.seed)
 
-    def learned(obs: dict) -> tuple[torch.Tensor, torch.Tensor]:
-        action = runner.act(obs)
-        return action[:, 0].round().long(), action[:, 1:] > 0.5
-
-    results = {run.algo: episode_means(run_episodes(held_out(), learned))}
+    env = held_out()
+    _, learned = learned_policy(run.out / "last.pt", env)  # the saved learner, acting deterministically
+    results = {run.algo: episode_means(run_episodes(env, learned))}
     for rule in ("no-coop", "full-coop", "all-random"):
         env = held_out()
         results[rule] = episode_means(run_episodes(env, rule_policy(rule, env, run.seed)))
