@@ -3,7 +3,8 @@ stand alone. A command's options are generated from its config dataclass (tyro):
 config's module, the command's code is imported when it runs.
 
 ``--world.preset NAME`` anywhere on a command line makes the preset's settings the defaults of every other
-``--world.*`` option; ``--verbose`` shows Warp's module-load lines and rsl-rl's network printouts.
+``--world.*`` and ``--env.*`` option (``agcp_mj.presets``: its world and its decision env); ``--verbose``
+shows Warp's module-load lines and rsl-rl's network printouts.
 """
 
 from __future__ import annotations
@@ -294,7 +295,7 @@ def overview(noun: str | None = None) -> str:
         previous = group
         summary = COMMANDS[name].summary
         lines.append(f"  {name.ljust(width)}{summary[:100] + ('...' if len(summary) > 100 else '')}")
-    lines += ["", "global options: --world.preset NAME (a preset's world as the defaults), --verbose, --debug"]
+    lines += ["", "global options: --world.preset NAME (a preset's world and env as the defaults), --verbose, --debug"]
     return "\n".join(lines)
 
 
@@ -335,26 +336,56 @@ def preset_in(argv: list[str]) -> str | None:
     return None
 
 
-def with_world(cfg: object, world: object) -> object:
-    """``cfg`` (a config dataclass) with every ``WorldCfg`` inside it, at any depth, replaced by ``world``."""
+def without_preset(argv: list[str]) -> list[str]:
+    """``argv`` without its ``--world.preset`` option."""
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == "--world.preset":
+            skip = True
+        elif not arg.startswith("--world.preset="):
+            out.append(arg)
+    return out
+
+
+def with_preset(cfg: object, world: object, preset: str) -> object:
+    """``cfg`` (a config dataclass) with every ``WorldCfg`` inside it, at any depth, replaced by ``world``
+    and every ``EnvCfg`` given preset ``preset``'s env settings (``agcp_mj.presets.env_preset``)."""
+    from agcp_mj.env.config import EnvCfg
+    from agcp_mj.presets import env_preset
+
     changes = {}
     for f in dataclasses.fields(cfg):
         value = getattr(cfg, f.name)
         if type(value) is type(world):
             changes[f.name] = world
+        elif isinstance(value, EnvCfg):
+            changes[f.name] = env_preset(preset, value)
         elif dataclasses.is_dataclass(value) and not isinstance(value, type):
-            new = with_world(value, world)
+            new = with_preset(value, world, preset)
             if new is not value:
                 changes[f.name] = new
     return dataclasses.replace(cfg, **changes) if changes else cfg
+
+
+def _holds(cls: type, target: type) -> bool:
+    hints = typing.get_type_hints(cls)
+    return any(h is target or (dataclasses.is_dataclass(h) and _holds(h, target)) for h in hints.values())
 
 
 def holds_world(cls: type) -> bool:
     """Whether the config class ``cls`` has a ``WorldCfg`` at some depth."""
     from agcp_mj.scene.config import WorldCfg
 
-    hints = typing.get_type_hints(cls)
-    return any(h is WorldCfg or (dataclasses.is_dataclass(h) and holds_world(h)) for h in hints.values())
+    return _holds(cls, WorldCfg)
+
+
+def holds_env(cls: type) -> bool:
+    """Whether the config class ``cls`` has an ``EnvCfg`` at some depth."""
+    from agcp_mj.env.config import EnvCfg
+
+    return _holds(cls, EnvCfg)
 
 
 def parse(name: str, args: list[str]) -> object:
@@ -370,8 +401,10 @@ def parse(name: str, args: list[str]) -> object:
 
         if preset not in PRESET_NAMES:
             _fail(f"--world.preset: unknown preset {preset!r}; known: {', '.join(PRESET_NAMES)}")
-        if holds_world(cls):
-            default = with_world(cls(), world_preset(preset))
+        if holds_world(cls) or holds_env(cls):
+            default = with_preset(cls(), world_preset(preset), preset)
+        if not holds_world(cls):  # the preset named only the env's defaults: not an option of this command
+            args = without_preset(args)
     doc = COMMANDS[name].run.__doc__
     return tyro.cli(cls, args=args, default=default, prog=f"agcp {name}", description=inspect.cleandoc(doc or ""))
 

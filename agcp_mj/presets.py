@@ -13,8 +13,11 @@
   15 s green belong to the left turns waiting to cross (``SignalCfg.turn_priority_s``).
 
 Every preset keeps Table I's agent counts (5 CAVs, 2 UAVs, 1 RSU), so the decision env's candidates are
-the same on all of them. On the command line, ``--world.preset NAME`` makes the preset's values the defaults
-of every other ``--world.*`` option (``agcp demo --world.preset urban --world.traffic.num-parked 100``).
+the same on all of them. Each preset also has a decision env (``ENV_PRESETS``): the expressway keeps the
+paper's model; the urban and dense presets deliver detections L_total late (latency costs AP), give the
+partners' poses V2XSet's errors and allow L_max = 0.25 s. On the command line, ``--world.preset NAME``
+makes the preset's values the defaults of every other ``--world.*`` and ``--env.*`` option
+(``agcp demo --world.preset urban --world.traffic.num-parked 100``).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable
 
+from agcp_mj.env.config import EnvCfg
 from agcp_mj.paths import asset_path
 from agcp_mj.scene.config import PRESET_NAMES, SignalCfg, TrafficCfg, UavCfg, VehicleControlCfg, WorldCfg
 
@@ -85,7 +89,31 @@ PRESET_SUMMARIES: dict[str, tuple[str, str]] = {
     ),
 }
 """Preset name -> (its scene, what it is for), one table row of ``docs/scenarios.md``."""
-assert tuple(PRESETS) == tuple(PRESET_SUMMARIES) == PRESET_NAMES, "agcp_mj.scene.config.PRESET_NAMES lists the presets"
+
+
+PHYSICAL_ENV: dict[str, object] = {
+    "delivery_delay": True,
+    "pose_error_m": 0.2,
+    "pose_error_deg": 0.2,
+    "l_max_s": 0.25,
+}
+"""The decision env of the new presets: latency costs AP (the detections are delivered L_total late), the
+partners' poses are off by V2XSet's noisy setting (0.2 m, 0.2 deg), and L_max admits the paper's 0 %
+mask-ratio latencies (235 ms)."""
+ENV_PRESETS: dict[str, dict[str, object]] = {
+    "expressway": {},  # the paper's model: messages fused as if they arrived at once, exact poses, L_max 0.1 s
+    "expressway-dense": PHYSICAL_ENV,
+    "urban": PHYSICAL_ENV,
+}
+"""Preset name -> its ``EnvCfg`` settings that differ from the defaults (``env_preset``)."""
+
+
+def env_preset(name: str, base: EnvCfg | None = None, **changes: object) -> EnvCfg:
+    """The decision env of preset ``name`` (``ENV_PRESETS``) on top of ``base`` (default ``EnvCfg()``), with
+    some fields changed."""
+    if name not in ENV_PRESETS:
+        raise ValueError(f"EnvCfg: unknown preset {name!r}; known: {', '.join(ENV_PRESETS)}")
+    return dataclasses.replace(base or EnvCfg(), **(ENV_PRESETS[name] | changes))
 
 
 def world_preset(name: str, **changes: object) -> WorldCfg:
@@ -93,3 +121,8 @@ def world_preset(name: str, **changes: object) -> WorldCfg:
     if name not in PRESETS:
         raise ValueError(f"WorldCfg.preset: unknown preset {name!r}; known: {', '.join(PRESETS)}")
     return dataclasses.replace(PRESETS[name](), **changes)
+
+
+assert tuple(PRESETS) == tuple(PRESET_SUMMARIES) == tuple(ENV_PRESETS) == PRESET_NAMES, (
+    "agcp_mj.scene.config.PRESET_NAMES lists the presets"
+)

@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from agcp_mj.cli import COMMANDS, NOUNS, RENAMED, main, preset_in, with_world
+from agcp_mj.cli import COMMANDS, NOUNS, RENAMED, main, parse, preset_in, with_preset
 from agcp_mj.presets import world_preset
 from agcp_mj.rl.config import TrainCfg
 
@@ -74,8 +74,18 @@ def test_preset_reaches_nested_worlds():
     assert preset_in(["demo", "--world.preset=expressway-dense", "--slots", "3"]) == "expressway-dense"
     assert preset_in(["demo", "--slots", "3"]) is None
     urban = world_preset("urban")
-    cfg = with_world(TrainCfg(), urban)
-    assert cfg.live.world == urban and cfg.env == TrainCfg().env
+    cfg = with_preset(TrainCfg(), urban, "urban")
+    assert cfg.live.world == urban
+    # the preset's decision env: latency costs AP, noisy partner poses, L_max for the 0 % mask ratio
+    assert cfg.env.delivery_delay and cfg.env.pose_error_m == 0.2 and cfg.env.l_max_s == 0.25
+    assert cfg.env.intervals == TrainCfg().env.intervals
+    assert with_preset(TrainCfg(), world_preset("expressway"), "expressway").env == TrainCfg().env
+
+
+def test_a_preset_sets_the_env_of_trace_commands_and_an_option_still_wins():
+    cfg = parse("rl eval", ["--world.preset", "urban", "--env.l-max-s", "0.3"])
+    assert cfg.env.delivery_delay and cfg.env.l_max_s == 0.3
+    assert not parse("rl eval", []).env.delivery_delay
 
 
 def test_extra_output_is_quiet_unless_verbose(capsys):

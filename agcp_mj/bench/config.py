@@ -230,6 +230,9 @@ class PowerBenchCfg:
     envs: int = 8
     """Replays per operating point for Full-Coop's AP in the decision env (radio draws, constraints)."""
     seed: int = 123
+    env: EnvCfg = field(default_factory=EnvCfg)
+    """The decision env of Full-Coop's replays (its mask ratio is each operating point's; ``--world.preset
+    urban`` sets the preset's env: delivery delay, L_max)."""
     out: Path = Path("outputs/bench/power.json")
 
     def __post_init__(self) -> None:

@@ -11,6 +11,8 @@ AP.
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 
 from agcp_mj.agents import TYPE_CAV, TYPE_RSU, TYPE_UAV
@@ -20,6 +22,7 @@ from agcp_mj.env.trace import TraceSet, load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.output import machine, print_table, write_json
 from agcp_mj.paths import portable_path
+from agcp_mj.plain import to_plain
 from agcp_mj.rl.evaluate import episode_means, rule_policy, run_episodes
 
 
@@ -30,7 +33,7 @@ def subset_of(link_type: torch.Tensor, types: tuple[int, ...]) -> int:
 
 def power_of(traces: TraceSet, tau: int, near_best: float) -> dict[str, float]:
     """The partner choice's room at operating point ``tau`` of a trace set (module docstring)."""
-    ap = traces.ap[:, :, tau, :].double().flatten(0, 1)  # [slots, S]
+    ap = traces.ap[:, :, tau, 0, :].double().flatten(0, 1)  # [slots, S], delivered at once
     best = ap.max(dim=1).values
     link_type = traces.agent_types[1:]
     everyone = ap.shape[1] - 1
@@ -43,6 +46,10 @@ def power_of(traces: TraceSet, tau: int, near_best: float) -> dict[str, float]:
     return {
         "ego_only_ap": float(ap[:, 0].mean()),
         "all_partner_ap": float(ap[:, everyone].mean()),
+        "all_partner_ap_by_delay": {
+            f"{d:g}": float(traces.ap[:, :, tau, i, everyone].double().mean())
+            for i, d in enumerate(traces.delays_s.tolist())
+        },
         "best_subset_ap": float(best.mean()),
         "median_share_near_best": float((ap >= best[:, None] - near_best).double().mean(dim=1).median()),
         "all_partner_best_share": float((ap[:, everyone] >= best - 1e-9).double().mean()),
@@ -51,11 +58,14 @@ def power_of(traces: TraceSet, tau: int, near_best: float) -> dict[str, float]:
     }
 
 
-def full_coop(traces: TraceSet, mask_ratio: float, envs: int, seed: int) -> dict[str, float]:
-    """Full-Coop's per-slot AP and latency in the decision env at ``mask_ratio``."""
-    env = AgcpVecEnv.from_traces(traces, EnvCfg(mask_ratio=mask_ratio), num_envs=envs, seed=seed)
+def full_coop(traces: TraceSet, cfg: EnvCfg, mask_ratio: float, envs: int, seed: int) -> dict[str, float]:
+    """Full-Coop's per-slot AP (as delivered, and at once) and latency in the decision env ``cfg`` at
+    ``mask_ratio``."""
+    cfg = dataclasses.replace(cfg, mask_ratio=mask_ratio)
+    env = AgcpVecEnv.from_traces(traces, cfg, num_envs=envs, seed=seed)
     means = episode_means(run_episodes(env, rule_policy("full-coop", env, seed)))
-    return {"full_coop_ap": means["ap"], "full_coop_latency_ms": 1e3 * means["latency_s"]}
+    return {"full_coop_ap": means["ap"], "full_coop_ap_at_once": means["ap_at_once"],
+            "full_coop_latency_ms": 1e3 * means["latency_s"]}  # fmt: skip
 
 
 def _signed(x: float) -> str:
@@ -69,7 +79,7 @@ def run_power_bench(cfg: PowerBenchCfg) -> dict:
         for tau, ratio in enumerate(traces.mask_ratios.tolist()):
             r = {"traces": portable_path(folder), "fusion": traces.fusion, "worlds": traces.num_episodes,
                  "mask_ratio": ratio, **power_of(traces, tau, cfg.near_best),
-                 **full_coop(traces, ratio, cfg.envs, cfg.seed)}  # fmt: skip
+                 **full_coop(traces, cfg.env, ratio, cfg.envs, cfg.seed)}  # fmt: skip
             results.append(r)
             rows.append({
                 "set": folder.name, "mask ratio": f"{ratio:g}", "ego": f"{r['ego_only_ap']:.3f}",
@@ -82,7 +92,7 @@ def run_power_bench(cfg: PowerBenchCfg) -> dict:
     print(f"AP@0.5 per slot; near best: subsets within {cfg.near_best} of the slot's best (median slot)")
     print_table(rows, list(rows[0]))
     config = {"traces": [portable_path(t) for t in cfg.traces], "near_best": cfg.near_best, "envs": cfg.envs,
-              "seed": cfg.seed}  # fmt: skip
+              "seed": cfg.seed, "env": to_plain(cfg.env)}  # fmt: skip
     payload = {"benchmark": "power", "config": config, "machine": machine(), "results": results}
     write_json(cfg.out, payload)
     return payload

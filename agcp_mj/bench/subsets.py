@@ -60,11 +60,11 @@ def run_subset_bench(cfg: SubsetBenchCfg) -> dict:
     include = all_subsets(source.num_candidates).to(source.model_device)
     results, rows = [], []
     for ratio, msgs in zip(source.mask_ratios, slot.messages, strict=True):
-        aps, seconds = _timed(lambda m=msgs: subset_aps(SubsetFuser(model, m), include, slot.gt, cfg.chunk), device)
+        aps, seconds = _timed(lambda m=msgs: subset_aps(SubsetFuser(model, m), include, slot.gt[0], cfg.chunk), device)
         r = {"mask_ratio": ratio, "tau": taus[ratio], "subsets": len(include), "fuser_s": seconds,
              "sent_fraction": float(msgs.sent.float().mean())}  # fmt: skip
         if cfg.anchor:
-            ref, r["anchor_s"] = _timed(lambda m=msgs: reference_aps(model, m, include, slot.gt), device)
+            ref, r["anchor_s"] = _timed(lambda m=msgs: reference_aps(model, m, include, slot.gt[0]), device)
             r["speedup"] = r["anchor_s"] / seconds
             r["ap_max_abs_diff"] = float((aps - ref).abs().max())
             r["ap_differ"] = int(((aps - ref).abs() > 0).sum())

@@ -6,6 +6,7 @@ chosen so that each constraint binds sometimes on the default expressway (see do
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,7 +46,9 @@ class EnvCfg:
     (the excess, lowest rate first, is dropped)."""
     l_max_s: float = 0.1
     """C8: the ego waits at most this long; a partner whose message would come later is dropped from the
-    fusion and the slot's latency is L_max."""
+    fusion and the slot's latency is L_max. Also the latency bound of d_L (``agcp_mj.env.reward``). The
+    paper gives no value; 0.1 s keeps the expressway tables as they were, 0.25 s (the ``urban`` and
+    ``expressway-dense`` presets) admits the paper's 0 % mask-ratio latencies (up to 235 ms)."""
     high_history: int = 8
     """H: the ``high_hist`` observation group holds the high-level state at this episode's last H - 1
     high-level decision points and the current one (zeros before the first; the HPPO-GRU high level reads
@@ -57,12 +60,24 @@ class EnvCfg:
     """Per-slot AP_max / AP_min of d_AP: ``subsets`` = over every subset of the available candidates
     (exact; trace mode, or live mode at 2^C fusions per slot); ``anchors`` = over the ego alone and all
     available candidates (two fusions; fast live mode)."""
+    delivery_delay: bool = False
+    """Latency costs AP (``agcp_mj.env.delivery``): the fused detections are delivered L_total after the
+    slot's scans and scored against where the vehicles are then (the ego's own motion compensated), the AP
+    interpolated between the delays ``delays_s`` (live) or those the trace recorded. Off: every message is
+    fused as if it arrived at once (the paper's model; the AP at delay 0). On in the ``urban`` and
+    ``expressway-dense`` presets (``agcp_mj.presets.ENV_PRESETS``)."""
+    delays_s: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.3)
+    """Live mode and recording: the delivery delays (s, ascending, from 0, whole physics steps) at which each
+    subset's AP is computed; traces record them (a trace replays its own)."""
     pose_error_m: float = 0.0
-    """Live mode: standard deviation of the error of each partner's position (x and y) as the ego knows it
-    when it warps the partner's features into its frame (0: exact poses, the paper's model; V2XSet's noisy
-    setting: 0.2 m). Drawn per slot and partner from the episode's seed (the same in every batching)."""
+    """Live mode and recording: standard deviation of the error of each partner's position (x and y) as the
+    ego knows it when it warps the partner's features into its frame (0: exact poses, the paper's model;
+    V2XSet's noisy setting, and the ``urban`` and ``expressway-dense`` presets: 0.2 m). Drawn per slot and
+    partner from the episode's seed (the same in every batching). A trace replays the errors it was recorded
+    with (its ``pose_error``)."""
     pose_error_deg: float = 0.0
-    """Live mode: standard deviation of the error of each partner's yaw as the ego knows it (V2XSet: 0.2)."""
+    """Live mode and recording: standard deviation of the error of each partner's yaw as the ego knows it
+    (V2XSet and the new presets: 0.2)."""
     radio: RadioCfg = field(default_factory=RadioCfg)
     compute: ComputeCfg = field(default_factory=ComputeCfg)
 
@@ -75,6 +90,13 @@ class EnvCfg:
         )
         check(len(set(self.intervals)) == len(self.intervals), self, "intervals", f"repeats values: {self.intervals}")
         check_min(self, ("pose_error_m", "pose_error_deg"), 0)
+        d = self.delays_s
+        check(
+            len(d) > 0 and d[0] == 0.0 and all(b > a for a, b in itertools.pairwise(d)),
+            self,
+            "delays_s",
+            f"needs ascending delays starting at 0, got {d}",
+        )
         check_min(self, ("high_level_period", "episode_slots", "high_history"), 1)
         check(
             len(self.weights) == 2 and min(self.weights) >= 0 and sum(self.weights) > 0,

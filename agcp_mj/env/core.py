@@ -16,11 +16,12 @@ import torch
 
 from agcp_mj.env import observations as obs_lib
 from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.delivery import delivered_ap
 from agcp_mj.env.reward import ap_distance, latency_distance, slot_reward, tchebycheff_distance
-from agcp_mj.env.slot import SlotInputs, apply_selection, availability
+from agcp_mj.env.slot import SlotInputs, allowed_subsets, apply_selection, availability, c7_limits
 from agcp_mj.perception.subsets import subset_codes
 
-INFO_SUMS = ("ap", "latency_s", "tchebycheff", "d_ap", "d_l", "partners", "comm_s", "switches")
+INFO_SUMS = ("ap", "ap_at_once", "latency_s", "tchebycheff", "d_ap", "d_l", "partners", "comm_s", "switches")
 """Per-slot quantities summed over a decision's slots in ``info`` (divide by ``info['slots']``)."""
 INFO_COUNTS = ("drop_unavailable", "drop_bandwidth", "drop_sinr", "drop_late", "c8_violated")
 
@@ -45,12 +46,16 @@ class SlotSource(Protocol):
         """G [E, C, D_g] of the current slot."""
         ...
 
+    delays_s: torch.Tensor  # [D] the delivery delays its APs are given at (``agcp_mj.env.delivery``)
+
     def ap(self, codes: torch.Tensor) -> torch.Tensor:
-        """AP [E] of the ego fused with the subsets ``codes`` [E] at the current slot."""
+        """AP [E, D] of the ego fused with the subsets ``codes`` [E] at the current slot, delivered at each of
+        ``delays_s``."""
         ...
 
-    def ap_bounds(self, available: torch.Tensor, mode: str) -> tuple[torch.Tensor, torch.Tensor]:
-        """(AP_max, AP_min) [E] over the subsets of ``available`` [E, C] (``EnvCfg.ap_bounds``)."""
+    def ap_bounds(self, available: torch.Tensor, allowed: torch.Tensor, mode: str) -> tuple[torch.Tensor, torch.Tensor]:
+        """(AP_max, AP_min) [E] at delay 0 (``EnvCfg.ap_bounds``): over the subsets ``allowed`` [E, 2^C]
+        (``subsets``), or the ego alone and all of ``available`` [E, C] (``anchors``)."""
         ...
 
     def advance(self, active: torch.Tensor) -> None:
@@ -71,6 +76,11 @@ class DecisionCore:
         E, C, dev = source.num_envs, source.num_candidates, source.device
         self.num_envs, self.num_candidates, self.device = E, C, dev
         self.intervals = torch.tensor(cfg.intervals, dtype=torch.long, device=dev)
+        if cfg.delivery_delay and len(source.delays_s) < 2:
+            raise ValueError(
+                "EnvCfg.delivery_delay: the slot source gives AP at delay 0 only (traces recorded without delivery "
+                "delays); record the traces again, or pass --env.no-delivery-delay"
+            )
         self.lambda_ap, self.lambda_l = cfg.lambdas
         self.t = torch.zeros(E, dtype=torch.long, device=dev)
         self.k = torch.ones(E, dtype=torch.long, device=dev)
@@ -82,6 +92,7 @@ class DecisionCore:
         self.r_high_acc = torch.zeros(E, dtype=torch.float64, device=dev)
         self.high_slots = torch.zeros(E, dtype=torch.long, device=dev)
         self._cache = None
+        self._bounds = None
         self.slot_log: list[dict[str, torch.Tensor]] | None = None
         """Set to a list to collect every slot's details (evaluation, tests, visualisation)."""
         self.on_slot: Callable[[dict[str, torch.Tensor]], None] | None = None
@@ -119,6 +130,7 @@ class DecisionCore:
         if self._cache is None:
             inp = self.source.inputs()
             self._cache = (inp, availability(self.cfg, inp, self.previous))
+            self._bounds = None
         return self._cache
 
     def observe(self) -> dict[str, torch.Tensor]:
@@ -146,6 +158,23 @@ class DecisionCore:
         }
 
     # ------------------------------------------------------------------ step
+    def score(self, selection: torch.Tensor):
+        """What ``selection`` [E, C] (bool) would give at the current slot, changing nothing: (outcome, AP [E]
+        as delivered, AP [E, D] at the source's delays, (AP_max, AP_min) [E], d_AP [E], d_L [E]). ``step``
+        scores its slots with it; an oracle may score every selection."""
+        cfg, src = self.cfg, self.source
+        inp, avail = self._slot_state()
+        out = apply_selection(cfg, inp, avail, selection, self.previous)
+        ap_delays = src.ap(subset_codes(out.fused)).double()
+        ap = delivered_ap(ap_delays, src.delays_s, out.latency_s) if cfg.delivery_delay else ap_delays[:, 0]
+        if self._bounds is None:  # the same for every selection of the slot
+            allowed = allowed_subsets(avail.available, src.link_type, c7_limits(cfg, inp))
+            self._bounds = tuple(b.double() for b in src.ap_bounds(avail.available, allowed, cfg.ap_bounds))
+        ap_max, ap_min = self._bounds
+        d_ap = ap_distance(ap, ap_max, ap_min)
+        d_l = latency_distance(out.latency_s, out.latency_min_s, cfg.l_max_s)
+        return out, ap, ap_delays, (ap_max, ap_min), d_ap, d_l
+
     def step(self, k_index: torch.Tensor, selection: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, dict]:
         """One low-level decision for every env.
 
@@ -172,16 +201,13 @@ class DecisionCore:
         for j in range(int(slots.max())):
             active = j < slots
             inp, avail = self._slot_state()
-            out = apply_selection(cfg, inp, avail, selection, self.previous)
-            ap = src.ap(subset_codes(out.fused)).double()
-            ap_max, ap_min = src.ap_bounds(avail.available, cfg.ap_bounds)
-            d_ap = ap_distance(ap, ap_max.double(), ap_min.double())
-            d_l = latency_distance(out.latency_s, out.latency_min_s, cfg.l_max_s)
+            out, ap, ap_delays, (ap_max, ap_min), d_ap, d_l = self.score(selection)
             r = slot_reward(d_ap, d_l, self.lambda_ap, self.lambda_l)
             w = active.double()
             reward += w * r
             values = {
                 "ap": ap,
+                "ap_at_once": ap_delays[:, 0],
                 "latency_s": out.latency_s,
                 "tchebycheff": tchebycheff_distance(d_ap, d_l, self.lambda_ap, self.lambda_l),
                 "d_ap": d_ap,

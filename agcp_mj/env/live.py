@@ -22,6 +22,7 @@ from agcp_mj.comm import sample_episode_params
 from agcp_mj.comm.visibility import cav_link_states
 from agcp_mj.compute import count_flops, fusion_flops_table
 from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.delivery import delayed_targets
 from agcp_mj.env.slot import SlotInputs, link_geometry
 from agcp_mj.env.trace import confidence_features
 from agcp_mj.lidar import WorldLidar
@@ -81,7 +82,7 @@ class StageTimer:
 class LiveSlot:
     """The perception state of one env at its current slot."""
 
-    gt: torch.Tensor  # [G, 7] cooperative ground truth, ego level frame
+    gt: torch.Tensor  # [D, G, 7] cooperative ground truth, ego level frame, at each delivery delay
     messages: list[PartnerMessages]  # per tau
     bits: torch.Tensor  # [T, C] each candidate's payload per tau (CPU)
     conf_feat: torch.Tensor  # [C, D_g]
@@ -90,7 +91,7 @@ class LiveSlot:
     pos: torch.Tensor  # [A, 3]
     yaw_roll: torch.Tensor  # [A, 2]
     speed: torch.Tensor  # [A]
-    ap_cache: dict[tuple[int, int], float]
+    ap_cache: dict[tuple[int, int], tuple[float, ...]]  # (tau, subset) -> AP at each delivery delay
     fusers: dict[int, SubsetFuser] = field(default_factory=dict)
     """The slot's subset fusers by tau index, built when an AP is first asked for."""
     view: dict | None = None
@@ -132,7 +133,9 @@ class LiveSource:
 
     ``taus`` maps mask ratios (operating points) to thresholds; the env's ``EnvCfg.mask_ratio`` must be
     one of them. Messages are made at every operating point (a recording needs them all). ``keep_views``
-    keeps each slot's raw frame and confidence maps for visualisation."""
+    keeps each slot's raw frame and confidence maps for visualisation. ``delays``: give each subset's AP at
+    the delivery delays ``EnvCfg.delays_s`` (default: when ``EnvCfg.delivery_delay`` is on; a recording
+    needs them), else at delay 0 only."""
 
     def __init__(
         self,
@@ -145,8 +148,9 @@ class LiveSource:
         lidar: LidarCfg | None = None,
         chunk: int = 16,
         keep_views: bool = False,
+        delays: bool | None = None,
     ):
-        self._init_state(cfg, taus, num_envs, world, lidar, chunk)
+        self._init_state(cfg, taus, num_envs, world, lidar, chunk, delays)
         self._set_model(model)
         self.keep_views = keep_views
         """Keep each slot's raw frame and confidence maps in ``LiveSlot.view`` (``agcp view``)."""
@@ -156,9 +160,12 @@ class LiveSource:
         self.reset(torch.arange(num_envs))
 
     def _init_state(self, cfg: EnvCfg, taus: dict[float, float], num_envs: int, world: WorldCfg | None,
-                    lidar: LidarCfg | None, chunk: int) -> None:  # fmt: skip
+                    lidar: LidarCfg | None, chunk: int, delays: bool | None = None) -> None:  # fmt: skip
         """The state every live source keeps (also ``agcp_mj.env.live_parallel``'s processes and front)."""
         self.cfg = cfg
+        delays = cfg.delivery_delay if delays is None else delays
+        self.delays_s = torch.tensor(cfg.delays_s if delays else (0.0,), dtype=torch.float64)
+        """The delivery delays (s) the subsets' APs are given at (``agcp_mj.env.delivery``)."""
         self.mask_ratios, self.taus = list(taus), list(taus.values())
         self.tau = operating_point(self.mask_ratios, cfg.mask_ratio)
         if self.tau is None:
@@ -270,7 +277,10 @@ class LiveSource:
         """Env ``e``'s slot state from its frame, its agents' features and its messages at every tau."""
         world, lidar, stage = self.worlds[e], self.lidars[e], self.timer
         with stage("ground truth"):
-            gt = frame.coop_targets(0, list(range(len(frame.types))), self.model.cfg.grid)
+            keep = frame.coop_mask(0, list(range(len(frame.types))), self.model.cfg.grid)
+            delays = tuple(self.delays_s.tolist())
+            future = world.future_boxes(delays) if len(delays) > 1 else world.boxes()[None]
+            gt = delayed_targets(frame, torch.from_numpy(future.astype(np.float32)), keep)
         with stage("CAV visibility"):
             agents = lidar.agents
             pos = np.array([a.pos for a in agents])
@@ -352,13 +362,15 @@ class LiveSource:
     def conf_features(self) -> torch.Tensor:
         return torch.stack([s.conf_feat for s in self.slots])
 
-    def subset_ap(self, env: int, codes: list[int], tau: int | None = None) -> list[float]:
-        """AP of the subsets ``codes`` at env ``env``'s current slot (cached per slot, as is the slot's
-        ``SubsetFuser`` per tau). A subset's AP does not depend on which others are asked for with it, so live
-        mode and a trace of the same world agree exactly on one device."""
+    def subset_ap(self, env: int, codes: list[int], tau: int | None = None) -> list[tuple[float, ...]]:
+        """AP of the subsets ``codes`` at env ``env``'s current slot, at each of ``delays_s`` (cached per slot,
+        as is the slot's ``SubsetFuser`` per tau). A subset's AP does not depend on which others are asked for
+        with it, so live mode and a trace of the same world agree exactly on one device."""
         return self.subset_aps_of({env: codes}, tau)[env]
 
-    def subset_aps_of(self, requests: dict[int, list[int]], tau: int | None = None) -> dict[int, list[float]]:
+    def subset_aps_of(
+        self, requests: dict[int, list[int]], tau: int | None = None
+    ) -> dict[int, list[tuple[float, ...]]]:
         """``subset_ap`` of several envs: {env: subset codes} -> {env: APs}; what no cache holds is decoded
         for all the envs together (``many_subset_aps``)."""
         tau = self.tau if tau is None else tau
@@ -376,21 +388,21 @@ class LiveSource:
                     jobs.append((slot.fusers[tau], masks[codes], slot.gt))
                 aps = many_subset_aps(jobs, self.chunk)
             for (e, codes), job_aps in zip(todo.items(), aps, strict=True):
-                self.slots[e].ap_cache.update({(tau, c): ap for c, ap in zip(codes, job_aps.tolist(), strict=True)})
+                cache = self.slots[e].ap_cache
+                cache.update({(tau, c): tuple(ap) for c, ap in zip(codes, job_aps.tolist(), strict=True)})
         return {e: [self.slots[e].ap_cache[(tau, c)] for c in codes] for e, codes in requests.items()}
 
     def ap(self, codes: torch.Tensor) -> torch.Tensor:
         aps = self.subset_aps_of({e: [int(c)] for e, c in enumerate(codes.tolist())})
         return torch.tensor([aps[e][0] for e in range(self.num_envs)], dtype=torch.float32).double()  # as a trace
 
-    def ap_bounds(self, available: torch.Tensor, mode: str) -> tuple[torch.Tensor, torch.Tensor]:
-        all_codes = torch.arange(2**self.num_candidates)
+    def ap_bounds(self, available: torch.Tensor, allowed: torch.Tensor, mode: str) -> tuple[torch.Tensor, torch.Tensor]:
         requests = {}
         for e, code in enumerate(subset_codes(available).tolist()):
-            requests[e] = all_codes[(all_codes & ~code) == 0].tolist() if mode == "subsets" else [0, code]
+            requests[e] = torch.nonzero(allowed[e]).flatten().tolist() if mode == "subsets" else [0, code]
         aps = self.subset_aps_of(requests)
-        hi = [max(aps[e]) for e in range(self.num_envs)]
-        lo = [min(aps[e]) for e in range(self.num_envs)]
+        hi = [max(a[0] for a in aps[e]) for e in range(self.num_envs)]  # at delay 0
+        lo = [min(a[0] for a in aps[e]) for e in range(self.num_envs)]
         return torch.tensor(hi, dtype=torch.float32).double(), torch.tensor(lo, dtype=torch.float32).double()
 
     def advance(self, active: torch.Tensor) -> None:

@@ -198,7 +198,9 @@ class ParallelLiveSource(LiveSource):
             for e, local in g:
                 self.slots[e] = answers[w][local]
 
-    def subset_aps_of(self, requests: dict[int, list[int]], tau: int | None = None) -> dict[int, list[float]]:
+    def subset_aps_of(
+        self, requests: dict[int, list[int]], tau: int | None = None
+    ) -> dict[int, list[tuple[float, ...]]]:
         if tau is not None and tau != self.tau:
             raise ValueError("ParallelLiveSource answers at its own operating point only")
         groups = self._split(requests)

@@ -67,3 +67,38 @@ class FixedRulePolicy:
             k = torch.randint(len(self.cfg.intervals), (E,), generator=self.generator).to(dev)
             return k, self._random_mask(available)
         return index(self.fix_interval), self.fix_partners.to(dev).expand(E, -1).clone()
+
+
+ORACLE = "oracle"
+"""The hindsight ceiling (``OraclePolicy``): not one of the paper's policies."""
+
+
+class OraclePolicy:
+    """The best decision of each slot in hindsight: it re-plans every slot (k = 1) and takes, of all 2^C
+    partner selections, the one whose slot has the smallest Tchebycheff distance (``DecisionCore.score``:
+    the trace's AP table, delivered at the selection's latency, with every constraint and the switching
+    cost from the previous slot). Greedy over slots (it does not give up one slot for the next), so it is
+    the ceiling of per-slot choice, not of planning. Ties go to the lowest subset code. Needs 1 among
+    ``EnvCfg.intervals``; on a live source it fuses every subset of every slot."""
+
+    def __init__(self, core):
+        if 1 not in core.cfg.intervals:
+            raise ValueError(f"the oracle re-plans every slot: EnvCfg.intervals {core.cfg.intervals} lacks 1")
+        self.core, self.k_index = core, list(core.cfg.intervals).index(1)
+        C = core.num_candidates
+        self.subsets = (torch.arange(2**C)[:, None] >> torch.arange(C) & 1).bool().to(core.device)
+
+    def __call__(self, obs: dict[str, torch.Tensor] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        core = self.core
+        lam_ap, lam_l = core.cfg.lambdas
+        E = core.num_envs
+        best = torch.full((E,), float("inf"), dtype=torch.float64, device=core.device)
+        choice = torch.zeros(E, core.num_candidates, dtype=torch.bool, device=core.device)
+        for row in self.subsets:
+            selection = row.expand(E, -1)
+            *_, d_ap, d_l = core.score(selection)
+            t = torch.maximum(lam_ap * d_ap, lam_l * d_l)
+            better = t < best
+            best = torch.where(better, t, best)
+            choice = torch.where(better[:, None], selection, choice)
+        return torch.full((E,), self.k_index, dtype=torch.long, device=core.device), choice

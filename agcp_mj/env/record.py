@@ -1,5 +1,6 @@
 """Recording traces from live mode (``agcp traces record``): per slot, the AP of every one of the 2^C partner
-subsets at every operating point of tau, the payloads, confidence features, geometry and FLOP counts.
+subsets at every operating point of tau and delivery delay (``EnvCfg.delays_s``), the payloads, confidence
+features, geometry and FLOP counts.
 
 Seeded (episode e is the world of seed ``seed + e``), resumable (finished episodes are skipped; each is
 written to a temporary file and renamed when complete), with a progress bar. Needs 2^C fusions per slot
@@ -48,12 +49,9 @@ def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.n
         rec["conf_feat"].append(s.conf_feat.numpy())
         rec["conf_peak"].append(s.conf_peak.numpy())
         rec["payload_bits"].append(np.stack([m.bits.cpu().numpy() for m in s.messages]))
-        rec["ap"].append(
-            np.stack(
-                [subset_aps(SubsetFuser(source.model, m), include, s.gt, chunk).numpy() for m in s.messages]
-            ).astype(np.float32)
-        )
-        rec["num_gt"].append(len(s.gt))
+        aps = [subset_aps(SubsetFuser(source.model, m), include, s.gt, chunk).T.numpy() for m in s.messages]
+        rec["ap"].append(np.stack(aps).astype(np.float32))  # [T, D, S]
+        rec["num_gt"].append(s.gt.shape[1])
         if n + 1 < slots:
             source.advance(torch.ones(1, dtype=torch.bool))
     params = source.params_of[0]
@@ -66,6 +64,8 @@ def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.n
         "agent_types": source.agent_types.numpy().astype(np.int8),
         "taus": np.array(source.taus, dtype=np.float64),
         "mask_ratios": np.array(source.mask_ratios, dtype=np.float64),
+        "delays_s": source.delays_s.numpy(),
+        "pose_error": np.array([source.cfg.pose_error_m, source.cfg.pose_error_deg]),
         **{k: np.stack(v) for k, v in rec.items()},
         "flops_light": flops["light"].numpy(),
         "flops_send": flops["send"].numpy(),
@@ -91,7 +91,8 @@ def _record(job: tuple[TraceGenCfg, int, Path]) -> int:
     ckpt = read_checkpoint(cfg.model)  # once: the detector and its fingerprint
     detector = detector_from_checkpoint(ckpt, cfg.model, resolve_device(cfg.device))
     model, taus = detector.model, detector.points.select(cfg.mask_ratios)
-    source = LiveSource(cfg.env, model, taus, seed=seed, world=cfg.world, lidar=cfg.lidar, chunk=cfg.chunk)
+    source = LiveSource(cfg.env, model, taus, seed=seed, world=cfg.world, lidar=cfg.lidar, chunk=cfg.chunk,
+                        delays=True)  # fmt: skip
     data = record_episode(source, cfg.slots, cfg.chunk)
     data.update(fusion=np.array(model.cfg.fusion), model_sha256=np.array(checkpoint_sha256(ckpt)))
     save_trace(path, data)

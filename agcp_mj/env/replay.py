@@ -22,7 +22,7 @@ PARAMS = ("sampled", "recorded")
 class TraceSource:
     """Replays a ``TraceSet`` in ``num_envs`` envs on the trace set's device."""
 
-    DERIVED = ("link_type", "state_prob", "attenuation")
+    DERIVED = ("link_type", "delays_s", "state_prob", "attenuation")
     """Tensors made from the traces when the source is built (left out of a training checkpoint's state)."""
 
     def __init__(
@@ -45,6 +45,7 @@ class TraceSource:
         self.device = traces.pos.device
         self.num_candidates = traces.num_candidates
         self.link_type = traces.agent_types[1:]
+        self.delays_s = traces.delays_s
         self.tau = traces.tau_index(cfg.mask_ratio)
         self.params, self.random_windows = params, random_windows
         self.generator = torch.Generator(device="cpu").manual_seed(seed)
@@ -129,17 +130,18 @@ class TraceSource:
         ep, n = self._slot()
         return self.traces.conf_feat[ep, n]
 
-    def _ap_row(self) -> torch.Tensor:
+    def _ap_rows(self) -> torch.Tensor:
         ep, n = self._slot()
-        return self.traces.ap[ep, n, self.tau]  # [E, S]
+        return self.traces.ap[ep, n, self.tau]  # [E, D, S]
 
     def ap(self, codes: torch.Tensor) -> torch.Tensor:
-        return torch.gather(self._ap_row(), 1, codes[:, None])[:, 0]
+        rows = self._ap_rows()
+        return torch.gather(rows, 2, codes[:, None, None].expand(-1, rows.shape[1], 1))[..., 0]
 
-    def ap_bounds(self, available: torch.Tensor, mode: str) -> tuple[torch.Tensor, torch.Tensor]:
-        row = self._ap_row()
+    def ap_bounds(self, available: torch.Tensor, allowed: torch.Tensor, mode: str) -> tuple[torch.Tensor, torch.Tensor]:
+        row = self._ap_rows()[:, 0]  # at delay 0
         if mode == "subsets":
-            return subset_bounds(row, available)
+            return subset_bounds(row, allowed)
         pair = torch.stack([row[:, 0], torch.gather(row, 1, subset_codes(available)[:, None])[:, 0]], dim=1)
         return pair.amax(1), pair.amin(1)
 

@@ -32,7 +32,7 @@ from agcp_mj.comm.links import CAV_LOS, CAV_NLOS, CAV_NLOSV
 from agcp_mj.comm.rate import link_attenuation, rate_at_bandwidth, received_power_w
 from agcp_mj.compute import comp_latency_s, data_ready_latency_s, switching_latency_s, total_latency_s
 from agcp_mj.env.config import EnvCfg
-from agcp_mj.perception.subsets import subset_codes
+from agcp_mj.perception.subsets import all_subsets, subset_codes
 
 
 @dataclass
@@ -182,17 +182,36 @@ def apply_selection(
     )
 
 
+def c7_limits(cfg: EnvCfg, inp: SlotInputs) -> torch.Tensor | None:
+    """[E, types] floor(B_total,type / B_min): how many partners of each type C7 admits (None: B_min = 0,
+    no limit)."""
+    if cfg.b_min_mhz <= 0:
+        return None
+    return torch.floor(inp.pool_hz / (cfg.b_min_mhz * 1e6)).long()
+
+
 @functools.cache
-def _allowed_subsets(num_candidates: int, device: str) -> torch.Tensor:
-    """[2^C, 2^C] bool: row a marks the subsets of the candidate set with code a."""
-    codes = torch.arange(2**num_candidates, device=device)
-    return (codes[None, :] & ~codes[:, None]) == 0
+def _type_counts(link_type: tuple[int, ...], device: str) -> torch.Tensor:
+    """[2^C, types] long: how many candidates of each type the subset with code s holds."""
+    onehot = torch.nn.functional.one_hot(torch.tensor(link_type), len(AGENT_NAMES)).long()
+    return (all_subsets(len(link_type)).long() @ onehot).to(device)
 
 
-def subset_bounds(ap: torch.Tensor, available: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """(AP_max, AP_min) [E] over the subsets of the available candidates, from the AP of every subset
-    ``ap`` [E, 2^C] and ``available`` [E, C]."""
-    allowed = _allowed_subsets(available.shape[-1], str(ap.device))[subset_codes(available)]  # [E, S]
+def allowed_subsets(available: torch.Tensor, link_type: torch.Tensor, limit: torch.Tensor | None) -> torch.Tensor:
+    """[E, 2^C] bool: the subsets a decision can end with: subsets of the available candidates ``available``
+    [E, C] holding at most ``limit`` [E, types] partners of a type (C7; ``c7_limits``, None: any number).
+    The ego alone (code 0) is always among them."""
+    codes = torch.arange(2 ** available.shape[-1], device=available.device)
+    allowed = (codes[None, :] & ~subset_codes(available)[:, None]) == 0  # [E, S]
+    if limit is not None:
+        counts = _type_counts(tuple(link_type.tolist()), str(available.device))  # [S, types]
+        allowed &= (counts[None] <= limit.to(available.device)[:, None, :]).all(-1)
+    return allowed
+
+
+def subset_bounds(ap: torch.Tensor, allowed: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(AP_max, AP_min) [E] over the subsets ``allowed`` [E, 2^C] (``allowed_subsets``), from the AP of every
+    subset ``ap`` [E, 2^C]."""
     hi = torch.where(allowed, ap, torch.full_like(ap, -1.0)).amax(-1)
     lo = torch.where(allowed, ap, torch.full_like(ap, 2.0)).amin(-1)
     return hi, lo

@@ -1,7 +1,8 @@
 """Traces: live episodes with the perception outcome of every partner subset precomputed (DESIGN.md, trace
 mode). A trace is a cache of live results: radio and compute are evaluated online from its geometry.
 
-Format (version ``TRACE_VERSION``), one compressed ``.npz`` per episode, N slots, A agents (agent 0 the ego,
+Format (version ``TRACE_VERSION``; version 1, without delays and pose errors, is read as delay 0 and exact
+poses), one compressed ``.npz`` per episode, N slots, A agents (agent 0 the ego,
 agents 1..C the candidates, C = A - 1), T operating points of tau, D_g confidence features:
 
 - ``version`` int; ``fusion`` str (``attention`` / ``max``); ``seed`` int (the world's); ``slot_s`` float;
@@ -16,8 +17,12 @@ agents 1..C the candidates, C = A - 1), T operating points of tau, D_g confidenc
 - ``conf_feat`` float32 [N, C, D_g]: summary of each candidate's confidence map (``CONF_FEATURES``);
   ``conf_peak`` float32 [N, C]: max C_k (C6).
 - ``payload_bits`` float64 [N, T, C]: what each candidate would send at each tau.
-- ``ap`` float32 [N, T, 2^C]: AP@0.5 of the ego's detections fused with subset s (bit i-1 of s set =
-  candidate i included) at each tau, against the slot's cooperative ground truth; ``num_gt`` int32 [N].
+- ``delays_s`` float64 [D]: the delivery delays of ``ap`` (ascending, the first 0; ``agcp_mj.env.delivery``).
+- ``ap`` float32 [N, T, D, 2^C]: AP@0.5 of the ego's detections fused with subset s (bit i-1 of s set =
+  candidate i included) at each tau, against the slot's cooperative ground truth where its vehicles are
+  each delay after the scans; ``num_gt`` int32 [N].
+- ``pose_error`` float64 [2]: the standard deviations (m, deg) of the partners' pose errors it was recorded
+  with (``EnvCfg.pose_error_m``, ``pose_error_deg``).
 - ``flops_light`` float64 (ego, no head), ``flops_send`` float64 [A] (encode + head + mask, by agent),
   ``fusion_flops`` float64 [A] (Phi_fusion(k) for k = 1..A inputs).
 - ``p_tx_dbm`` float64 [C], ``pool_hz`` float64 [3], ``tflops`` float64 [C], ``ego_tflops`` float64: the
@@ -36,12 +41,13 @@ import torch
 from agcp_mj.paths import episode_files, read_npz
 from agcp_mj.perception.operating_points import OperatingPoints, operating_point
 
-TRACE_VERSION = 1
+TRACE_VERSION = 2
 CONF_FEATURES = ("max", "mean", "std", "frac>0.05", "frac>0.1", "frac>0.2", "frac>0.3", "frac>0.5")
 """The D_g = 8 entries of a candidate's confidence summary g_i."""
 CONF_LEVELS = (0.05, 0.1, 0.2, 0.3, 0.5)
 
-# field: (dtype kind, shape in symbols); N slots, A agents, C candidates, T taus, S = 2^C subsets, G = D_g
+# field: (dtype kind, shape in symbols); N slots, A agents, C candidates, T taus, S = 2^C subsets, G = D_g,
+# D delivery delays
 FIELDS = {
     "version": ("i", ()),
     "fusion": ("U", ()),
@@ -59,7 +65,9 @@ FIELDS = {
     "conf_feat": ("f", ("N", "C", "G")),
     "conf_peak": ("f", ("N", "C")),
     "payload_bits": ("f", ("N", "T", "C")),
-    "ap": ("f", ("N", "T", "S")),
+    "delays_s": ("f", ("D",)),
+    "ap": ("f", ("N", "T", "D", "S")),
+    "pose_error": ("f", (2,)),
     "num_gt": ("i", ("N",)),
     "flops_light": ("f", ()),
     "flops_send": ("f", ("A",)),
@@ -94,6 +102,7 @@ def validate(data: dict[str, np.ndarray], source: str = "trace") -> None:
         raise TraceError(f"{source}: missing fields {missing}")
     A = len(data["agent_names"])
     sizes = {"N": data["pos"].shape[0], "A": A, "C": A - 1, "T": len(data["taus"]), "S": 2 ** (A - 1)}
+    sizes["D"] = len(data["delays_s"])
     sizes["G"] = len(CONF_FEATURES)
     for name, (kind, shape) in FIELDS.items():
         arr = np.asarray(data[name])
@@ -107,10 +116,23 @@ def validate(data: dict[str, np.ndarray], source: str = "trace") -> None:
     ap = np.asarray(data["ap"])
     if not np.all(np.isfinite(ap)) or ap.min() < 0 or ap.max() > 1:
         raise TraceError(f"{source}: 'ap' values outside [0, 1]")
+    delays = np.asarray(data["delays_s"])
+    if delays[0] != 0.0 or np.any(np.diff(delays) <= 0):
+        raise TraceError(f"{source}: 'delays_s' {delays.tolist()} must ascend from 0")
     if np.asarray(data["payload_bits"]).min() < 0:
         raise TraceError(f"{source}: negative 'payload_bits'")
     if int(data["agent_types"][0]) != 0:
         raise TraceError(f"{source}: agent 0 (the ego) must be a CAV")
+
+
+def upgrade_v1(data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The fields that make a version-1 trace (AP at delay 0 only, exact poses) one of this version."""
+    return {
+        "version": np.array(TRACE_VERSION),
+        "delays_s": np.zeros(1),
+        "ap": np.asarray(data["ap"])[:, :, None, :],
+        "pose_error": np.zeros(2),
+    }
 
 
 def save_trace(path: str | Path, data: dict[str, np.ndarray]) -> Path:
@@ -125,8 +147,10 @@ def save_trace(path: str | Path, data: dict[str, np.ndarray]) -> Path:
 
 
 def load_trace(path: str | Path) -> dict[str, np.ndarray]:
-    """One validated episode."""
+    """One validated episode (a version-1 file upgraded: ``upgrade_v1``)."""
     data = read_npz(path, "a trace", TraceError)
+    if "version" in data and int(data["version"]) == 1 and "ap" in data:
+        data.update(upgrade_v1(data))
     validate(data, str(path))
     return data
 
@@ -153,7 +177,9 @@ class TraceSet:
     conf_feat: torch.Tensor  # [E, N, C, G]
     conf_peak: torch.Tensor  # [E, N, C]
     payload_bits: torch.Tensor  # [E, N, T, C]
-    ap: torch.Tensor  # [E, N, T, S]
+    delays_s: torch.Tensor  # [D]
+    pose_error: tuple[float, float]  # (m, deg) it was recorded with
+    ap: torch.Tensor  # [E, N, T, D, S]
     flops_light: torch.Tensor  # [E]
     flops_send: torch.Tensor  # [E, A]
     fusion_flops: torch.Tensor  # [E, A]
@@ -192,7 +218,7 @@ def load_trace_set(paths: list[Path] | str | Path, device: str | torch.device = 
     eps = [load_trace(p) for p in paths]
     first = eps[0]
     for p, e in zip(paths, eps, strict=True):
-        for key in ("fusion", "agent_types", "taus", "mask_ratios"):
+        for key in ("fusion", "agent_types", "taus", "mask_ratios", "delays_s", "pose_error"):
             if not np.array_equal(e[key], first[key]):
                 raise TraceError(f"{p}: '{key}' differs from {paths[0]}'s; a trace set must share it")
         if e["pos"].shape != first["pos"].shape:
@@ -208,6 +234,8 @@ def load_trace_set(paths: list[Path] | str | Path, device: str | torch.device = 
         agent_types=torch.as_tensor(first["agent_types"], dtype=torch.long, device=device),
         taus=torch.as_tensor(first["taus"], dtype=f64, device=device),
         mask_ratios=torch.as_tensor(first["mask_ratios"], dtype=f64),
+        delays_s=torch.as_tensor(first["delays_s"], dtype=f64, device=device),
+        pose_error=(float(first["pose_error"][0]), float(first["pose_error"][1])),
         pos=stack("pos", f64),
         yaw_roll=stack("yaw_roll", f32),
         speed=stack("speed", f32),
@@ -287,7 +315,9 @@ def synthetic_trace(seed: int = 0, slots: int = 12, candidates: int = 3, taus: i
         "conf_feat": rng.uniform(0, 1, (N, candidates, len(CONF_FEATURES))).astype(np.float32),
         "conf_peak": rng.uniform(0.05, 0.9, (N, candidates)).astype(np.float32),
         "payload_bits": rng.uniform(1e5, 5e6, (N, T, candidates)),
-        "ap": rng.uniform(0.2, 1.0, (N, T, S)).astype(np.float32),
+        "delays_s": np.array([0.0, 0.1, 0.3]),
+        "ap": np.sort(rng.uniform(0.2, 1.0, (N, T, 3, S)), axis=2)[:, :, ::-1].astype(np.float32),
+        "pose_error": np.zeros(2),
         "num_gt": rng.integers(1, 20, N).astype(np.int32),
         "flops_light": np.array(1e9),
         "flops_send": np.full(A, 3.6e9),

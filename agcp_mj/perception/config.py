@@ -9,6 +9,7 @@ from pathlib import Path
 from agcp_mj.checks import check, check_min
 from agcp_mj.paths import asset_path
 from agcp_mj.recording import RecordingCfg
+from agcp_mj.scene.config import PRESET_NAMES
 
 HEIGHTS = ("sensor", "ground")
 """Where the detector measures point and box heights from (``PerceptionCfg.heights``)."""
@@ -95,12 +96,21 @@ class PerceptionCfg:
             raise ValueError(f"PerceptionCfg.grid: {self.grid.nx} x {self.grid.ny} cells must divide by {stride}")
 
 
+def _folders(cfg: object, name: str) -> None:
+    """Lets a config's tuple-of-folders field be given one folder (as Python callers do)."""
+    value = getattr(cfg, name)
+    if isinstance(value, (str, Path)):
+        object.__setattr__(cfg, name, (Path(value),))
+    check(len(getattr(cfg, name)) > 0, cfg, name, "needs at least one folder")
+
+
 @dataclass(frozen=True, kw_only=True)
 class PerceptionTrainCfg:
     """Detector training (``agcp perception train``)."""
 
-    data: Path = Path("outputs/dataset")
-    """Dataset folder written by ``agcp perception record``."""
+    data: tuple[Path, ...] = (Path("outputs/dataset"),)
+    """Dataset folders written by ``agcp perception record`` (several: trained on together, e.g. one per
+    world preset)."""
     out: Path = Path("outputs/perception")
     """Run folder: config.json, metrics.jsonl, last.pt, model.pt."""
     init: Path | None = None
@@ -135,6 +145,7 @@ class PerceptionTrainCfg:
     progress: bool = True
 
     def __post_init__(self) -> None:
+        _folders(self, "data")
         check_min(self, ("batch_frames", "checkpoint_every", "log_every", "min_hits"), 1)
         check_min(
             self, ("pretrain_steps", "coop_steps", "time_limit_s", "stop_at_step", "aux_weight", "weight_decay"), 0
@@ -173,8 +184,9 @@ class PerceptionEvalCfg:
 
     model: Path = field(default_factory=lambda: asset_path("models", "perception_attention.pt"))
     """Checkpoint (``model.pt`` of a run or a shipped file; default: the shipped attention model)."""
-    data: Path = Path("outputs/dataset_test")
-    """Held-out dataset folder (episodes made with other seeds than the training set)."""
+    data: tuple[Path, ...] = (Path("outputs/dataset_test"),)
+    """Held-out dataset folders (episodes made with other seeds than the training set; several: evaluated
+    together)."""
     out: Path | None = None
     """Write the results here as JSON (default: print only)."""
     device: str = "auto"
@@ -195,6 +207,7 @@ class PerceptionEvalCfg:
     progress: bool = True
 
     def __post_init__(self) -> None:
+        _folders(self, "data")
         check_min(self, ("min_hits", "timing_repeats"), 1)
         check_min(self, ("max_frames",), 0)
         check(0.0 <= self.tau <= 1.0, self, "tau", f"must lie in [0, 1], got {self.tau}")
@@ -215,6 +228,11 @@ class PipelineCfg:
     """The training dataset's recording (``--data.episodes``, ``--data.workers``, ``--data.lidar.device
     cuda:0``, ``--data.world.scene`` for your own MJCF scene; its ``out`` and ``grid`` are set by the
     pipeline); the held-out dataset is the same recording of other worlds."""
+    presets: tuple[str, ...] = ()
+    """World presets (``PRESET_NAMES``) to train on together: each gets training and held-out datasets of its
+    own (``dataset_train/<preset>``, ``data.episodes`` / ``test_episodes`` each, ``--data.world`` replaced by
+    the preset's world), the models train on all of them, and each is evaluated on each preset's held-out
+    set besides all of them together (the model card). Empty: the one world of ``--data.world``."""
     test_episodes: int = 8
     test_seed: int = 100_000
     """World seed of the first held-out episode."""
@@ -233,4 +251,7 @@ class PipelineCfg:
 
     def __post_init__(self) -> None:
         check_min(self, ("test_episodes", "batch_frames"), 1)
+        unknown = sorted(set(self.presets) - set(PRESET_NAMES))
+        check(not unknown, self, "presets", f"unknown presets {unknown}; known: {', '.join(PRESET_NAMES)}")
+        check(len(set(self.presets)) == len(self.presets), self, "presets", f"repeats a preset: {self.presets}")
         check_min(self, ("test_seed", "seed", "pretrain_steps", "coop_steps", "deadline_s"), 0)

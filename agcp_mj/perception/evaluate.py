@@ -133,7 +133,8 @@ def evaluate(cfg: PerceptionEvalCfg) -> dict:
     elif cfg.single_agent:
         result |= {"frames": len(frames), "single_agent": single_agent_ap(model, frames, cfg.min_hits, cfg.progress)}
     else:
-        result |= {"data": str(cfg.data), "frames": len(frames), **_cooperative_results(model, frames, cfg, device)}
+        data = [str(d) for d in cfg.data]
+        result |= {"data": data, "frames": len(frames), **_cooperative_results(model, frames, cfg, device)}
     if cfg.out is not None:
         cfg.out.parent.mkdir(parents=True, exist_ok=True)
         write_text_atomic(cfg.out, json.dumps(result, indent=2))

@@ -1,6 +1,8 @@
 """The full perception recipe behind the shipped checkpoints (``agcp perception pipeline``): training and
 held-out datasets, single-agent pretraining, cooperative training of the attention and the max-fusion
-model from the same pretrained weights, their evaluation and the float16 export to ``assets/models``.
+model from the same pretrained weights, their evaluation and the float16 export to ``assets/models``. With
+``presets`` the datasets are recorded per world preset and the models train on all of them together; each
+model is evaluated on every preset's held-out set together (its operating points) and on each alone.
 
 Every stage is resumable: run it again (on the same ``root``) after an interruption or a ``deadline_s`` stop
 and it carries on where it stopped. With ``parallel`` the two cooperative trainings, and the two
@@ -22,6 +24,7 @@ from agcp_mj.perception.dataset import generate_dataset
 from agcp_mj.perception.evaluate import evaluate, report_table
 from agcp_mj.perception.runtime import export_model
 from agcp_mj.perception.training import train
+from agcp_mj.presets import world_preset
 
 FUSIONS = ("attention", "max")
 
@@ -51,15 +54,19 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
     def done(stage: str) -> None:
         print(f"[pipeline] {stage} done at {time.monotonic() - t0:.0f} s", flush=True)
 
+    worlds = {p: world_preset(p) for p in cfg.presets} or {"": cfg.data.world}
+    folders: dict[str, list] = {"train": [], "test": []}
     for name, episodes, seed in (
         ("train", cfg.data.episodes, cfg.data.seed),
         ("test", cfg.test_episodes, cfg.test_seed),
     ):
-        out = root / f"dataset_{name}"
-        generate_dataset(dataclasses.replace(cfg.data, out=out, episodes=episodes, seed=seed, grid=cfg.model.grid,
-                                             progress=cfg.progress))  # fmt: skip
-        done(f"dataset_{name}")
-    common = dict(data=root / "dataset_train", device=cfg.device, seed=cfg.seed, batch_frames=cfg.batch_frames)
+        for preset, world in worlds.items():
+            out = root / f"dataset_{name}" / preset if preset else root / f"dataset_{name}"
+            generate_dataset(dataclasses.replace(cfg.data, out=out, episodes=episodes, seed=seed, world=world,
+                                                 grid=cfg.model.grid, progress=cfg.progress))  # fmt: skip
+            folders[name].append(out)
+            done(f"dataset_{name}{' ' + preset if preset else ''}")
+    common = dict(data=tuple(folders["train"]), device=cfg.device, seed=cfg.seed, batch_frames=cfg.batch_frames)
     pre = PerceptionTrainCfg(
         out=root / "pretrain",
         model=cfg.model,
@@ -94,23 +101,31 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
     if any(not (c.out / "model.pt").exists() for c in coops):
         return {}
     done("coop")
+    tests = {"": tuple(folders["test"])}
+    if cfg.presets:
+        tests |= {p: (f,) for p, f in zip(cfg.presets, folders["test"], strict=True)}
     evals = [
         PerceptionEvalCfg(
             model=c.out / "model.pt",
-            data=root / "dataset_test",
-            out=root / f"eval_{f}.json",
+            data=data,
+            out=root / f"eval_{f}{'_' + preset if preset else ''}.json",
             device=cfg.device,
             progress=cfg.progress and not cfg.parallel,
         )
+        for preset, data in tests.items()
         for c, f in zip(coops, FUSIONS, strict=True)
     ]
     _run_all(evaluate, [e for e in evals if not e.out.exists()], cfg.parallel)
     done("eval")
     results = {}
-    for c, e, f in zip(coops, evals, FUSIONS, strict=True):
+    for c, e, f in zip(coops, evals[: len(FUSIONS)], FUSIONS, strict=True):  # on every held-out set together
         result = json.loads(e.out.read_text())
+        if cfg.presets:
+            result["presets"] = {p: json.loads((root / f"eval_{f}_{p}.json").read_text()) for p in cfg.presets}
         results[f] = result
         dst = export_model(c.out / "model.pt", cfg.export / f"perception_{f}.pt", evaluation=result)
         write_text_atomic(cfg.export / f"perception_{f}.eval.json", json.dumps(result, indent=2))
         print(f"\n## {f} fusion ({dst}, {dst.stat().st_size / 1e6:.2f} MB)\n\n{report_table(result)}")
+        for p, r in result.get("presets", {}).items():
+            print(f"\n### {f} fusion on {p}\n\n{report_table(r)}")
     return results

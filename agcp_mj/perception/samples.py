@@ -7,6 +7,7 @@ ground and z up (``agcp_mj.perception.model.level_frame``). Its pose in the worl
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -82,11 +83,15 @@ class Frame:
     def coop_targets(self, ego: int, agents: list[int], grid: BevGridCfg, min_hits: int = 1) -> torch.Tensor:
         """Cooperative ground truth of ``ego`` [G, 7] (its level frame): vehicles centred in its grid, other
         than its own, that the agents ``agents`` (ego included or not) hit ``min_hits`` times together."""
+        return boxes_in_level_frame(self.boxes, self.poses[ego])[self.coop_mask(ego, agents, grid, min_hits)]
+
+    def coop_mask(self, ego: int, agents: list[int], grid: BevGridCfg, min_hits: int = 1) -> torch.Tensor:
+        """[V] bool: the vehicles of ``coop_targets``."""
         boxes = boxes_in_level_frame(self.boxes, self.poses[ego])
         keep = (self.hits[agents].sum(0) >= min_hits) & centres_in_grid(boxes, grid)
         if int(self.own_vehicle[ego]) >= 0:
             keep[self.own_vehicle[ego]] = False
-        return boxes[keep]
+        return keep
 
 
 def episode_frames(ep: Episode, device: torch.device, heights: str = "ground") -> list[Frame]:
@@ -136,13 +141,17 @@ def frames_from_arrays(d: dict[str, np.ndarray], device: torch.device, heights: 
     return [Frame(points[f * S : (f + 1) * S], types, lev[f], boxes[f], hits[f], own) for f in range(F)]
 
 
-def episode_paths(folder: str | Path) -> list[Path]:
-    """The episode files of a dataset folder (``agcp perception record --out``), in order; none raises."""
-    paths = episode_files(folder)
-    if not paths:
-        raise FileNotFoundError(
-            f"{folder}: no episode_*.npz files (make them with `agcp perception record --out {folder}`)"
-        )
+def episode_paths(folders: str | Path | Sequence[str | Path]) -> list[Path]:
+    """The episode files of a dataset folder (``agcp perception record --out``), or of several one after the
+    other, in order; a folder without any raises."""
+    paths = []
+    for folder in [folders] if isinstance(folders, (str, Path)) else folders:
+        found = episode_files(folder)
+        if not found:
+            raise FileNotFoundError(
+                f"{folder}: no episode_*.npz files (make them with `agcp perception record --out {folder}`)"
+            )
+        paths += found
     return paths
 
 

@@ -184,17 +184,19 @@ def subset_aps(fuser: SubsetFuser, include: torch.Tensor, gt_boxes: torch.Tensor
 @torch.no_grad()
 def many_subset_aps(jobs: list[tuple[SubsetFuser, torch.Tensor, torch.Tensor]], chunk: int = 8) -> list[torch.Tensor]:
     """``subset_aps`` of several fusers (the slots of several worlds, or several taus) at once: ``jobs`` of
-    (fuser, include [B_j, K], ground truth [G_j, 7]) -> AP@0.5 [B_j] each. The subsets of all jobs are decoded
-    ``chunk`` at a time, so a chunk's NMS and matching are one IoU call each whatever job its subsets come
-    from; a subset's AP does not depend on what it is decoded with."""
+    (fuser, include [B_j, K], ground truth [G_j, 7]) -> AP@0.5 [B_j] each, or with ground truths
+    [D, G_j, 7] (the same vehicles at D instants: ``agcp_mj.env.delivery``) -> AP@0.5 [B_j, D] of the same
+    detections against each. The subsets of all jobs are decoded ``chunk`` at a time, so a chunk's NMS and
+    matching are one IoU call each whatever job its subsets come from; a subset's AP does not depend on what
+    it is decoded with."""
     pairs, inverses = [], []  # (job, subset row) to decode; each job's rows of its unique effective subsets
     for j, (fuser, include, _) in enumerate(jobs):
         unique, inverse = torch.unique(subset_codes(include) & fuser.senders, return_inverse=True)
         rows = all_subsets(fuser.num_partners, unique.device)[unique]
         pairs += [(j, row) for row in rows]
         inverses.append(inverse.cpu())
-    gts = [gt.cpu() for _, _, gt in jobs]
-    aps: list[list[float]] = [[] for _ in jobs]
+    gts = [gt.cpu() if gt.dim() == 3 else gt.cpu()[None] for _, _, gt in jobs]  # [D, G, 7] each
+    aps: list[list[list[float]]] = [[] for _ in jobs]
     for i in range(0, len(pairs), chunk):
         part = pairs[i : i + chunk]
         heads, owner = [], []
@@ -203,10 +205,16 @@ def many_subset_aps(jobs: list[tuple[SubsetFuser, torch.Tensor, torch.Tensor]], 
             heads.append(jobs[j][0].heads(rows).float().cpu())
             owner += [j] * len(rows)
         fuser = jobs[owner[0]][0]
-        dets = decode(torch.cat(heads), fuser.model.cfg.grid, fuser.model.stride)
-        for j, ap in zip(owner, frame_aps([(d.boxes, d.scores) for d in dets], [gts[j] for j in owner]), strict=True):
-            aps[j].append(ap)
-    return [torch.tensor(a, dtype=torch.float64)[inv] for a, inv in zip(aps, inverses, strict=True)]
+        dets = [(d.boxes, d.scores) for d in decode(torch.cat(heads), fuser.model.cfg.grid, fuser.model.stride)]
+        flat = [(det, gt) for det, j in zip(dets, owner, strict=True) for gt in gts[j]]
+        values = iter(frame_aps([det for det, _ in flat], [gt for _, gt in flat]))
+        for j in owner:
+            aps[j].append([next(values) for _ in gts[j]])
+    out = []
+    for a, inv, g, (_, _, gt) in zip(aps, inverses, gts, jobs, strict=True):
+        table = torch.tensor(a, dtype=torch.float64).reshape(len(a), len(g))[inv]
+        out.append(table if gt.dim() == 3 else table[:, 0])
+    return out
 
 
 def subset_codes(mask: torch.Tensor) -> torch.Tensor:

@@ -114,8 +114,9 @@ def train(cfg: PerceptionTrainCfg) -> Path:
         gen.set_state(ckpt["generator"])
         step, trained_s = ckpt["step"], ckpt["train_s"]
         window = [float(x) for x in ckpt.get("log_window", [])]  # losses since the last metrics row
-        keep_rows(cfg.out / "metrics.jsonl", lambda row: row.get("step", 0) <= step)
-    elif cfg.init is not None:
+    # the rows of the checkpoint's steps; a start from scratch drops those of a run stopped before its first
+    keep_rows(cfg.out / "metrics.jsonl", lambda row: row.get("step", 0) <= step)
+    if not last.exists() and cfg.init is not None:
         init = read_checkpoint(cfg.init)
         init_heights = init["model_cfg"].heights
         if init_heights != cfg.model.heights:

@@ -376,7 +376,9 @@ class EvalCfg:
     checkpoint: Path | None = None
     """An ``agcp rl train`` run's ``last.pt`` (HPPO-AT, HPPO or Fix-Frequency); none: only the non-learning
     policies."""
-    policies: tuple[str, ...] = POLICIES
+    policies: tuple[str, ...] = (*POLICIES, "oracle")
+    """Non-learning policies (``POLICIES``) and ``oracle``, the best decision of each slot in hindsight
+    (``agcp_mj.env.policies.OraclePolicy``)."""
     envs: int = 8
     """Replays (one episode each) per policy."""
     seed: int = 123
@@ -388,8 +390,8 @@ class EvalCfg:
     def __post_init__(self) -> None:
         check_min(self, ("envs",), 1)
         check_min(self, ("seed",), 0)
-        unknown = [p for p in self.policies if p not in POLICIES]
-        check(not unknown, self, "policies", f"unknown {unknown}; known: {', '.join(POLICIES)}")
+        unknown = [p for p in self.policies if p not in (*POLICIES, "oracle")]
+        check(not unknown, self, "policies", f"unknown {unknown}; known: {', '.join(POLICIES)}, oracle")
 
 
 @dataclass(frozen=True, kw_only=True)

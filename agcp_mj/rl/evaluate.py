@@ -14,7 +14,7 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.env.policies import FixedRulePolicy
+from agcp_mj.env.policies import ORACLE, FixedRulePolicy, OraclePolicy
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.output import print_table, write_text_atomic
@@ -22,15 +22,19 @@ from agcp_mj.rl.checkpoint import read_policy
 from agcp_mj.rl.config import EvalCfg
 from agcp_mj.rl.train import build_runner
 
-STEPWISE = ("ap", "latency_s", "tchebycheff", "partners", "k")
+STEPWISE = ("ap", "ap_at_once", "latency_s", "tchebycheff", "partners", "k")
 """Per-slot quantities ``run_episodes`` returns."""
 
 
 def run_episodes(env: AgcpVecEnv, act: Callable) -> dict[str, torch.Tensor]:
     """One episode in every env of ``env`` (a fresh one) under ``act(obs) -> (interval index [N], mask [N, C])``:
-    ``STEPWISE`` quantities per slot, [N, slots] float64 (latency in s, k the interval in effect)."""
+    ``STEPWISE`` quantities per slot, [N, slots] float64 (latency in s, k the interval in effect), and on
+    traces ``world``, the trace episode each env replays."""
     n, slots = env.num_envs, env.cfg.episode_slots
     per_slot = {k: torch.full((n, slots), float("nan"), dtype=torch.float64) for k in STEPWISE}
+    world = getattr(env.core.source, "episode", None)  # which trace episode each env replays
+    if world is not None:
+        per_slot["world"] = world.cpu().double()[:, None].expand(n, slots).clone()
     finished = torch.zeros(n, dtype=torch.bool)
     env.core.slot_log = log = []
     try:
@@ -52,7 +56,7 @@ def run_episodes(env: AgcpVecEnv, act: Callable) -> dict[str, torch.Tensor]:
 
 def episode_means(per_slot: dict[str, torch.Tensor]) -> dict[str, float]:
     """Per-slot means over every slot of every episode (all episodes have the same length)."""
-    return {key: float(per_slot[key].mean()) for key in ("ap", "latency_s", "tchebycheff", "partners")}
+    return {key: float(per_slot[key].mean()) for key in ("ap", "ap_at_once", "latency_s", "tchebycheff", "partners")}
 
 
 def learned_policy(checkpoint: Path, env: AgcpVecEnv) -> tuple[str, Callable]:
@@ -68,6 +72,10 @@ def learned_policy(checkpoint: Path, env: AgcpVecEnv) -> tuple[str, Callable]:
 
 
 def rule_policy(name: str, env: AgcpVecEnv, seed: int) -> Callable:
+    """A non-learning policy of ``POLICIES``, or the hindsight ``oracle`` (``OraclePolicy``), on ``env``."""
+    if name == ORACLE:
+        oracle = OraclePolicy(env.core)
+        return lambda obs: oracle()
     policy = FixedRulePolicy(name, env.cfg, env.num_candidates, seed=seed)
     return lambda obs: policy({"available": obs["available"] > 0.5})
 

@@ -12,13 +12,13 @@ from pathlib import Path
 from agcp_mj.output import write_text_atomic
 from agcp_mj.rl import paper
 from agcp_mj.rl.config import ReproduceCfg
-from agcp_mj.rl.rows import Cell, summarize
+from agcp_mj.rl.rows import Cell, headroom_share, paired_difference, summarize, world_spread
 
 NAMES = {"hdqn": "HDQN", "himpala": "HIMPALA", "hsac": "HSAC", "hddpg": "HDDPG", "htd3": "HTD3",
          "hppo-at": "HPPO-AT", "hppo-gru": "HPPO-GRU", "hppo": "HPPO", "fix-frequency": "Fix-Frequency",
          "nofusion-at": "NoFusionAT", "fix-all": "Fix-All", "frequent-random": "Frequent-Random",
          "infrequent-random": "Infrequent-Random", "full-coop": "Full-Coop", "no-coop": "No-Coop",
-         "all-random": "All-Random"}  # fmt: skip
+         "all-random": "All-Random", "oracle": "Oracle"}  # fmt: skip
 POINTS = {0.98: "high compression, mask ratio 0.98 (paper tau = 0.9818)",
           0.78: "medium compression, mask ratio 0.78 (paper tau = 0.981)"}  # fmt: skip
 
@@ -37,36 +37,64 @@ def _stats(ev: dict) -> dict[str, tuple[float, float]]:
     return {k: summarize(ev["episodes"][k]) for k in ("ap", "latency_s", "tchebycheff", "partners", "k")}
 
 
-def _table(lines: list[str], rows: list[tuple[str, dict, object]], with_t: bool = True) -> None:
+def _table(lines: list[str], rows: list[tuple], with_t: bool = True) -> None:
+    """A table of ``rows`` (label, statistics, the paper's row, the evaluation) with, where they exist, each
+    row's paired difference to HPPO-AT and the share of the oracle's headroom over Full-Coop it captures."""
+    evals = {label: ev for label, _, _, ev in rows}
+    ref = evals.get("HPPO-AT") if with_t else None
+    room = with_t and "Full-Coop" in evals and "Oracle" in evals
     head = ["row", "AP", "latency (ms)"] + (["Tchebycheff"] if with_t else []) + ["partners", "mean k"]
+    head += ["Δ Tchebycheff to HPPO-AT (paired)", "by world"] if ref is not None else []
+    head += ["oracle headroom captured"] if room else []
     head += ["paper AP", "paper latency (ms)"] + (["paper Tchebycheff"] if with_t else [])
     lines += ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head)]
-    best = min((s["tchebycheff"][0] for _, s, _ in rows), default=None)
-    for label, s, prow in rows:
+    best = min((s["tchebycheff"][0] for _, s, _, _ in rows), default=None)
+    for label, s, prow, ev in rows:
         t = _fmt(*s["tchebycheff"])
         if with_t and s["tchebycheff"][0] == best:
             t = f"**{t}**"
         cols = [label, _fmt(*s["ap"]), _fmt(*s["latency_s"], scale=1e3, digits=2)] + ([t] if with_t else [])
         cols += [f"{s['partners'][0]:.2f}", f"{s['k'][0]:.2f}"]
+        if ref is not None:
+            if ev is ref or "paired" not in ev or "paired" not in ref:
+                cols += ["", ""]
+            else:
+                a, b = ev["paired"]["tchebycheff"], ref["paired"]["tchebycheff"]
+                lo, hi = world_spread(a, b, ev["worlds"])
+                cols += [f"{_fmt(*paired_difference(a, b))}", f"{lo:+.4f} .. {hi:+.4f}"]
+        if room:
+            share = headroom_share(s["tchebycheff"][0], _mean_t(evals["Full-Coop"]), _mean_t(evals["Oracle"]))
+            cols += [f"{100 * share:.0f} %" if label not in ("Full-Coop", "Oracle") else ""]
         cols += _paper(prow)[: 3 if with_t else 2]
         lines.append("| " + " | ".join(cols) + " |")
 
 
-def _outcome(rows: list[tuple[str, dict, object]], point: str) -> str:
-    ranked = sorted(rows, key=lambda r: r[1]["tchebycheff"][0])
+def _mean_t(ev: dict) -> float:
+    return summarize(ev["episodes"]["tchebycheff"])[0]
+
+
+def _outcome(rows: list[tuple], point: str) -> str:
+    """Whether HPPO-AT has the smallest Tchebycheff distance of the table and, row by row, whether the paired
+    95 % interval of its difference excludes 0."""
+    ranked = sorted((r for r in rows if r[0] != "Oracle"), key=lambda r: r[1]["tchebycheff"][0])
     ours = next((r for r in rows if r[0] == "HPPO-AT"), None)
-    if ours is None:
+    if ours is None or len(ranked) < 2:
         return ""
     best = ranked[0]
-    if best[0] == "HPPO-AT":
-        second = ranked[1]
-        gap = second[1]["tchebycheff"][0] - ours[1]["tchebycheff"][0]
-        overlap = ours[1]["tchebycheff"][0] + ours[1]["tchebycheff"][1] >= second[1]["tchebycheff"][0] - second[1][
-            "tchebycheff"][1]  # fmt: skip
-        return (f"Required outcome at {point}: **met** — HPPO-AT has the smallest mean Tchebycheff distance, "
-                f"{gap:.4f} below {second[0]}" + (" (their 95 % intervals overlap)." if overlap else "."))  # fmt: skip
-    return (f"Required outcome at {point}: **not met** — {best[0]} has the smallest mean Tchebycheff distance "
-            f"({best[1]['tchebycheff'][0]:.4f}), HPPO-AT {ours[1]['tchebycheff'][0]:.4f}.")  # fmt: skip
+    if best[0] != "HPPO-AT":
+        return (f"Required outcome at {point}: **not met** — {best[0]} has the smallest mean Tchebycheff distance "
+                f"({best[1]['tchebycheff'][0]:.4f}), HPPO-AT {ours[1]['tchebycheff'][0]:.4f}.")  # fmt: skip
+    unresolved = []
+    for label, _, _, ev in ranked[1:]:
+        if "paired" in ev and "paired" in ours[3]:
+            mean, half = paired_difference(ev["paired"]["tchebycheff"], ours[3]["paired"]["tchebycheff"])
+            if not mean - half > 0:
+                unresolved.append(label)
+    gap = ranked[1][1]["tchebycheff"][0] - ours[1]["tchebycheff"][0]
+    tail = (f"; the paired 95 % interval of the difference includes 0 for {', '.join(unresolved)}." if unresolved
+            else "; every paired 95 % interval of the difference excludes 0.")  # fmt: skip
+    return (f"Required outcome at {point}: **met** — HPPO-AT has the smallest mean Tchebycheff distance, "
+            f"{gap:.4f} below {ranked[1][0]}" + tail)  # fmt: skip
 
 
 def _rel(path: Path) -> str:
@@ -128,7 +156,10 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
         f"{cfg.env.episode_slots} slots (radio and compute parameters drawn per episode from Table I; the same "
         "episodes for every row of a setting); learned policies act deterministically. Cells: per-slot mean "
         "± 95 % confidence half-width over the test episodes (Student t). Bold: the smallest Tchebycheff "
-        "distance of the table.",
+        "distance of the table. Δ to HPPO-AT: the mean and 95 % interval of the per-episode difference (each "
+        "test episode scored under both rows, learned rows averaged over their training seeds), and its range "
+        "over the test worlds; oracle headroom captured: (T_Full-Coop - T_row) / (T_Full-Coop - T_Oracle), the "
+        "oracle being the best decision of each slot in hindsight.",
         "- The paper's columns are its published numbers (CARLA + AirSim, its own detector and radio "
         "settings): compare orderings and trends, not values.",
         '- What the numbers say, and why they differ from the paper\'s: `docs/rl.md`, section "Results".',
@@ -140,19 +171,22 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
     for mr in cfg.mask_ratios:
         if "III" in by_table:
             sel = [c for c in by_table["III"] if c.mask_ratio == mr]
-            data = [(NAMES[c.method], _stats(evals[c.eval_key()]), paper.TABLE_III[mr].get(c.method)) for c in sel]
+            data = [(NAMES[c.method], _stats(evals[c.eval_key()]), paper.TABLE_III[mr].get(c.method),
+                     evals[c.eval_key()]) for c in sel]  # fmt: skip
             lines += [f"## Table III — {POINTS.get(mr, f'mask ratio {mr:g}')}", ""]
             _table(lines, data)
             lines += ["", _outcome(data, f"mask ratio {mr:g}"), ""]
     if "IV" in by_table:
-        data = [(c.label, _stats(evals[c.eval_key()]), paper.TABLE_IV.get(c.label)) for c in by_table["IV"]]
+        data = [(c.label, _stats(evals[c.eval_key()]), paper.TABLE_IV.get(c.label), evals[c.eval_key()])
+                for c in by_table["IV"]]  # fmt: skip
         lines += ["## Table IV — sensitivity of HPPO-AT (medium compression unless the row says otherwise)", ""]
         _table(lines, data, with_t=False)
         lines += [""]
     for mr in cfg.mask_ratios:
         if "V" in by_table:
             sel = [c for c in by_table["V"] if c.mask_ratio == mr]
-            data = [(NAMES[c.method], _stats(evals[c.eval_key()]), paper.TABLE_V[mr].get(c.method)) for c in sel]
+            data = [(NAMES[c.method], _stats(evals[c.eval_key()]), paper.TABLE_V[mr].get(c.method),
+                     evals[c.eval_key()]) for c in sel]  # fmt: skip
             lines += [f"## Table V — ablations, {POINTS.get(mr, f'mask ratio {mr:g}')}", ""]
             _table(lines, data)
             lines += [""]

@@ -84,11 +84,15 @@ def evaluate_cell(cell: Cell, cfg: ReproduceCfg, runs: list[Path]) -> dict:
     else:
         policies = [lambda env, seed: rule_policy(cell.method, env, seed=seed)]
     stacked = score_episodes(traces, cell.env(cfg.env), cfg.eval_seeds, cfg.envs, policies)  # [episodes, slots]
+    world = stacked.pop("world")[:, 0]
     episodes = {k: v.mean(dim=1).tolist() for k, v in stacked.items()}
     steps = stacked["ap"].shape[1]
     stepwise = {k: [float(v[:, i : i + 10].mean()) for i in range(0, steps, 10)] for k, v in stacked.items()}
-    return {"cell": dataclasses.asdict(cell), "episodes": episodes, "stepwise_10": stepwise,
-            "runs": [str(r) for r in runs]}  # fmt: skip
+    # per test episode (evaluation seed x env), averaged over the training seeds: what rows are paired on
+    shape = (cfg.eval_seeds, len(policies), cfg.envs)
+    paired = {k: v.mean(dim=1).view(shape).mean(1).flatten().tolist() for k, v in stacked.items()}
+    return {"cell": dataclasses.asdict(cell), "episodes": episodes, "stepwise_10": stepwise, "paired": paired,
+            "worlds": world.view(shape)[:, 0].flatten().tolist(), "runs": [str(r) for r in runs]}  # fmt: skip
 
 
 def run_reproduce(cfg: ReproduceCfg) -> dict[str, dict]:

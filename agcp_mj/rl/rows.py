@@ -11,8 +11,9 @@ import torch
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.rl.config import ALGOS, ALL_TYPES, ReproduceCfg
 
-RULES = ("frequent-random", "infrequent-random", "full-coop", "no-coop", "all-random")
-"""The non-learning rows of Table III (Fix-All is Table V's)."""
+RULES = ("frequent-random", "infrequent-random", "full-coop", "no-coop", "all-random", "oracle")
+"""The non-learning rows of Table III (Fix-All is Table V's); ``oracle``: the best decision of each slot in
+hindsight (``agcp_mj.env.policies.OraclePolicy``), the ceiling the other rows are measured against."""
 
 
 EVAL_SEED = 10_000
@@ -90,3 +91,26 @@ def summarize(per_episode: list[float]) -> tuple[float, float]:
     if len(x) < 2:
         return float(x.mean()), float("nan")
     return float(x.mean()), t95(len(x)) * float(x.std()) / math.sqrt(len(x))
+
+
+def paired_difference(a: list[float], b: list[float]) -> tuple[float, float]:
+    """(mean, 95 % half-width) of a - b over paired episodes (the same test episode and radio draw)."""
+    if len(a) != len(b):
+        raise ValueError(f"paired rows need the same episodes, got {len(a)} and {len(b)}")
+    return summarize([x - y for x, y in zip(a, b, strict=True)])
+
+
+def world_spread(a: list[float], b: list[float], worlds: list[float]) -> tuple[float, float]:
+    """(smallest, largest) over the trace worlds of the mean paired difference a - b of a world's episodes."""
+    per: dict[int, list[float]] = {}
+    for x, y, w in zip(a, b, worlds, strict=True):
+        per.setdefault(int(w), []).append(x - y)
+    means = [sum(v) / len(v) for v in per.values()]
+    return min(means), max(means)
+
+
+def headroom_share(row: float, full_coop: float, oracle: float) -> float:
+    """The share of the oracle's headroom over Full-Coop that a row captures, in Tchebycheff distance:
+    (T_Full-Coop - T_row) / (T_Full-Coop - T_oracle); NaN without headroom."""
+    room = full_coop - oracle
+    return (full_coop - row) / room if room > 1e-12 else float("nan")

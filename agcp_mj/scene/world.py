@@ -415,6 +415,28 @@ class World:
         yaw = np.arctan2(xmat[:, 1, 0], xmat[:, 0, 0])
         return np.concatenate([center, 2 * self.box_half, yaw[:, None]], axis=1)
 
+    def future_boxes(self, delays_s: tuple[float, ...]) -> np.ndarray:
+        """Ground-truth boxes [D, V, 7] (``boxes``) at ``delays_s`` (ascending, whole physics steps) after the
+        current time: the world is stepped ahead (vehicle and UAV controllers included, no recycling) and put
+        back exactly where it was (``state_dict``), so what follows does not change."""
+        dt = self.cfg.physics.timestep_s
+        steps = [round(d / dt) for d in delays_s]
+        if any(abs(n * dt - d) > 1e-9 for n, d in zip(steps, delays_s, strict=True)) or steps != sorted(steps):
+            raise ValueError(f"delays {delays_s} must be ascending whole multiples of the {dt} s physics step")
+        if min(steps, default=0) < 0:
+            raise ValueError(f"delays {delays_s} must be >= 0")
+        state, out, done = (self.state_dict() if max(steps, default=0) else None), [], 0
+        for n in steps:
+            for _ in range(n - done):
+                self._physics_step()
+            if n > done:
+                mujoco.mj_kinematics(self.model, self.data)
+            done = n
+            out.append(self.boxes())
+        if state is not None:
+            self.load_state_dict(state)
+        return np.stack(out) if out else np.zeros((0, len(self.vehicle_body), 7))
+
     def uav_tracking_rms_m(self) -> np.ndarray:
         """RMS distance [U] between each UAV and its reference since the last reset."""
         return np.sqrt(self._uav_sq_error / max(self._uav_samples, 1))

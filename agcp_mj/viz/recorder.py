@@ -200,7 +200,7 @@ class EpisodeRecorder:
         det = decode(head, model.cfg.grid, model.stride)[0]
         keep = det.scores >= self.cfg.score_min
         boxes, scores = det.boxes[keep], det.scores[keep]
-        gt = live.gt.cpu()
+        gt = live.gt[0].cpu()  # at the scans' time
         tp = match_frame(boxes, scores, gt, 0.5)
         ego, heights = raw["poses"][0], model.cfg.heights
         rec.log("/world/gt", _boxes(rr, _level_to_world(gt.double().numpy(), ego, heights), (255, 255, 255)))

@@ -25,15 +25,15 @@ def shipped():
     return detector.model, detector.points.select((0.78, 0.98))
 
 
-def live_source(shipped, cfg: EnvCfg = ENV, seed: int = 3, chunk: int = 8) -> LiveSource:
+def live_source(shipped, cfg: EnvCfg = ENV, seed: int = 3, chunk: int = 8, delays: bool | None = None) -> LiveSource:
     model, taus = shipped
-    return LiveSource(cfg, model, taus, seed=seed, world=SMALL_WORLD, chunk=chunk)
+    return LiveSource(cfg, model, taus, seed=seed, world=SMALL_WORLD, chunk=chunk, delays=delays)
 
 
 @pytest.fixture(scope="session")
 def recorded(shipped, tmp_path_factory):
     """(folder, trace arrays) of one recorded episode of SLOTS slots, world seed 3."""
-    data = record_episode(live_source(shipped), SLOTS, chunk=8)
+    data = record_episode(live_source(shipped, delays=True), SLOTS, chunk=8)
     data.update(fusion=np.array("attention"), model_sha256=np.array("test"))
     folder = tmp_path_factory.mktemp("traces")
     save_trace(folder / "episode_000003.npz", data)

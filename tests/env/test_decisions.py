@@ -2,14 +2,16 @@
 constraints C3-C8, switching, the high-level period, determinism."""
 
 import dataclasses
+import types
 
 import pytest
 import torch
 
+from agcp_mj.agents import TYPE_CAV
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.core import DecisionCore
 from agcp_mj.env.replay import TraceSource
-from agcp_mj.env.slot import subset_bounds
+from agcp_mj.env.slot import allowed_subsets, c7_limits, subset_bounds
 from agcp_mj.env.trace import load_trace_set, save_trace
 from tests.env.conftest import synthetic_trace
 
@@ -34,11 +36,11 @@ def test_reward_of_a_step_matches_a_hand_computation(tmp_path):
     s = core.slot_log[0]
     fused = s["fused"][0]
     code = int(fused[0]) + 4 * int(fused[2])
-    ap = float(data["ap"][0, 1, code])  # slot 0, tau index 1 (mask ratio 0.98)
+    ap = float(data["ap"][0, 1, 0, code])  # slot 0, tau index 1 (mask ratio 0.98), delivered at once
     assert float(s["ap"][0]) == pytest.approx(ap)
     avail = s["available"][0]
     allowed = [c for c in range(8) if all(avail[i] or not (c >> i) & 1 for i in range(3))]
-    ap_max, ap_min = max(data["ap"][0, 1, allowed]), min(data["ap"][0, 1, allowed])
+    ap_max, ap_min = max(data["ap"][0, 1, 0, allowed]), min(data["ap"][0, 1, 0, allowed])
     pre, post0 = 1e9 / 10e12, 5e9 / 10e12
     n = int(fused.sum())
     post = (5e9 + 6e8 * n) / 10e12
@@ -50,12 +52,25 @@ def test_reward_of_a_step_matches_a_hand_computation(tmp_path):
     assert float(s["reward"][0]) == pytest.approx(-max(5 / 6 * d_ap, 1 / 6 * d_l), rel=1e-6)
 
 
-def test_subset_bounds_look_only_at_available_candidates():
+def test_subset_bounds_look_only_at_the_subsets_a_decision_can_end_with():
     ap = torch.tensor([[0.5, 0.9, 0.2, 0.95, 0.1, 1.0, 0.3, 0.4]])
-    hi, lo = subset_bounds(ap, torch.tensor([[True, False, True]]))  # subsets of {0, 2}: 0, 1, 4, 5
+    cavs = torch.tensor([TYPE_CAV] * 3)
+    hi, lo = subset_bounds(ap, allowed_subsets(torch.tensor([[True, False, True]]), cavs, None))  # 0, 1, 4, 5
     assert float(hi) == pytest.approx(1.0) and float(lo) == pytest.approx(0.1)
-    hi, lo = subset_bounds(ap, torch.tensor([[False, False, False]]))
+    hi, lo = subset_bounds(ap, allowed_subsets(torch.tensor([[False, False, False]]), cavs, None))
     assert float(hi) == float(lo) == pytest.approx(0.5)
+    # C7: the CAV pool gives B_min to one partner only, so {0, 2} (AP 1.0) and {0, 1, 2} are out of reach
+    one_cav = torch.tensor([[1, 9, 9]])
+    allowed = allowed_subsets(torch.tensor([[True, True, True]]), cavs, one_cav)
+    assert torch.nonzero(allowed[0]).flatten().tolist() == [0, 1, 2, 4]
+    hi, lo = subset_bounds(ap, allowed)
+    assert float(hi) == pytest.approx(0.9) and float(lo) == pytest.approx(0.1)
+
+
+def test_c7_limits_come_from_the_pools_and_b_min():
+    inp = types.SimpleNamespace(pool_hz=torch.tensor([[60e6, 100e6, 45e6]]))
+    assert c7_limits(CFG, inp).tolist() == [[3, 5, 2]]  # B_min 20 MHz
+    assert c7_limits(dataclasses.replace(CFG, b_min_mhz=0.0), inp) is None
 
 
 def test_unavailable_partners_are_dropped_and_reported(tmp_path):

@@ -13,12 +13,14 @@ from agcp_mj.env import AgcpEnv, AgcpVecEnv, DecisionCore, FixedRulePolicy, Trac
 from tests.env.conftest import ENV, SLOTS, live_source, synthetic_trace
 
 
-def test_a_trace_replayed_with_the_same_actions_reproduces_the_live_episode(shipped, recorded):
+@pytest.mark.parametrize("delivery_delay", [False, True])
+def test_a_trace_replayed_with_the_same_actions_reproduces_the_live_episode(shipped, recorded, delivery_delay):
     folder, data = recorded
-    assert data["ap"].shape == (SLOTS, 2, 8) and data["num_gt"].min() > 0
-    assert np.all(data["ap"][:, :, 7] >= data["ap"][:, :, 0] - 0.35)  # cooperation rarely hurts much
-    live = DecisionCore(ENV, live_source(shipped))
-    replay = DecisionCore(ENV, TraceSource(load_trace_set(folder), ENV, 1, params="recorded", random_windows=False))
+    assert data["ap"].shape == (SLOTS, 2, len(ENV.delays_s), 8) and data["num_gt"].min() > 0
+    assert np.all(data["ap"][:, :, 0, 7] >= data["ap"][:, :, 0, 0] - 0.35)  # cooperation rarely hurts much
+    cfg = dataclasses.replace(ENV, delivery_delay=delivery_delay)
+    live = DecisionCore(cfg, live_source(shipped, cfg))
+    replay = DecisionCore(cfg, TraceSource(load_trace_set(folder), cfg, 1, params="recorded", random_windows=False))
     live.slot_log, replay.slot_log = [], []
     rng = np.random.default_rng(0)
     done = torch.zeros(1, dtype=torch.bool)
@@ -29,7 +31,7 @@ def test_a_trace_replayed_with_the_same_actions_reproduces_the_live_episode(ship
         assert torch.equal(r_live, r_replay)
     assert len(live.slot_log) == SLOTS
     for a, b in zip(live.slot_log, replay.slot_log, strict=True):
-        for key in ("ap", "latency_s", "fused", "ap_max", "ap_min", "reward"):
+        for key in ("ap", "ap_at_once", "latency_s", "fused", "ap_max", "ap_min", "reward"):
             assert torch.equal(a[key], b[key]), key
 
 
@@ -103,7 +105,7 @@ def test_non_learning_policies(recorded):
         while not done.all():
             _, done, _ = core.step(*policy(core.observe()))
         results[name] = core.slot_log
-    ego_alone = data["ap"][:, 1, 0]
+    ego_alone = data["ap"][:, 1, 0, 0]
     assert [float(s["ap"][0]) for s in results["no-coop"]] == pytest.approx(ego_alone.tolist())
     assert all(not s["fused"].any() for s in results["no-coop"])
     assert all(torch.equal(s["selection"], s["available"]) for s in results["full-coop"])
@@ -188,7 +190,7 @@ def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(f
     for path in sorted(asset_path("traces", folder).glob("episode_*.npz")):
         assert str(np.load(path)["model_sha256"]) == sha, path.name
     # Cooperation helps: the best subset of a slot beats the ego alone (subset 0) on average.
-    assert float(traces.ap.amax(-1).mean()) > float(traces.ap[..., 0].mean()) + 0.05
+    assert float(traces.ap[..., 0, :].amax(-1).mean()) > float(traces.ap[..., 0, 0].mean()) + 0.05
 
 
 def test_a_trace_set_recorded_at_another_operating_point_merges_with_its_worlds(tmp_path):

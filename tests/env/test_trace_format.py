@@ -14,7 +14,7 @@ def test_round_trip_and_stacking(tmp_path):
     assert np.array_equal(back["ap"], synthetic_trace(1)["ap"])
     traces = load_trace_set(tmp_path)
     assert traces.num_episodes == 2 and traces.num_slots == 12 and traces.num_candidates == 3
-    assert tuple(traces.ap.shape) == (2, 12, 2, 8)
+    assert tuple(traces.ap.shape) == (2, 12, 2, 3, 8)  # slots, taus, delays, subsets
     assert traces.tau_index(0.98) == 1
     with pytest.raises(ValueError, match=r"no operating point for mask ratio 0\.5"):
         traces.tau_index(0.5)
@@ -25,7 +25,8 @@ def test_round_trip_and_stacking(tmp_path):
     [
         (lambda d: d.update(version=np.array(99)), "trace version 99"),
         (lambda d: d.pop("ap"), r"missing fields \['ap'\]"),
-        (lambda d: d.update(ap=d["ap"][:, :, :4]), "field 'ap' has shape"),
+        (lambda d: d.update(ap=d["ap"][:, :, :, :4]), "field 'ap' has shape"),
+        (lambda d: d.update(delays_s=np.array([0.1, 0.2, 0.3])), "must ascend from 0"),
         (lambda d: d.update(ap=d["ap"] + 2.0), "outside \\[0, 1\\]"),
         (lambda d: d.update(agent_types=np.array([2, 0, 2, 1], dtype=np.int8)), "must be a CAV"),
     ],
@@ -51,6 +52,16 @@ def test_a_set_must_share_its_layout(tmp_path):
     (tmp_path / "other" / "episode_000000.npz").write_bytes(b"not a zip")
     with pytest.raises(TraceError, match="cannot be read"):
         load_trace_set(tmp_path / "other")
+
+
+def test_a_first_version_trace_reads_as_delivered_at_once_with_exact_poses(tmp_path):
+    data = synthetic_trace()
+    old = {k: v for k, v in data.items() if k not in ("delays_s", "pose_error")}
+    old.update(version=np.array(1), ap=data["ap"][:, :, 0])
+    np.savez_compressed(tmp_path / "episode_000000.npz", **old)
+    back = load_trace(tmp_path / "episode_000000.npz")
+    assert back["delays_s"].tolist() == [0.0] and back["pose_error"].tolist() == [0.0, 0.0]
+    assert np.array_equal(back["ap"][:, :, 0], data["ap"][:, :, 0])
 
 
 def test_recording_needs_its_env_at_a_recorded_operating_point():

@@ -80,6 +80,16 @@ def test_a_tiny_training_run_lowers_the_loss_and_writes_its_outputs(tiny_data, t
     assert json.loads((cfg.out / "config.json").read_text())["pretrain_steps"] == 30
 
 
+def test_a_run_started_again_after_a_kill_before_its_first_checkpoint_logs_each_step_once(tiny_data, tmp_path):
+    cfg = train_cfg(tiny_data, tmp_path / "run", pretrain_steps=5, coop_steps=0, log_every=1, checkpoint_every=50)
+    cfg.out.mkdir()
+    (cfg.out / "metrics.jsonl").write_text('{"step": 1, "loss": -1.0}\n{"step": 2, "loss": -1.0}\n')  # a killed run's
+    train(cfg)
+    steps = [json.loads(line)["step"] for line in (cfg.out / "metrics.jsonl").read_text().splitlines()]
+    assert steps == [1, 2, 3, 4, 5]
+    assert all(json.loads(line)["loss"] > 0 for line in (cfg.out / "metrics.jsonl").read_text().splitlines())
+
+
 def test_resuming_is_bit_identical_to_an_uninterrupted_run(tiny_data, tmp_path):
     whole = load_model(train(train_cfg(tiny_data, tmp_path / "whole")))
     stopped = train(train_cfg(tiny_data, tmp_path / "parts", stop_at_step=14))

@@ -126,3 +126,27 @@ def test_demo_runs_the_live_decision_env(capsys):
     assert d["mean"]["partners"] == 0.0  # no-coop fuses nobody
     assert 0.0 <= d["mean"]["ap"] <= 1.0 and 0.0 < d["mean"]["latency_ms"] < 100.0
     assert "Tchebycheff" in capsys.readouterr().out
+
+
+def test_future_boxes_are_where_the_vehicles_drive_to_and_leave_the_world_as_it_was():
+    world = World.build(WorldCfg(seed=4))
+    for _ in range(3):
+        world.step_slot()
+    state = world.state_dict()
+    now = world.boxes()
+    future = world.future_boxes((0.0, 0.1, 0.2))
+    assert np.array_equal(future[0], now)
+    moved = np.linalg.norm(future[2, :, :2] - now[:, :2], axis=1)
+    moving = np.arange(len(moved)) < world.num_moving
+    speeds = world._vehicle_state()[2]  # along the heading, m/s
+    # expressway traffic: 0.2 s at its speed, within the acceleration of one slot
+    assert np.allclose(moved[moving], np.abs(speeds[moving]) * 0.2, atol=0.15)
+    assert np.allclose(moved[~moving], 0.0, atol=1e-3)  # parked vehicles stay
+    # the world was put back: stepping on gives what it gives without the look ahead
+    world.step_slot()
+    after = world.data.qpos.copy()
+    world.load_state_dict(state)
+    world.step_slot()
+    assert np.array_equal(world.data.qpos, after)
+    with pytest.raises(ValueError, match="whole multiples"):
+        world.future_boxes((0.0, 0.0012))
