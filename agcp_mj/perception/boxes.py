@@ -64,10 +64,28 @@ def convex_overlap(p: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
     return torch.where(n[..., 0] >= 3, area, torch.zeros_like(area))
 
 
+def _pair_overlap(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Intersection areas [P] of the box pairs a[p], b[p] [P, 7], each in a frame centred on its first box."""
+    centre = a[:, None, :2]
+    return convex_overlap(bev_corners(a) - centre, bev_corners(b) - centre)
+
+
 def bev_iou(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Rotated BEV IoU [..., N, M] of boxes a [..., N, 7] and b [..., M, 7] (leading dimensions broadcast)."""
-    centre = a[..., :, None, None, :2]  # each pair in a frame centred on its first box
-    inter = convex_overlap(bev_corners(a)[..., :, None, :, :] - centre, bev_corners(b)[..., None, :, :, :] - centre)
+    """Rotated BEV IoU [..., N, M] of boxes a [..., N, 7] and b [..., M, 7] (leading dimensions broadcast).
+    Only pairs whose footprints' circumscribed circles meet are intersected (the others are 0), one pair
+    at a time as far as the arithmetic goes, so a pair's IoU does not depend on the others."""
+    lead = torch.broadcast_shapes(a.shape[:-2], b.shape[:-2])
+    a = a.expand(*lead, *a.shape[-2:])
+    b = b.expand(*lead, *b.shape[-2:])
+    radius_a = 0.5 * torch.hypot(a[..., 3], a[..., 4])
+    radius_b = 0.5 * torch.hypot(b[..., 3], b[..., 4])
+    gap = torch.linalg.norm(a[..., :, None, :2] - b[..., None, :, :2], dim=-1)
+    near = gap <= radius_a[..., :, None] + radius_b[..., None, :] + EPS  # [..., N, M]
+    inter = torch.zeros(near.shape, dtype=a.dtype, device=a.device)
+    index = torch.nonzero(near, as_tuple=True)
+    if len(index[0]):
+        *batch, i, j = index
+        inter[index] = _pair_overlap(a[(*batch, i)], b[(*batch, j)])
     area_a = (a[..., 3] * a[..., 4])[..., :, None]
     area_b = (b[..., 3] * b[..., 4])[..., None, :]
     return inter / torch.clamp(area_a + area_b - inter, min=1e-9)
