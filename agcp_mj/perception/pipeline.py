@@ -2,7 +2,8 @@
 held-out datasets, single-agent pretraining, cooperative training of the attention and the max-fusion
 model from the same pretrained weights, their evaluation and the float16 export to ``assets/models``. With
 ``presets`` the datasets are recorded per world preset and the models train on all of them together; each
-model is evaluated on every preset's held-out set together (its operating points) and on each alone.
+model is evaluated on every preset's held-out set together (its operating points) and on each alone, by
+partner set and, agent type by agent type, alone (the model card).
 
 Every stage is resumable: run it again (on the same ``root``) after an interruption or a ``deadline_s`` stop
 and it carries on where it stopped. With ``parallel`` the two cooperative trainings, and the two
@@ -115,13 +116,21 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
         for preset, data in tests.items()
         for c, f in zip(coops, FUSIONS, strict=True)
     ]
-    _run_all(evaluate, [e for e in evals if not e.out.exists()], cfg.parallel)
+    singles = [  # the model card: each agent type's own detector on each preset
+        dataclasses.replace(e, out=e.out.with_name(e.out.stem + "_single.json"), single_agent=True)
+        for e in evals[len(FUSIONS) :]
+    ]
+    _run_all(evaluate, [e for e in evals + singles if not e.out.exists()], cfg.parallel)
     done("eval")
     results = {}
     for c, e, f in zip(coops, evals[: len(FUSIONS)], FUSIONS, strict=True):  # on every held-out set together
         result = json.loads(e.out.read_text())
         if cfg.presets:
-            result["presets"] = {p: json.loads((root / f"eval_{f}_{p}.json").read_text()) for p in cfg.presets}
+            result["presets"] = {
+                p: json.loads((root / f"eval_{f}_{p}.json").read_text())
+                | {"single_agent": json.loads((root / f"eval_{f}_{p}_single.json").read_text())["single_agent"]}
+                for p in cfg.presets
+            }
         results[f] = result
         dst = export_model(c.out / "model.pt", cfg.export / f"perception_{f}.pt", evaluation=result)
         write_text_atomic(cfg.export / f"perception_{f}.eval.json", json.dumps(result, indent=2))

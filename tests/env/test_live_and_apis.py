@@ -13,7 +13,7 @@ from agcp_mj.env import AgcpEnv, AgcpVecEnv, DecisionCore, FixedRulePolicy, Trac
 from tests.env.conftest import ENV, SLOTS, live_source, synthetic_trace
 
 
-@pytest.mark.parametrize("delivery_delay", [False, True])
+@pytest.mark.parametrize("delivery_delay", [pytest.param(False, marks=pytest.mark.slow), True])  # True checks both
 def test_a_trace_replayed_with_the_same_actions_reproduces_the_live_episode(shipped, recorded, delivery_delay):
     folder, data = recorded
     assert data["ap"].shape == (SLOTS, 2, len(ENV.delays_s), 8) and data["num_gt"].min() > 0

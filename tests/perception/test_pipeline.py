@@ -45,3 +45,31 @@ def test_pipeline_trains_both_fusions_in_parallel_evaluates_exports_and_resumes(
     capsys.readouterr()
     assert run_pipeline(cfg) == results  # every stage found done
     assert "[train]" not in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_a_pipeline_over_two_presets_trains_on_both_and_reports_each(tmp_path):
+    cfg = PipelineCfg(
+        root=tmp_path / "run",
+        export=tmp_path / "export",
+        presets=("expressway", "urban"),
+        data=DatasetCfg(episodes=1, slots_per_episode=6, frame_every=3, workers=1),
+        test_episodes=1,
+        device="cpu",
+        model=TINY,
+        pretrain_steps=2,
+        coop_steps=2,
+        batch_frames=1,
+        parallel=False,
+        progress=False,
+    )
+    results = run_pipeline(cfg)
+    for preset in cfg.presets:
+        meta = json.loads((cfg.root / "dataset_train" / preset / "meta.json").read_text())
+        assert meta["config"]["world"]["preset"] == preset
+    train = json.loads((cfg.root / "coop_attention" / "config.json").read_text())
+    assert len(train["data"]) == 2  # trained on both presets' frames
+    card = results["attention"]["presets"]
+    assert set(card) == {"expressway", "urban"}
+    assert set(card["urban"]["single_agent"]) == {"cav", "rsu", "uav"} and "ego only" in card["urban"]["partner_sets"]
+    assert results["attention"]["frames"] == sum(card[p]["frames"] for p in cfg.presets)  # all held-out sets
