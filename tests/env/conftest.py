@@ -15,7 +15,7 @@ from agcp_mj.scene.config import TrafficCfg, UavCfg, WorldCfg
 
 SMALL_WORLD = WorldCfg(traffic=TrafficCfg(num_cavs=2, num_background=10), uav=UavCfg(num_uavs=1))
 SLOTS = 8
-ENV = EnvCfg(episode_slots=SLOTS)
+ENV = EnvCfg(episode_slots=SLOTS, delays_s=(0.0, 0.1, 0.3))  # fewer delivery delays than the default: faster
 
 
 @pytest.fixture(scope="session")

@@ -217,7 +217,7 @@ SHIPPED_MODELS = [
     ("perception_attention", "attention", (352, 100), "sensor"),  # checkpoints from before the setting read as
     ("perception_max", "max", (352, 100), "sensor"),  # what they were trained with
     ("perception_full_attention", "attention", (704, 200), "ground"),  # the paper's full config (GPU-trained)
-    ("perception_full_max", "max", (704, 200), "ground"),
+    pytest.param("perception_full_max", "max", (704, 200), "ground", marks=pytest.mark.slow),  # 2-core CPU: 6 s
 ]
 
 
