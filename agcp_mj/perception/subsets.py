@@ -107,13 +107,31 @@ class SubsetFuser:
         parts = [base]
         for i in range(0, len(cells), self.BLOCK):
             c, j = cells[i : i + self.BLOCK], row_of[cells[i : i + self.BLOCK]]
-            present = all_subsets(K, c.device)[masks[i : i + self.BLOCK]]
-            with_ego = torch.cat([torch.ones_like(present[:, :1]), present], dim=1)  # [n, A]
             if isinstance(fusion, AttentionFusion):
-                parts.append(fusion.finish(ego[c], fusion.mix(scores[j], values[j], ~with_ego)).to(base.dtype))
+                mixed = self._mix_by_submask(fusion, scores, values, j, masks[i : i + self.BLOCK])
+                parts.append(fusion.finish(ego[c], mixed).to(base.dtype))
             else:  # the same fusion on the cells, as one-cell maps
+                present = all_subsets(K, c.device)[masks[i : i + self.BLOCK]]
+                with_ego = torch.cat([torch.ones_like(present[:, :1]), present], dim=1)  # [n, A]
                 parts.append(fusion(tokens[j][..., None, None], with_ego[..., None, None])[..., 0, 0])
         return base, torch.cat(parts), index
+
+    def _mix_by_submask(
+        self, fusion: AttentionFusion, scores: torch.Tensor, values: torch.Tensor, rows: torch.Tensor,
+        masks: torch.Tensor,
+    ) -> torch.Tensor:  # fmt: skip
+        """The attention of table entries (``rows`` into the sent cells' scores [R, heads, A] and values
+        [R, A, heads, d], ``masks`` their submasks, submask-major) over the ego and the submask's partners
+        only: the gathers and products grow with the agents present, not with every agent."""
+        out, start = [], 0
+        masks_used, counts = torch.unique_consecutive(masks, return_counts=True)
+        for p, n in zip(masks_used.tolist(), counts.tolist(), strict=True):
+            j = rows[start : start + n]
+            agents = torch.tensor([0] + [b + 1 for b in range(self.num_partners) if p >> b & 1], device=j.device)
+            present = torch.zeros(n, len(agents), dtype=torch.bool, device=j.device)
+            out.append(fusion.mix(scores[j][:, :, agents], values[j[:, None], agents[None, :]], present))
+            start += n
+        return torch.cat(out)
 
     @torch.no_grad()
     def fused(self, include: torch.Tensor) -> torch.Tensor:
