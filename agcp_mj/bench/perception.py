@@ -22,6 +22,7 @@ from agcp_mj.perception.evaluate import timing
 from agcp_mj.perception.model import CoopDetector
 from agcp_mj.perception.runtime import device_name, load_model, resolve_device
 from agcp_mj.perception.samples import load_frames
+from agcp_mj.plain import to_plain
 
 
 def run_perception_bench(cfg: PerceptionBenchCfg) -> dict:
@@ -57,7 +58,7 @@ def run_perception_bench(cfg: PerceptionBenchCfg) -> dict:
     print_table(rows, ["what", "ms"])
     result = {
         "machine": machine() | {"device": name, "torch": torch.__version__},
-        "config": to_jsonable(asdict(cfg)),
+        "config": to_plain(cfg, portable=True),
         "model_cfg": to_jsonable(asdict(model.cfg)),
         "points_per_agent": {t: len(p) for t, p in zip(frame.types, frame.points, strict=True)},
         "timing_ms": times,

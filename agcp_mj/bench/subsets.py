@@ -5,7 +5,6 @@ each subset in turn, on the same slot and in the same process; the APs of the tw
 from __future__ import annotations
 
 import time
-from dataclasses import asdict
 
 import torch
 
@@ -13,11 +12,12 @@ from agcp_mj.bench.config import SubsetBenchCfg
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.live import LiveSource
 from agcp_mj.lidar.config import LidarCfg
-from agcp_mj.output import machine, print_table, to_jsonable, write_json
+from agcp_mj.output import machine, print_table, write_json
 from agcp_mj.perception.ap import frame_ap
 from agcp_mj.perception.detector import decode
 from agcp_mj.perception.runtime import load_detector, resolve_device
 from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets, subset_aps
+from agcp_mj.plain import to_plain
 
 
 @torch.no_grad()
@@ -77,7 +77,7 @@ def run_subset_bench(cfg: SubsetBenchCfg) -> dict:
         })  # fmt: skip
     print_table(rows, ["mask ratio", "subsets", "SubsetFuser", "anchor", "speedup", "APs differing"])
     payload = {"machine": machine(), "torch": torch.__version__, "device": str(device),
-               "config": to_jsonable(asdict(cfg)), "results": results}  # fmt: skip
+               "config": to_plain(cfg, portable=True), "results": results}  # fmt: skip
     if device.type == "cuda":
         payload["machine"]["gpu"] = torch.cuda.get_device_name()
     write_json(cfg.out, payload)

@@ -16,18 +16,18 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict
 
 import torch
 from tqdm import tqdm
 
-from agcp_mj.output import to_jsonable, write_text_atomic
+from agcp_mj.output import write_text_atomic
 from agcp_mj.perception.ap import APAccumulator
 from agcp_mj.perception.config import BevGridCfg, PerceptionEvalCfg
 from agcp_mj.perception.detector import decode
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
 from agcp_mj.perception.runtime import device_name, load_model, resolve_device
 from agcp_mj.perception.samples import Frame, episode_paths, load_frames, relative_poses
+from agcp_mj.plain import to_plain
 
 PARTNER_SETS: dict[str, tuple[str, ...]] = {
     "ego only": (),
@@ -170,7 +170,7 @@ def _cooperative_results(
     return {
         "gt_per_frame": sum(len(g) for g in gts) / max(len(gts), 1),
         "gt_footprint_fraction": sum(footprint_fraction(g, grid) for g in gts) / max(len(gts), 1),
-        "config": to_jsonable(asdict(cfg)),
+        "config": to_plain(cfg, portable=True),
         "partner_sets": {name: {f"ap@{k}": v for k, v in acc.ap().items()} for name, acc in sets.items()},
         "tau_for_mask_ratio": {str(r): t for r, t in tau_for.items()},
         "tau_sweep": [
