@@ -123,6 +123,8 @@ class EnvCfg:
 
 
 POLICIES = ("no-coop", "full-coop", "frequent-random", "infrequent-random", "all-random", "fix-all")
+ORACLE = "oracle"
+"""The hindsight ceiling (``agcp_mj.env.policies.OraclePolicy``): not one of the paper's policies."""
 
 
 @dataclass(frozen=True, kw_only=True)

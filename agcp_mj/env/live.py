@@ -278,8 +278,7 @@ class LiveSource:
         world, lidar, stage = self.worlds[e], self.lidars[e], self.timer
         with stage("ground truth"):
             keep = frame.coop_mask(0, list(range(len(frame.types))), self.model.cfg.grid)
-            delays = tuple(self.delays_s.tolist())
-            future = world.future_boxes(delays) if len(delays) > 1 else world.boxes()[None]
+            future = world.future_boxes(tuple(self.delays_s.tolist()))
             gt = delayed_targets(frame, torch.from_numpy(future.astype(np.float32)), keep)
         with stage("CAV visibility"):
             agents = lidar.agents

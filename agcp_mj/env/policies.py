@@ -17,6 +17,8 @@ from __future__ import annotations
 import torch
 
 from agcp_mj.env.config import POLICIES, EnvCfg
+from agcp_mj.env.reward import tchebycheff_distance
+from agcp_mj.perception.subsets import all_subsets
 
 
 class FixedRulePolicy:
@@ -69,10 +71,6 @@ class FixedRulePolicy:
         return index(self.fix_interval), self.fix_partners.to(dev).expand(E, -1).clone()
 
 
-ORACLE = "oracle"
-"""The hindsight ceiling (``OraclePolicy``): not one of the paper's policies."""
-
-
 class OraclePolicy:
     """The best decision of each slot in hindsight: it re-plans every slot (k = 1) and takes, of all 2^C
     partner selections, the one whose slot has the smallest Tchebycheff distance (``DecisionCore.score``:
@@ -85,8 +83,7 @@ class OraclePolicy:
         if 1 not in core.cfg.intervals:
             raise ValueError(f"the oracle re-plans every slot: EnvCfg.intervals {core.cfg.intervals} lacks 1")
         self.core, self.k_index = core, list(core.cfg.intervals).index(1)
-        C = core.num_candidates
-        self.subsets = (torch.arange(2**C)[:, None] >> torch.arange(C) & 1).bool().to(core.device)
+        self.subsets = all_subsets(core.num_candidates, core.device)
 
     def __call__(self, obs: dict[str, torch.Tensor] | None = None) -> tuple[torch.Tensor, torch.Tensor]:
         core = self.core
@@ -97,7 +94,7 @@ class OraclePolicy:
         for row in self.subsets:
             selection = row.expand(E, -1)
             *_, d_ap, d_l = core.score(selection)
-            t = torch.maximum(lam_ap * d_ap, lam_l * d_l)
+            t = tchebycheff_distance(d_ap, d_l, lam_ap, lam_l)
             better = t < best
             best = torch.where(better, t, best)
             choice = torch.where(better[:, None], selection, choice)

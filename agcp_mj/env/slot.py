@@ -120,11 +120,20 @@ def _allowed_types(partners: tuple[str, ...], device: str) -> torch.Tensor:
     return torch.tensor([name in partners for name in AGENT_NAMES], device=device)
 
 
+def c7_limits(cfg: EnvCfg, inp: SlotInputs) -> torch.Tensor | None:
+    """[E, types] floor(B_total,type / B_min): how many partners of each type C7 admits (None: B_min = 0,
+    no limit)."""
+    if cfg.b_min_mhz <= 0:
+        return None
+    return torch.floor(inp.pool_hz / (cfg.b_min_mhz * 1e6)).long()
+
+
 def _bandwidth_limit(cfg: EnvCfg, inp: SlotInputs, chosen: torch.Tensor, rate: torch.Tensor) -> torch.Tensor:
     """C7 for the set: per type keep the floor(pool / B_min) chosen candidates of highest rate."""
-    if cfg.b_min_mhz <= 0:
+    per_type = c7_limits(cfg, inp)
+    if per_type is None:
         return chosen
-    limit = torch.floor(inp.pool_hz / (cfg.b_min_mhz * 1e6))[:, inp.link_type]  # [E, C]
+    limit = per_type[:, inp.link_type]  # [E, C]
     same = inp.link_type[:, None] == inp.link_type[None, :]  # [C, C]
     score = torch.where(chosen, rate, torch.full_like(rate, -1.0))
     idx = torch.arange(len(inp.link_type), device=rate.device)
@@ -182,30 +191,17 @@ def apply_selection(
     )
 
 
-def c7_limits(cfg: EnvCfg, inp: SlotInputs) -> torch.Tensor | None:
-    """[E, types] floor(B_total,type / B_min): how many partners of each type C7 admits (None: B_min = 0,
-    no limit)."""
-    if cfg.b_min_mhz <= 0:
-        return None
-    return torch.floor(inp.pool_hz / (cfg.b_min_mhz * 1e6)).long()
-
-
-@functools.cache
-def _type_counts(link_type: tuple[int, ...], device: str) -> torch.Tensor:
-    """[2^C, types] long: how many candidates of each type the subset with code s holds."""
-    onehot = torch.nn.functional.one_hot(torch.tensor(link_type), len(AGENT_NAMES)).long()
-    return (all_subsets(len(link_type)).long() @ onehot).to(device)
-
-
 def allowed_subsets(available: torch.Tensor, link_type: torch.Tensor, limit: torch.Tensor | None) -> torch.Tensor:
     """[E, 2^C] bool: the subsets a decision can end with: subsets of the available candidates ``available``
     [E, C] holding at most ``limit`` [E, types] partners of a type (C7; ``c7_limits``, None: any number).
     The ego alone (code 0) is always among them."""
     codes = torch.arange(2 ** available.shape[-1], device=available.device)
     allowed = (codes[None, :] & ~subset_codes(available)[:, None]) == 0  # [E, S]
-    if limit is not None:
-        counts = _type_counts(tuple(link_type.tolist()), str(available.device))  # [S, types]
-        allowed &= (counts[None] <= limit.to(available.device)[:, None, :]).all(-1)
+    if limit is not None:  # how many candidates of each type every subset holds, [S, types]
+        dev = available.device
+        onehot = (link_type.to(dev)[:, None] == torch.arange(len(AGENT_NAMES), device=dev)).long()
+        counts = all_subsets(len(link_type), dev).long() @ onehot
+        allowed &= (counts[None] <= limit.to(dev)[:, None, :]).all(-1)
     return allowed
 
 

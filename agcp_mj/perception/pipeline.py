@@ -102,11 +102,11 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
     if any(not (c.out / "model.pt").exists() for c in coops):
         return {}
     done("coop")
-    tests = {"": tuple(folders["test"])}
+    tests = {"": tuple(folders["test"])}  # every held-out set together (its operating points), then each
     if cfg.presets:
         tests |= {p: (f,) for p, f in zip(cfg.presets, folders["test"], strict=True)}
-    evals = [
-        PerceptionEvalCfg(
+    evals = {
+        (preset, f): PerceptionEvalCfg(
             model=c.out / "model.pt",
             data=data,
             out=root / f"eval_{f}{'_' + preset if preset else ''}.json",
@@ -115,21 +115,24 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
         )
         for preset, data in tests.items()
         for c, f in zip(coops, FUSIONS, strict=True)
-    ]
-    singles = [  # the model card: each agent type's own detector on each preset
-        dataclasses.replace(e, out=e.out.with_name(e.out.stem + "_single.json"), single_agent=True)
-        for e in evals[len(FUSIONS) :]
-    ]
-    _run_all(evaluate, [e for e in evals + singles if not e.out.exists()], cfg.parallel)
+    }
+    singles = {  # the model card: each agent type's own detector on each preset
+        key: dataclasses.replace(e, out=e.out.with_name(e.out.stem + "_single.json"), single_agent=True)
+        for key, e in evals.items()
+        if key[0]
+    }
+    _run_all(evaluate, [e for e in [*evals.values(), *singles.values()] if not e.out.exists()], cfg.parallel)
     done("eval")
+
+    def read(e: PerceptionEvalCfg) -> dict:
+        return json.loads(e.out.read_text())
+
     results = {}
-    for c, e, f in zip(coops, evals[: len(FUSIONS)], FUSIONS, strict=True):  # on every held-out set together
-        result = json.loads(e.out.read_text())
+    for c, f in zip(coops, FUSIONS, strict=True):
+        result = read(evals["", f])
         if cfg.presets:
             result["presets"] = {
-                p: json.loads((root / f"eval_{f}_{p}.json").read_text())
-                | {"single_agent": json.loads((root / f"eval_{f}_{p}_single.json").read_text())["single_agent"]}
-                for p in cfg.presets
+                p: read(evals[p, f]) | {"single_agent": read(singles[p, f])["single_agent"]} for p in cfg.presets
             }
         results[f] = result
         dst = export_model(c.out / "model.pt", cfg.export / f"perception_{f}.pt", evaluation=result)

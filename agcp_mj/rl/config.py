@@ -15,7 +15,7 @@ from pathlib import Path
 
 from agcp_mj.agents import AGENT_NAMES
 from agcp_mj.checks import check, check_min
-from agcp_mj.env.config import POLICIES, EnvCfg
+from agcp_mj.env.config import ORACLE, POLICIES, EnvCfg
 from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.paths import asset_path
 from agcp_mj.scene.config import WorldCfg
@@ -376,7 +376,7 @@ class EvalCfg:
     checkpoint: Path | None = None
     """An ``agcp rl train`` run's ``last.pt`` (HPPO-AT, HPPO or Fix-Frequency); none: only the non-learning
     policies."""
-    policies: tuple[str, ...] = (*POLICIES, "oracle")
+    policies: tuple[str, ...] = (*POLICIES, ORACLE)
     """Non-learning policies (``POLICIES``) and ``oracle``, the best decision of each slot in hindsight
     (``agcp_mj.env.policies.OraclePolicy``)."""
     envs: int = 8
@@ -390,8 +390,9 @@ class EvalCfg:
     def __post_init__(self) -> None:
         check_min(self, ("envs",), 1)
         check_min(self, ("seed",), 0)
-        unknown = [p for p in self.policies if p not in (*POLICIES, "oracle")]
-        check(not unknown, self, "policies", f"unknown {unknown}; known: {', '.join(POLICIES)}, oracle")
+        known = (*POLICIES, ORACLE)
+        unknown = [p for p in self.policies if p not in known]
+        check(not unknown, self, "policies", f"unknown {unknown}; known: {', '.join(known)}")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -14,7 +14,8 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.env.policies import ORACLE, FixedRulePolicy, OraclePolicy
+from agcp_mj.env.config import ORACLE
+from agcp_mj.env.policies import FixedRulePolicy, OraclePolicy
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.output import print_table, write_text_atomic

@@ -8,10 +8,10 @@ from dataclasses import dataclass
 
 import torch
 
-from agcp_mj.env.config import EnvCfg
+from agcp_mj.env.config import ORACLE, EnvCfg
 from agcp_mj.rl.config import ALGOS, ALL_TYPES, ReproduceCfg
 
-RULES = ("frequent-random", "infrequent-random", "full-coop", "no-coop", "all-random", "oracle")
+RULES = ("frequent-random", "infrequent-random", "full-coop", "no-coop", "all-random", ORACLE)
 """The non-learning rows of Table III (Fix-All is Table V's); ``oracle``: the best decision of each slot in
 hindsight (``agcp_mj.env.policies.OraclePolicy``), the ceiling the other rows are measured against."""
 

@@ -13,22 +13,18 @@ from tests.perception.test_dataset import small_cfg
 from tests.perception.test_training_loop import TINY
 
 
+def tiny_pipeline(tmp_path, data: DatasetCfg, **changes) -> PipelineCfg:
+    """A pipeline of the tiny detector on the CPU, one held-out episode, writing under ``tmp_path``."""
+    base = dict(root=tmp_path / "run", export=tmp_path / "export", data=data, test_episodes=1, device="cpu",
+                model=TINY, progress=False)  # fmt: skip
+    return PipelineCfg(**(base | changes))
+
+
 @pytest.mark.slow  # the default suite stays under 5 minutes on the 2-core CPU
 def test_pipeline_trains_both_fusions_in_parallel_evaluates_exports_and_resumes(tmp_path, capsys):
     world = small_cfg(tmp_path).world
-    cfg = PipelineCfg(
-        root=tmp_path / "run",
-        export=tmp_path / "export",
-        data=DatasetCfg(episodes=2, slots_per_episode=6, frame_every=2, world=world, workers=1),
-        test_episodes=1,
-        device="cpu",
-        model=TINY,
-        pretrain_steps=6,
-        coop_steps=4,
-        batch_frames=2,
-        parallel=True,
-        progress=False,
-    )
+    data = DatasetCfg(episodes=2, slots_per_episode=6, frame_every=2, world=world, workers=1)
+    cfg = tiny_pipeline(tmp_path, data, pretrain_steps=6, coop_steps=4, batch_frames=2, parallel=True)
     results = run_pipeline(cfg)
     assert set(results) == set(FUSIONS)
     for fusion in FUSIONS:
@@ -49,20 +45,9 @@ def test_pipeline_trains_both_fusions_in_parallel_evaluates_exports_and_resumes(
 
 @pytest.mark.slow
 def test_a_pipeline_over_two_presets_trains_on_both_and_reports_each(tmp_path):
-    cfg = PipelineCfg(
-        root=tmp_path / "run",
-        export=tmp_path / "export",
-        presets=("expressway", "urban"),
-        data=DatasetCfg(episodes=1, slots_per_episode=6, frame_every=3, workers=1),
-        test_episodes=1,
-        device="cpu",
-        model=TINY,
-        pretrain_steps=2,
-        coop_steps=2,
-        batch_frames=1,
-        parallel=False,
-        progress=False,
-    )
+    data = DatasetCfg(episodes=1, slots_per_episode=6, frame_every=3, workers=1)
+    cfg = tiny_pipeline(tmp_path, data, presets=("expressway", "urban"), pretrain_steps=2, coop_steps=2,
+                        batch_frames=1, parallel=False)  # fmt: skip
     results = run_pipeline(cfg)
     for preset in cfg.presets:
         meta = json.loads((cfg.root / "dataset_train" / preset / "meta.json").read_text())
