@@ -130,19 +130,16 @@ class TraceSource:
         ep, n = self._slot()
         return self.traces.conf_feat[ep, n]
 
-    def _ap_rows(self) -> torch.Tensor:
-        ep, n = self._slot()
-        return self.traces.ap[ep, n, self.tau]  # [E, D, S]
-
     def ap(self, codes: torch.Tensor) -> torch.Tensor:
-        rows = self._ap_rows()
-        return torch.gather(rows, 2, codes[:, None, None].expand(-1, rows.shape[1], 1))[..., 0]
+        ep, n = self._slot()
+        return self.traces.ap[ep, n, self.tau, :, codes]  # [E, D]
 
     def ap_bounds(self, available: torch.Tensor, allowed: torch.Tensor, mode: str) -> tuple[torch.Tensor, torch.Tensor]:
-        row = self._ap_rows()[:, 0]  # at delay 0
+        ep, n = self._slot()
         if mode == "subsets":
-            return subset_bounds(row, allowed)
-        pair = torch.stack([row[:, 0], torch.gather(row, 1, subset_codes(available)[:, None])[:, 0]], dim=1)
+            return subset_bounds(self.traces.ap[ep, n, self.tau, 0], allowed)  # at delay 0
+        ends = torch.stack([torch.zeros_like(ep), subset_codes(available)], dim=1)  # ego alone, all available
+        pair = self.traces.ap[ep[:, None], n[:, None], self.tau, 0, ends]
         return pair.amax(1), pair.amin(1)
 
     def advance(self, active: torch.Tensor) -> None:

@@ -191,17 +191,32 @@ def apply_selection(
     )
 
 
+@functools.lru_cache(maxsize=16)
+def _c7_table(link_type: tuple[int, ...], device: str) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(candidates of each type [types], strides [types], table [combinations, 2^C] bool) for C7 on subsets:
+    row ``sum_t min(limit_t, n_t) * stride_t`` of the table marks the subsets holding at most ``limit_t``
+    partners of each type t. A few dozen rows (prod_t (n_t + 1)), built once per candidate layout."""
+    types = len(AGENT_NAMES)
+    onehot = (torch.tensor(link_type, device=device)[:, None] == torch.arange(types, device=device)).long()
+    totals = onehot.sum(0)  # [types]
+    strides = torch.cumprod(torch.cat([totals.new_ones(1), totals[:-1] + 1]), 0)
+    counts = all_subsets(len(link_type), device).long() @ onehot  # [S, types]
+    grid = torch.cartesian_prod(*[torch.arange(int(n) + 1, device=device) for n in totals]).reshape(-1, types)
+    order = (grid * strides).sum(-1).argsort()  # rows in the order of their index
+    table = (counts[None] <= grid[order][:, None, :]).all(-1)
+    return totals, strides, table
+
+
 def allowed_subsets(available: torch.Tensor, link_type: torch.Tensor, limit: torch.Tensor | None) -> torch.Tensor:
     """[E, 2^C] bool: the subsets a decision can end with: subsets of the available candidates ``available``
     [E, C] holding at most ``limit`` [E, types] partners of a type (C7; ``c7_limits``, None: any number).
     The ego alone (code 0) is always among them."""
     codes = torch.arange(2 ** available.shape[-1], device=available.device)
     allowed = (codes[None, :] & ~subset_codes(available)[:, None]) == 0  # [E, S]
-    if limit is not None:  # how many candidates of each type every subset holds, [S, types]
-        dev = available.device
-        onehot = (link_type.to(dev)[:, None] == torch.arange(len(AGENT_NAMES), device=dev)).long()
-        counts = all_subsets(len(link_type), dev).long() @ onehot
-        allowed &= (counts[None] <= limit.to(dev)[:, None, :]).all(-1)
+    if limit is not None:
+        totals, strides, table = _c7_table(tuple(link_type.tolist()), str(available.device))
+        row = (torch.minimum(limit.to(totals), totals) * strides).sum(-1)  # [E]
+        allowed &= table[row]
     return allowed
 
 

@@ -7,12 +7,13 @@ import types
 import pytest
 import torch
 
-from agcp_mj.agents import TYPE_CAV
+from agcp_mj.agents import TYPE_CAV, TYPE_RSU, TYPE_UAV
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.core import DecisionCore
 from agcp_mj.env.replay import TraceSource
 from agcp_mj.env.slot import allowed_subsets, c7_limits, subset_bounds
 from agcp_mj.env.trace import load_trace_set, save_trace
+from agcp_mj.perception.subsets import all_subsets
 from tests.env.conftest import synthetic_trace
 
 CFG = EnvCfg(episode_slots=10, l_max_s=0.1, b_min_mhz=20.0, conf_min=0.1)
@@ -65,6 +66,17 @@ def test_subset_bounds_look_only_at_the_subsets_a_decision_can_end_with():
     assert torch.nonzero(allowed[0]).flatten().tolist() == [0, 1, 2, 4]
     hi, lo = subset_bounds(ap, allowed)
     assert float(hi) == pytest.approx(0.9) and float(lo) == pytest.approx(0.1)
+
+
+def test_c7_subset_mask_counts_each_type_against_its_limit():
+    link_type = torch.tensor([TYPE_CAV, TYPE_CAV, TYPE_CAV, TYPE_UAV, TYPE_UAV, TYPE_RSU])
+    gen = torch.Generator().manual_seed(3)
+    limit = torch.randint(0, 5, (64, 3), generator=gen)
+    available = torch.ones(64, 6, dtype=torch.bool)
+    members = all_subsets(6, "cpu").long()  # [S, C]
+    per_type = torch.stack([members[:, link_type == t].sum(-1) for t in range(3)], dim=-1)  # [S, types]
+    expect = (per_type[None] <= limit[:, None, :]).all(-1)
+    assert torch.equal(allowed_subsets(available, link_type, limit), expect)
 
 
 def test_c7_limits_come_from_the_pools_and_b_min():
