@@ -134,6 +134,10 @@ class PerceptionTrainCfg:
     """Weight of the single-agent loss during cooperative steps."""
     min_hits: int = 1
     """LiDAR returns a vehicle needs to be a target."""
+    balance_types: bool = False
+    """Single-agent loss as the mean over agent types of each type's loss, normalised by that type's own
+    targets, so that a view with few targets (the one RSU of a world) weighs as much as the CAVs'. Off: one
+    loss over every agent's targets, where each type weighs by its share of them (the RSU's ~5 %)."""
     amp: bool = True
     """bfloat16 autocast on CUDA (ignored on the CPU)."""
     checkpoint_every: int = 250
@@ -244,6 +248,8 @@ class PipelineCfg:
     pretrain_steps: int = 2000
     coop_steps: int = 1500
     batch_frames: int = 4
+    balance_types: bool = False
+    """``PerceptionTrainCfg.balance_types`` of both stages."""
     parallel: bool = True
     deadline_s: float = 0.0
     """Stop the trainings (after checkpointing) when this much wall time has passed; 0: no limit."""

@@ -67,7 +67,13 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
                                                  grid=cfg.model.grid, progress=cfg.progress))  # fmt: skip
             folders[name].append(out)
             done(f"dataset_{name}{' ' + preset if preset else ''}")
-    common = dict(data=tuple(folders["train"]), device=cfg.device, seed=cfg.seed, batch_frames=cfg.batch_frames)
+    common = dict(
+        data=tuple(folders["train"]),
+        device=cfg.device,
+        seed=cfg.seed,
+        batch_frames=cfg.batch_frames,
+        balance_types=cfg.balance_types,
+    )
     pre = PerceptionTrainCfg(
         out=root / "pretrain",
         model=cfg.model,

@@ -47,20 +47,40 @@ def learning_rate(cfg: PerceptionTrainCfg, step: int) -> float:
     return cfg.lr * (0.01 + 0.99 * 0.5 * (1 + math.cos(math.pi * (t - warm) / (1 - warm))))
 
 
-def pretrain_loss(model: CoopDetector, frames: list[Frame], min_hits: int) -> torch.Tensor:
+def single_agent_loss(
+    model: CoopDetector, head: torch.Tensor, boxes: list[torch.Tensor], types: list[str], balance_types: bool
+) -> torch.Tensor:
+    """Loss of the agents' own heads ``head`` [B, 9, H, W] against what each hit (``boxes``, one set per
+    agent): one loss over all their targets, or with ``balance_types`` the mean over agent types of each
+    type's loss (``PerceptionTrainCfg.balance_types``)."""
+    grid, stride = model.cfg.grid, model.stride
+    if not balance_types:
+        return head_loss(head.float(), make_targets(boxes, grid, stride))
+    losses = []
+    for kind in sorted(set(types)):
+        rows = [i for i, t in enumerate(types) if t == kind]
+        losses.append(head_loss(head[rows].float(), make_targets([boxes[i] for i in rows], grid, stride)))
+    return torch.stack(losses).mean()
+
+
+def pretrain_loss(model: CoopDetector, frames: list[Frame], min_hits: int, balance_types: bool = False) -> torch.Tensor:
     """Single-agent loss of every agent of ``frames`` against what it hit."""
     points = [p for f in frames for p in f.points]
     types = [t for f in frames for t in f.types]
     out = model.encode(points, types)
     grid = model.cfg.grid
-    targets = make_targets(
-        [f.single_targets(s, grid, min_hits) for f in frames for s in range(len(f.types))], grid, model.stride
-    )
-    return head_loss(out.head.float(), targets)
+    boxes = [f.single_targets(s, grid, min_hits) for f in frames for s in range(len(f.types))]
+    return single_agent_loss(model, out.head, boxes, types, balance_types)
 
 
 def coop_loss(
-    model: CoopDetector, frames: list[Frame], gen: torch.Generator, tau_max: float, aux_weight: float, min_hits: int
+    model: CoopDetector,
+    frames: list[Frame],
+    gen: torch.Generator,
+    tau_max: float,
+    aux_weight: float,
+    min_hits: int,
+    balance_types: bool = False,
 ) -> torch.Tensor:
     """Fused loss for a random ego and partner subset per frame (module docstring), plus the auxiliary
     single-agent loss."""
@@ -86,7 +106,7 @@ def coop_loss(
         partners = list(range(first + 1, first + len(agents)))
         fused.append(model.fuse_agents(out, first, partners, taus, poses)[0])
     fused_loss = head_loss(torch.cat(fused).float(), make_targets(coop_targets, grid, model.stride))
-    aux = head_loss(out.head.float(), make_targets(single_targets, grid, model.stride))
+    aux = single_agent_loss(model, out.head, single_targets, types, balance_types)
     return fused_loss + aux_weight * aux
 
 
@@ -161,9 +181,9 @@ def train(cfg: PerceptionTrainCfg) -> Path:
         batch = [frames[i] for i in torch.randint(len(frames), (cfg.batch_frames,), generator=gen).tolist()]
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=use_amp):
             if step < cfg.pretrain_steps:
-                loss = pretrain_loss(model, batch, cfg.min_hits)
+                loss = pretrain_loss(model, batch, cfg.min_hits, cfg.balance_types)
             else:
-                loss = coop_loss(model, batch, gen, cfg.tau_max, cfg.aux_weight, cfg.min_hits)
+                loss = coop_loss(model, batch, gen, cfg.tau_max, cfg.aux_weight, cfg.min_hits, cfg.balance_types)
         opt.zero_grad(set_to_none=True)
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)

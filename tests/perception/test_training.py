@@ -66,3 +66,24 @@ def test_a_tiny_detector_learns():
         losses.append(float(loss.detach()))
     assert losses[-1] < 0.5 * losses[0]
     assert losses[-1] == pytest.approx(min(losses), rel=0.5)
+
+
+def test_balanced_single_agent_loss_weighs_a_rare_view_like_a_common_one():
+    from agcp_mj.perception.config import PerceptionCfg
+    from agcp_mj.perception.model import CoopDetector
+    from agcp_mj.perception.training import single_agent_loss
+
+    grid = BevGridCfg(x_range_m=(-12.8, 12.8), y_range_m=(-6.4, 6.4), pillar_m=0.4)
+    model = CoopDetector(PerceptionCfg(grid=grid))
+    H, W = grid.ny // model.stride, grid.nx // model.stride
+    head = torch.zeros(3, 9, H, W)
+    car = lambda x, y: [x, y, 0.8, 4.5, 1.9, 1.6, 0.0]  # noqa: E731
+    boxes = [torch.tensor([car(0.0, 0.0), car(6.0, 2.0)]), torch.tensor([car(8.0, -2.0)]), torch.tensor([car(-6, 1)])]
+    types = ["cav", "cav", "rsu"]
+    cavs = head_loss(head[:2], make_targets(boxes[:2], grid, model.stride))
+    rsu = head_loss(head[2:], make_targets(boxes[2:], grid, model.stride))
+    pooled = head_loss(head, make_targets(boxes, grid, model.stride))
+    assert float(single_agent_loss(model, head, boxes, types, False)) == pytest.approx(float(pooled))
+    assert float(single_agent_loss(model, head, boxes, types, True)) == pytest.approx(float((cavs + rsu) / 2))
+    # pooled, the RSU's one target is one of four peaks; balanced, its loss is half of the total
+    assert float(pooled) != pytest.approx(float((cavs + rsu) / 2))
