@@ -141,6 +141,17 @@ def traces_record(cfg) -> None:
     print(f"{len(paths)} trace episodes in {cfg.out}")
 
 
+def traces_suite(cfg) -> None:
+    """Record the benchmark's trace sets: per preset and fusion a training and a held-out set.
+
+    Held-out sets first; resumable.
+    """
+    from agcp_mj.env.record import record_suite
+
+    folders = record_suite(cfg)
+    print(f"{len(folders)} trace sets under {cfg.out}")
+
+
 def traces_merge(cfg) -> None:
     """Merge trace sets of the same episodes recorded at different operating points.
 
@@ -217,6 +228,7 @@ COMMANDS: dict[str, Command] = {
     "perception pipeline": Command("agcp_mj.perception.config:PipelineCfg", perception_pipeline),
     "traces record": Command("agcp_mj.env.config:TraceGenCfg", traces_record),
     "traces merge": Command("agcp_mj.env.config:TraceMergeCfg", traces_merge),
+    "traces suite": Command("agcp_mj.env.config:TraceSuiteCfg", traces_suite),
     "rl train": Command("agcp_mj.rl.config:TrainCfg", rl_train),
     "rl eval": Command("agcp_mj.rl.config:EvalCfg", rl_eval),
     "rl export": Command("agcp_mj.rl.config:ExportCfg", rl_export),

@@ -163,6 +163,51 @@ class TraceGenCfg(RecordingCfg):
 
 
 @dataclass(frozen=True, kw_only=True)
+class TraceSuiteCfg:
+    """The benchmark's trace sets (``agcp traces suite``): for each preset and fusion a training set
+    ``<preset>_<fusion>`` and a held-out set ``<preset>_<fusion>_test`` under ``out``, each an ``agcp traces
+    record`` of the preset's world and env with ``<models>/perception_<fusion>.pt``. Held-out sets first
+    (they are what a table is scored on); resumable like every recording (rerun to go on)."""
+
+    out: Path = Path("outputs/traces/benchmark")
+    models: Path = field(default_factory=lambda: asset_path("models"))
+    """Folder holding ``perception_attention.pt`` and ``perception_max.pt``."""
+    presets: tuple[str, ...] = ("urban", "expressway-dense")
+    fusions: tuple[str, ...] = ("attention", "max")
+    train_episodes: tuple[int, ...] = (16, 8)
+    """Training worlds of each preset (in the order of ``presets``)."""
+    test_episodes: tuple[int, ...] = (8, 4)
+    """Held-out worlds of each preset."""
+    train_seed: int = 1000
+    """World seed of the first training episode (episode e: seed + e)."""
+    test_seed: int = 2000
+    """World seed of the first held-out episode."""
+    slots: int = 120
+    device: str = "auto"
+    lidar: LidarCfg = field(default_factory=LidarCfg)
+    workers: int = 1
+    threads: int = 1
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        from agcp_mj.scene.config import PRESET_NAMES
+
+        unknown = sorted(set(self.presets) - set(PRESET_NAMES))
+        check(not unknown, self, "presets", f"unknown presets {unknown}; known: {', '.join(PRESET_NAMES)}")
+        bad = sorted(set(self.fusions) - {"attention", "max"})
+        check(not bad, self, "fusions", f"unknown fusions {bad}; known: attention, max")
+        for name in ("train_episodes", "test_episodes"):
+            n = getattr(self, name)
+            check(len(n) == len(self.presets), self, name, f"needs one count per preset ({len(self.presets)}), got {n}")
+            check(all(k >= 0 for k in n), self, name, f"counts must be >= 0, got {n}")
+        check_min(self, ("train_seed", "test_seed"), 0)
+        check_min(self, ("slots", "workers", "threads"), 1)
+        check(self.train_seed + max(self.train_episodes, default=0) <= self.test_seed
+              or self.test_seed + max(self.test_episodes, default=0) <= self.train_seed,
+              self, "test_seed", "the training and held-out worlds overlap")  # fmt: skip
+
+
+@dataclass(frozen=True, kw_only=True)
 class TraceMergeCfg:
     """Trace sets of the same episodes recorded at different operating points, merged (``agcp traces merge``)."""
 

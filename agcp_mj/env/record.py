@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agcp_mj.env.config import TraceGenCfg, TraceMergeCfg
+from agcp_mj.env.config import TraceGenCfg, TraceMergeCfg, TraceSuiteCfg
 from agcp_mj.env.live import LiveSource
 from agcp_mj.env.trace import TRACE_VERSION, TraceError, load_trace, merge_traces, save_trace, trace_paths
 from agcp_mj.output import write_text_atomic
@@ -97,6 +97,37 @@ def _record(job: tuple[TraceGenCfg, int, Path]) -> int:
     data.update(fusion=np.array(model.cfg.fusion), model_sha256=np.array(checkpoint_sha256(ckpt)))
     save_trace(path, data)
     return 1
+
+
+def suite_sets(cfg: TraceSuiteCfg) -> list[TraceGenCfg]:
+    """The recordings of ``agcp traces suite``, held-out sets first."""
+    from agcp_mj.presets import env_preset, world_preset
+
+    sets = []
+    for test in (True, False):
+        for i, preset in enumerate(cfg.presets):
+            episodes = (cfg.test_episodes if test else cfg.train_episodes)[i]
+            for fusion in cfg.fusions if episodes else ():
+                sets.append(TraceGenCfg(
+                    out=cfg.out / f"{preset}_{fusion}{'_test' if test else ''}", episodes=episodes,
+                    seed=cfg.test_seed if test else cfg.train_seed, world=world_preset(preset),
+                    env=env_preset(preset), model=cfg.models / f"perception_{fusion}.pt", slots=cfg.slots,
+                    device=cfg.device, lidar=cfg.lidar, workers=cfg.workers, threads=cfg.threads,
+                    progress=cfg.progress,
+                ))  # fmt: skip
+    return sets
+
+
+def record_suite(cfg: TraceSuiteCfg) -> list[Path]:
+    """Records (or completes) every set of ``suite_sets``; returns the folders."""
+    sets = suite_sets(cfg)
+    missing = sorted({str(s.model) for s in sets if not s.model.exists()})
+    if missing:
+        raise FileNotFoundError(f"TraceSuiteCfg.models: no {', '.join(missing)}")
+    for s in sets:
+        print(f"[suite] {s.out} ({s.episodes} worlds from seed {s.seed}, {s.model.name})", flush=True)
+        generate_traces(s)
+    return [s.out for s in sets]
 
 
 def merge_trace_sets(cfg: TraceMergeCfg) -> list[Path]:

@@ -421,9 +421,10 @@ class ReproduceCfg:
     test_traces: Path | None = None
     """Held-out traces; none: the folder next to ``traces`` named ``<name>_test``."""
     max_traces: Path | None = None
-    """Max-fusion training traces (NoFusionAT); none: ``max`` next to ``traces`` (rows skipped if absent)."""
+    """Max-fusion training traces (NoFusionAT); none: the folder next to ``traces`` named as it with
+    ``attention`` replaced by ``max`` (``max`` if its name lacks it; rows skipped if absent)."""
     max_test_traces: Path | None = None
-    """Max-fusion held-out traces; none: ``max_test`` next to ``traces``."""
+    """Max-fusion held-out traces; none: that folder's name with ``_test``."""
     out: Path = Path("outputs/reproduce")
     results: Path = Path("outputs/reproduce/RESULTS.md")
     """The report; its figures go to ``<results folder>/results/``."""
@@ -463,5 +464,7 @@ class ReproduceCfg:
                     ("max", False): self.max_traces, ("max", True): self.max_test_traces}[(fusion, test)]  # fmt: skip
         if explicit is not None:
             return explicit
-        name = self.traces.name if fusion == "attention" else "max"
+        name = self.traces.name
+        if fusion == "max":  # attention -> max, urban_attention -> urban_max (``agcp traces suite``)
+            name = name.replace("attention", "max") if "attention" in name else "max"
         return self.traces.parent / (f"{name}_test" if test else name)

@@ -27,3 +27,30 @@ def test_a_recorded_trace_names_its_detector_and_a_rerun_keeps_it(tmp_path):
     with pytest.raises(ValueError, match=r"other settings \(.*config\.mask_ratios"):
         generate_traces(other)
     assert np.array_equal(load_trace(path)["ap"], data["ap"])
+
+
+def test_the_suite_records_held_out_sets_first_on_each_presets_world_and_env(tmp_path):
+    from agcp_mj.env.config import TraceSuiteCfg
+    from agcp_mj.env.record import suite_sets
+    from agcp_mj.presets import env_preset
+    from agcp_mj.rl.config import ReproduceCfg
+
+    cfg = TraceSuiteCfg(out=tmp_path, models=tmp_path / "m", train_episodes=(16, 8), test_episodes=(8, 4))
+    sets = suite_sets(cfg)
+    names = [s.out.name for s in sets]
+    assert names == ["urban_attention_test", "urban_max_test", "expressway-dense_attention_test",
+                     "expressway-dense_max_test", "urban_attention", "urban_max", "expressway-dense_attention",
+                     "expressway-dense_max"]  # fmt: skip
+    assert [s.episodes for s in sets] == [8, 8, 4, 4, 16, 16, 8, 8]
+    assert {s.seed for s in sets[:4]} == {2000} and {s.seed for s in sets[4:]} == {1000}
+    assert sets[0].world.preset == "urban" and sets[0].env == env_preset("urban")
+    assert sets[1].model == tmp_path / "m" / "perception_max.pt"
+    # agcp rl reproduce finds the suite's other three sets from the attention training set
+    rep = ReproduceCfg(traces=tmp_path / "urban_attention")
+    assert [rep.folder(f, t).name for f, t in [("attention", True), ("max", False), ("max", True)]] == [
+        "urban_attention_test", "urban_max", "urban_max_test"]  # fmt: skip
+    assert ReproduceCfg(traces=tmp_path / "mine").folder("max", True).name == "max_test"
+    with pytest.raises(ValueError, match="overlap"):
+        TraceSuiteCfg(out=tmp_path, train_seed=1995)
+    with pytest.raises(ValueError, match="one count per preset"):
+        TraceSuiteCfg(out=tmp_path, test_episodes=(8,))
