@@ -138,6 +138,12 @@ class PerceptionTrainCfg:
     """Single-agent loss as the mean over agent types of each type's loss, normalised by that type's own
     targets, so that a view with few targets (the one RSU of a world) weighs as much as the CAVs'. Off: one
     loss over every agent's targets, where each type weighs by its share of them (the RSU's ~5 %)."""
+    turn_deg: float = 0.0
+    """Each agent's level frame of a training frame turned by an angle drawn from U(-turn_deg, turn_deg)
+    about its vertical, points and pose together (``samples.turn_frames``): the agents see the same world at
+    other headings, so a view whose vehicles mostly cross its frame at one angle (an RSU mounted diagonally
+    at a corner, or across the road) is not left with the CAVs' prior of vehicles along x. 0: off (the
+    shipped models' recipe)."""
     amp: bool = True
     """bfloat16 autocast on CUDA (ignored on the CPU)."""
     checkpoint_every: int = 250
@@ -156,6 +162,7 @@ class PerceptionTrainCfg:
         )
         if not 0.0 <= self.tau_max <= 1.0:
             raise ValueError(f"PerceptionTrainCfg.tau_max: must lie in [0, 1], got {self.tau_max}")
+        check(0.0 <= self.turn_deg <= 180.0, self, "turn_deg", f"must lie in [0, 180], got {self.turn_deg}")
         check_min(self, ("lr",), 0, strict=True)
 
     @property
@@ -250,6 +257,8 @@ class PipelineCfg:
     batch_frames: int = 4
     balance_types: bool = False
     """``PerceptionTrainCfg.balance_types`` of both stages."""
+    turn_deg: float = 0.0
+    """``PerceptionTrainCfg.turn_deg`` of both stages."""
     parallel: bool = True
     deadline_s: float = 0.0
     """Stop the trainings (after checkpointing) when this much wall time has passed; 0: no limit."""

@@ -7,6 +7,7 @@ ground and z up (``agcp_mj.perception.model.level_frame``). Its pose in the worl
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -92,6 +93,22 @@ class Frame:
         if int(self.own_vehicle[ego]) >= 0:
             keep[self.own_vehicle[ego]] = False
         return keep
+
+
+def turn_frames(frame: Frame, angles: torch.Tensor) -> Frame:
+    """``frame`` with each agent's level frame turned by ``angles`` [S] (radians, about its vertical): its
+    points are expressed in the turned frame and its pose's yaw grows by the angle. The world is unchanged
+    (every point and box keeps its world place, and so its place in any other agent's frame); the agent sees
+    it at another heading (a training augmentation: ``PerceptionTrainCfg.turn_deg``)."""
+    a = angles.to(frame.poses)
+    points = []
+    for pts, ang in zip(frame.points, a, strict=True):
+        c, s = torch.cos(ang).to(pts.dtype), torch.sin(ang).to(pts.dtype)
+        x, y = pts[:, 0], pts[:, 1]
+        points.append(torch.cat([torch.stack([c * x + s * y, -s * x + c * y], 1), pts[:, 2:]], 1))
+    poses = frame.poses.clone()
+    poses[:, 3] = wrap_angle(poses[:, 3] + a)
+    return dataclasses.replace(frame, points=points, poses=poses)
 
 
 def episode_frames(ep: Episode, device: torch.device, heights: str = "ground") -> list[Frame]:

@@ -32,7 +32,7 @@ from agcp_mj.output import keep_rows, write_text_atomic
 from agcp_mj.perception.config import PerceptionTrainCfg
 from agcp_mj.perception.model import CoopDetector
 from agcp_mj.perception.runtime import device_name, read_checkpoint, resolve_device, save_checkpoint
-from agcp_mj.perception.samples import Frame, episode_paths, load_frames, relative_poses
+from agcp_mj.perception.samples import Frame, episode_paths, load_frames, relative_poses, turn_frames
 from agcp_mj.perception.targets import head_loss, make_targets
 from agcp_mj.plain import to_plain
 
@@ -179,6 +179,9 @@ def train(cfg: PerceptionTrainCfg) -> Path:
         for group in opt.param_groups:
             group["lr"] = learning_rate(cfg, step)
         batch = [frames[i] for i in torch.randint(len(frames), (cfg.batch_frames,), generator=gen).tolist()]
+        if cfg.turn_deg:  # no draw when off: the runs without it keep their random sequence
+            batch = [turn_frames(f, math.radians(cfg.turn_deg) * (2 * torch.rand(len(f.types), generator=gen) - 1))
+                     for f in batch]  # fmt: skip
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=use_amp):
             if step < cfg.pretrain_steps:
                 loss = pretrain_loss(model, batch, cfg.min_hits, cfg.balance_types)

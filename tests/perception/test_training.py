@@ -87,3 +87,28 @@ def test_balanced_single_agent_loss_weighs_a_rare_view_like_a_common_one():
     assert float(single_agent_loss(model, head, boxes, types, True)) == pytest.approx(float((cavs + rsu) / 2))
     # pooled, the RSU's one target is one of four peaks; balanced, its loss is half of the total
     assert float(pooled) != pytest.approx(float((cavs + rsu) / 2))
+
+
+def test_turning_an_agents_frame_keeps_the_world_where_it_is():
+    from agcp_mj.perception.samples import Frame, boxes_in_level_frame, relative_poses, turn_frames
+
+    gen = torch.Generator().manual_seed(0)
+    poses = torch.tensor([[0.0, 0.0, 1.8, 0.0], [30.0, -4.0, 6.5, 2.356]], dtype=torch.float64)
+    pts = [torch.rand(50, 4, generator=gen, dtype=torch.float64) * 40 - 20 for _ in range(2)]
+    boxes = torch.tensor([[20.0, 3.0, 0.8, 4.5, 1.9, 1.6, 0.2]], dtype=torch.float64)
+    frame = Frame(points=pts, types=["cav", "rsu"], poses=poses, boxes=boxes, hits=torch.ones(2, 1),
+                  own_vehicle=torch.tensor([-1, -1]))  # fmt: skip
+    turned = turn_frames(frame, torch.tensor([0.0, -0.785]))
+
+    def in_ego(f: Frame) -> torch.Tensor:  # the RSU's points in the ego's level frame
+        rel = relative_poses(f.poses[0], f.poses[1:])[0]
+        c, s = torch.cos(rel[2]), torch.sin(rel[2])
+        x, y = f.points[1][:, 0], f.points[1][:, 1]
+        return torch.stack([rel[0] + c * x - s * y, rel[1] + s * x + c * y], 1)
+
+    assert torch.allclose(in_ego(turned), in_ego(frame), atol=1e-9)
+    assert torch.equal(turned.points[0], frame.points[0]) and torch.equal(turned.points[1][:, 2:], pts[1][:, 2:])
+    # the car ran at 0.2 - 2.356 rad in the RSU's frame, 45 degrees off its x axis; turned, 0.785 less off it
+    before, after = (boxes_in_level_frame(boxes, f.poses[1])[0] for f in (frame, turned))
+    assert float(after[6]) == pytest.approx(float(before[6]) + 0.785)
+    assert float(torch.linalg.norm(after[:2])) == pytest.approx(float(torch.linalg.norm(before[:2])))

@@ -90,13 +90,14 @@ def test_a_run_started_again_after_a_kill_before_its_first_checkpoint_logs_each_
     assert all(json.loads(line)["loss"] > 0 for line in (cfg.out / "metrics.jsonl").read_text().splitlines())
 
 
-def test_resuming_is_bit_identical_to_an_uninterrupted_run(tiny_data, tmp_path):
-    whole = load_model(train(train_cfg(tiny_data, tmp_path / "whole")))
-    stopped = train(train_cfg(tiny_data, tmp_path / "parts", stop_at_step=14))
+@pytest.mark.parametrize("extra", [{}, {"turn_deg": 180.0, "balance_types": True}], ids=["plain", "turned"])
+def test_resuming_is_bit_identical_to_an_uninterrupted_run(tiny_data, tmp_path, extra):
+    whole = load_model(train(train_cfg(tiny_data, tmp_path / "whole", **extra)))
+    stopped = train(train_cfg(tiny_data, tmp_path / "parts", stop_at_step=14, **extra))
     assert stopped.name == "last.pt" and torch.load(stopped, weights_only=True)["step"] == 14
     with (tmp_path / "parts" / "metrics.jsonl").open("a") as log:  # logged after the checkpoint, then killed
         log.write('{"step": 15, "loss": 9.9}\n{"step": 2')
-    parts = load_model(train(train_cfg(tiny_data, tmp_path / "parts")))
+    parts = load_model(train(train_cfg(tiny_data, tmp_path / "parts", **extra)))
     for (name, a), b in zip(whole.state_dict().items(), parts.state_dict().values(), strict=True):
         assert torch.equal(a, b), name
 
