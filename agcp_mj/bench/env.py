@@ -21,6 +21,7 @@ from agcp_mj.env.trace import load_trace_set, save_trace, synthetic_trace
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.output import machine, print_table, write_json
+from agcp_mj.paths import portable_path
 
 
 def _trace_rate(cfg: EnvBenchCfg, traces, num_envs: int) -> dict:
@@ -68,7 +69,7 @@ def _live_rate(cfg: EnvBenchCfg, num_envs: int, workers: int) -> dict:
     seconds = time.perf_counter() - t0
     rate = cfg.live_slots * num_envs / seconds
     out = {"envs": num_envs, "workers": workers, "slots": cfg.live_slots, "seconds": seconds, "slots_per_s": rate,
-           "real_time_factor": rate * env_cfg.compute.slot_s, "model": str(cfg.live_model)}  # fmt: skip
+           "real_time_factor": rate * env_cfg.compute.slot_s, "model": portable_path(cfg.live_model)}  # fmt: skip
     if cfg.live_profile:
         source.profile(True)
         t0 = time.perf_counter()
