@@ -1,11 +1,15 @@
 """Why a view adds little: per agent type, how far its own detections are from the vehicles they match
 (position and heading), and per partner, how many of the vehicles only it hit the ego finds by fusing its
 features against by moving the partner's own detections into its frame ("late"), split by whether the
-partner's frame is turned by 45-135 degrees from the ego's. The experiment behind "Why the RSU and the
-crossing partners add little" in docs/experiments/2026-12-18-decision-benchmark.md.
+partner's frame is turned by 45-135 degrees from the ego's; with ``--turns``, every type's single-agent AP
+with every agent's frame turned by each angle (``samples.turn_frames``: the same world seen at another
+heading). The experiment behind "Why the RSU and the crossing partners add little" in
+docs/experiments/2026-12-18-decision-benchmark.md.
 
     python tools/diag_views.py --model outputs/pipeline_mixed_cpu/coop_attention/model.pt \
         --data outputs/pipeline_mixed_cpu/dataset_test/urban --every 4 --out diag.json
+    python tools/diag_views.py --model assets/models/perception_full_attention.pt \
+        --data outputs/pipeline_mixed_cpu/dataset_test/expressway --every 16 --turns 0 45 90 --no-views
 """
 
 from __future__ import annotations
@@ -19,9 +23,16 @@ import torch
 
 from agcp_mj.perception.boxes import bev_iou
 from agcp_mj.perception.detector import decode
-from agcp_mj.perception.evaluate import fused_detections
+from agcp_mj.perception.evaluate import fused_detections, single_agent_ap
 from agcp_mj.perception.runtime import load_model
-from agcp_mj.perception.samples import boxes_in_level_frame, episode_paths, load_frames, relative_poses, wrap_angle
+from agcp_mj.perception.samples import (
+    boxes_in_level_frame,
+    episode_paths,
+    load_frames,
+    relative_poses,
+    turn_frames,
+    wrap_angle,
+)
 
 SCORE = 0.3
 """Detections at or above this score count."""
@@ -63,6 +74,8 @@ def main() -> None:
     ap.add_argument("--model", type=Path, required=True)
     ap.add_argument("--data", type=Path, nargs="+", required=True)
     ap.add_argument("--every", type=int, default=1, help="use every n-th frame")
+    ap.add_argument("--turns", type=float, nargs="*", default=[], help="angles (degrees) for the turned-view AP")
+    ap.add_argument("--no-views", action="store_true", help="only the turned-view AP")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -71,7 +84,7 @@ def main() -> None:
     frames = load_frames(episode_paths(tuple(args.data)), torch.device("cpu"), model.cfg.heights)[:: args.every]
     errors: dict[str, list[torch.Tensor]] = {}
     partners: dict[str, dict[str, int]] = {}
-    for f in frames:
+    for f in [] if args.no_views else frames:
         with torch.no_grad():
             enc = model.encode(f.points, f.types)
         dets = decode(enc.head, grid, model.stride)
@@ -104,8 +117,15 @@ def main() -> None:
             "median |dyaw| (deg)": round(math.degrees(float(e[:, 2].abs().median())), 1) if len(e) else None,
             "share |dyaw| > 17 deg": round(float((e[:, 2].abs() > 0.3).float().mean()), 3) if len(e) else None,
         }
+    turned = {}
+    for deg in args.turns:
+        seen = [turn_frames(f, torch.full((len(f.types),), math.radians(deg))) for f in frames]
+        with torch.no_grad():
+            aps = single_agent_ap(model, seen)
+        turned[f"{deg:g}"] = {t: {k: round(v, 3) for k, v in r.items()} for t, r in aps.items()}
     result = {"model": str(args.model), "data": [str(d) for d in args.data], "frames": len(frames),
-              "own_detections": views, "partner_only_vehicles": partners}  # fmt: skip
+              "own_detections": views, "partner_only_vehicles": partners,
+              "single_agent_turned_deg": turned}  # fmt: skip
     print(json.dumps(result, indent=2))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
