@@ -160,13 +160,18 @@ def test_the_high_level_history_keeps_the_states_of_past_decision_points(tmp_pat
     assert bool(done.all()) and bool((obs["high_hist"][:, :2] == 0).all())  # a new episode starts empty
 
 
+URBAN_WORLDS = 4
+"""Held-out urban worlds shipped (seeds 2000, 2001, ...)."""
+
 SHIPPED_TRACE_SETS = [
-    ("attention", "attention", [0.0, 0.78, 0.98], 8),
-    ("attention_test", "attention", [0.0, 0.78, 0.98], 4),
-    ("max", "max", [0.78, 0.98], 8),
-    ("max_test", "max", [0.78, 0.98], 4),
+    ("attention", "attention", [0.0, 0.78, 0.98], 8, "perception_attention"),
+    ("attention_test", "attention", [0.0, 0.78, 0.98], 4, "perception_attention"),
+    ("max", "max", [0.78, 0.98], 8, "perception_max"),
+    ("max_test", "max", [0.78, 0.98], 4, "perception_max"),
+    ("urban_attention_test", "attention", [0.0, 0.78, 0.98], URBAN_WORLDS, "perception_mixed_attention"),
 ]
-"""One training and one held-out set per fusion: (folder, fusion, operating points, worlds)."""
+"""The expressway's training and held-out set per fusion and the urban held-out set: (folder, fusion,
+operating points, worlds, the shipped model that recorded it)."""
 
 
 def test_the_shipped_trace_sets_are_all_checked():
@@ -174,10 +179,11 @@ def test_the_shipped_trace_sets_are_all_checked():
 
     shipped = {p.name for p in asset_path("traces").iterdir() if p.is_dir()}
     assert shipped == {folder for folder, *_ in SHIPPED_TRACE_SETS}
+    assert load_trace_set(asset_path("traces", "urban_attention_test")).delays_s.tolist() == [0.0, 0.05, 0.1, 0.2, 0.3]
 
 
-@pytest.mark.parametrize("folder, fusion, ratios, worlds", SHIPPED_TRACE_SETS)
-def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(folder, fusion, ratios, worlds):
+@pytest.mark.parametrize("folder, fusion, ratios, worlds, model", SHIPPED_TRACE_SETS)
+def test_every_shipped_trace_set_was_made_with_its_shipped_model(folder, fusion, ratios, worlds, model):
     import numpy as np
 
     from agcp_mj.paths import asset_path
@@ -186,7 +192,7 @@ def test_every_shipped_trace_set_was_made_with_the_shipped_model_of_its_fusion(f
     traces = load_trace_set(asset_path("traces", folder))
     assert traces.fusion == fusion and traces.mask_ratios.tolist() == ratios and traces.num_slots >= 100
     assert traces.num_episodes == worlds
-    sha = weights_sha256(asset_path("models", f"perception_{fusion}.pt"))
+    sha = weights_sha256(asset_path("models", f"{model}.pt"))
     for path in sorted(asset_path("traces", folder).glob("episode_*.npz")):
         assert str(np.load(path)["model_sha256"]) == sha, path.name
     # Cooperation helps: the best subset of a slot beats the ego alone (subset 0) on average.
