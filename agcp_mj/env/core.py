@@ -76,6 +76,7 @@ class DecisionCore:
         E, C, dev = source.num_envs, source.num_candidates, source.device
         self.num_envs, self.num_candidates, self.device = E, C, dev
         self.intervals = torch.tensor(cfg.intervals, dtype=torch.long, device=dev)
+        self.link_types = tuple(int(t) for t in source.link_type.tolist())  # fixed: C7's subset table, no sync
         if cfg.delivery_delay and len(source.delays_s) < 2:
             raise ValueError(
                 "EnvCfg.delivery_delay: the slot source gives AP at delay 0 only (traces recorded without delivery "
@@ -168,7 +169,7 @@ class DecisionCore:
         ap_delays = src.ap(subset_codes(out.fused)).double()
         ap = delivered_ap(ap_delays, src.delays_s, out.latency_s) if cfg.delivery_delay else ap_delays[:, 0]
         if self._bounds is None:  # the same for every selection of the slot
-            allowed = allowed_subsets(avail.available, src.link_type, c7_limits(cfg, inp))
+            allowed = allowed_subsets(avail.available, self.link_types, c7_limits(cfg, inp))
             self._bounds = tuple(b.double() for b in src.ap_bounds(avail.available, allowed, cfg.ap_bounds))
         ap_max, ap_min = self._bounds
         d_ap = ap_distance(ap, ap_max, ap_min)
