@@ -36,3 +36,11 @@ def check_choice(cfg: object, name: str, choices: tuple[str, ...]) -> None:
     """Checks that the field ``name`` is one of ``choices``."""
     value = getattr(cfg, name)
     check(value in choices, cfg, name, f"must be one of {', '.join(choices)}, got {value!r}")
+
+
+def check_choices(cfg: object, name: str, choices: tuple[str, ...]) -> None:
+    """Checks that every item of the tuple field ``name`` is one of ``choices``, none of them twice."""
+    value = getattr(cfg, name)
+    unknown = sorted(set(value) - set(choices))
+    check(not unknown, cfg, name, f"unknown {unknown}; known: {', '.join(choices)}")
+    check(len(set(value)) == len(value), cfg, name, f"repeats an item: {value}")

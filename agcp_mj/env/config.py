@@ -10,7 +10,7 @@ import itertools
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from agcp_mj.checks import check, check_min
+from agcp_mj.checks import check, check_choices, check_min
 from agcp_mj.comm.config import RadioCfg
 from agcp_mj.compute.config import ComputeCfg
 from agcp_mj.lidar.config import LidarCfg
@@ -192,10 +192,8 @@ class TraceSuiteCfg:
     def __post_init__(self) -> None:
         from agcp_mj.scene.config import PRESET_NAMES
 
-        unknown = sorted(set(self.presets) - set(PRESET_NAMES))
-        check(not unknown, self, "presets", f"unknown presets {unknown}; known: {', '.join(PRESET_NAMES)}")
-        bad = sorted(set(self.fusions) - {"attention", "max"})
-        check(not bad, self, "fusions", f"unknown fusions {bad}; known: attention, max")
+        check_choices(self, "presets", PRESET_NAMES)
+        check_choices(self, "fusions", ("attention", "max"))
         for name in ("train_episodes", "test_episodes"):
             n = getattr(self, name)
             check(len(n) == len(self.presets), self, name, f"needs one count per preset ({len(self.presets)}), got {n}")

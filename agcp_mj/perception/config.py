@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from agcp_mj.checks import check, check_min
+from agcp_mj.checks import check, check_choices, check_min
 from agcp_mj.paths import asset_path
 from agcp_mj.recording import RecordingCfg
 from agcp_mj.scene.config import PRESET_NAMES
@@ -266,7 +266,5 @@ class PipelineCfg:
 
     def __post_init__(self) -> None:
         check_min(self, ("test_episodes", "batch_frames"), 1)
-        unknown = sorted(set(self.presets) - set(PRESET_NAMES))
-        check(not unknown, self, "presets", f"unknown presets {unknown}; known: {', '.join(PRESET_NAMES)}")
-        check(len(set(self.presets)) == len(self.presets), self, "presets", f"repeats a preset: {self.presets}")
+        check_choices(self, "presets", PRESET_NAMES)
         check_min(self, ("test_seed", "seed", "pretrain_steps", "coop_steps", "deadline_s"), 0)

@@ -28,6 +28,9 @@ from agcp_mj.perception.training import train
 from agcp_mj.presets import world_preset
 
 FUSIONS = ("attention", "max")
+TRAINING_OPTIONS = ("device", "seed", "batch_frames", "balance_types", "turn_deg")
+"""``PipelineCfg`` fields passed to both training stages as they are (the steps, model and progress bar
+are set per stage)."""
 
 
 def _run_all(fn, cfgs: list, parallel: bool) -> None:
@@ -67,13 +70,7 @@ def run_pipeline(cfg: PipelineCfg) -> dict:
                                                  grid=cfg.model.grid, progress=cfg.progress))  # fmt: skip
             folders[name].append(out)
             done(f"dataset_{name}{' ' + preset if preset else ''}")
-    common = dict(
-        data=tuple(folders["train"]),
-        device=cfg.device,
-        seed=cfg.seed,
-        batch_frames=cfg.batch_frames,
-        balance_types=cfg.balance_types,
-    )
+    common = {"data": tuple(folders["train"]), **{name: getattr(cfg, name) for name in TRAINING_OPTIONS}}
     pre = PerceptionTrainCfg(
         out=root / "pretrain",
         model=cfg.model,

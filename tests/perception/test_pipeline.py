@@ -1,13 +1,14 @@
 """The perception recipe end to end on a tiny scene: datasets, pretraining, both cooperative trainings as two
 processes, held-out evaluation, float16 export; a second run finds every stage done."""
 
+import dataclasses
 import json
 
 import pytest
 
 from agcp_mj.paths import portable_path
-from agcp_mj.perception.config import DatasetCfg, PipelineCfg
-from agcp_mj.perception.pipeline import FUSIONS, run_pipeline
+from agcp_mj.perception.config import DatasetCfg, PerceptionTrainCfg, PipelineCfg
+from agcp_mj.perception.pipeline import FUSIONS, TRAINING_OPTIONS, run_pipeline
 from agcp_mj.perception.runtime import load_model
 from tests.perception.test_dataset import small_cfg
 from tests.perception.test_training_loop import TINY
@@ -58,3 +59,10 @@ def test_a_pipeline_over_two_presets_trains_on_both_and_reports_each(tmp_path):
     assert set(card) == {"expressway", "urban"}
     assert set(card["urban"]["single_agent"]) == {"cav", "rsu", "uav"} and "ego only" in card["urban"]["partner_sets"]
     assert results["attention"]["frames"] == sum(card[p]["frames"] for p in cfg.presets)  # all held-out sets
+
+
+def test_every_training_option_of_the_pipeline_reaches_both_stages():
+    names = lambda cls: {f.name for f in dataclasses.fields(cls)}  # noqa: E731
+    shared = names(PipelineCfg) & names(PerceptionTrainCfg)
+    per_stage = {"data", "model", "pretrain_steps", "coop_steps", "progress"}  # set by the pipeline stage by stage
+    assert set(TRAINING_OPTIONS) == shared - per_stage
