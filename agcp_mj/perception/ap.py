@@ -125,9 +125,29 @@ def frame_aps(
         dets[i, : len(b)] = b.detach().cpu().double()
         gt[i, : len(g)] = g.detach().cpu().double()
     iou = bev_iou(dets, gt).numpy()  # [N, D, G]
-    aps = []
-    for i, ((b, s), g) in enumerate(zip(detections, gts, strict=True)):
-        acc = APAccumulator(iou_thresholds=(iou_threshold,))
-        acc.add(b, s, g, iou=iou[i, : len(b), : len(g)])
-        aps.append(acc.ap()[iou_threshold])
-    return aps
+    return [
+        _one_frame_ap(s, iou[i, : len(b), : len(g)], len(g), iou_threshold)
+        for i, ((b, s), g) in enumerate(zip(detections, gts, strict=True))
+    ]
+
+
+def _one_frame_ap(scores: torch.Tensor, iou: np.ndarray, num_gt: int, iou_threshold: float) -> float:
+    """``APAccumulator`` of one frame (the matching of ``match_frame``, the sort and ``voc_ap``) in numpy,
+    without its per-call tensor overhead: a trace scores up to 2^C subsets x delays per slot this way."""
+    if num_gt == 0 or len(scores) == 0:
+        return 1.0 if num_gt == 0 and len(scores) == 0 else 0.0
+    scores = scores.detach().cpu()
+    tp = np.zeros(len(scores), dtype=bool)
+    free = np.ones(num_gt, dtype=bool)
+    for d in torch.argsort(scores, descending=True).tolist():
+        candidates = np.where(free, iou[d], -1.0)
+        best = int(np.argmax(candidates))
+        if candidates[best] >= iou_threshold:
+            tp[d], free[best] = True, False
+    hits = tp[torch.argsort(scores.double(), descending=True, stable=True).numpy()].astype(np.float64)
+    tp_cum, fp_cum = np.cumsum(hits), np.cumsum(1.0 - hits)
+    recall = np.concatenate([[0.0], tp_cum / num_gt, [1.0]])
+    precision = np.concatenate([[0.0], tp_cum / (tp_cum + fp_cum), [0.0]])
+    precision = np.maximum.accumulate(precision[::-1])[::-1]
+    steps = np.nonzero(recall[1:] != recall[:-1])[0]
+    return float(torch.sum(torch.from_numpy((recall[steps + 1] - recall[steps]) * precision[steps + 1])))  # as voc_ap

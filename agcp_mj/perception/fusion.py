@@ -44,6 +44,28 @@ def warp_to_ego(features: torch.Tensor, pose_in_ego: torch.Tensor, grid: BevGrid
     )
 
 
+def warp_to_ego_at(
+    features: torch.Tensor, pose_in_ego: torch.Tensor, grid: BevGridCfg, where: torch.Tensor
+) -> torch.Tensor:
+    """``warp_to_ego`` at the ego cells ``where`` [N, H, W] (bool) only, zero elsewhere: the same bilinear
+    samples there. On the CPU, where fewer than half the cells are asked for (sparse messages cover a few per
+    cent of the ego's grid), only those are sampled; otherwise the whole map is warped and the rest zeroed."""
+    if features.device.type != "cpu" or where.float().mean() > 0.5:
+        return warp_to_ego(features, pose_in_ego, grid) * where[:, None]
+    N, C, H, W = features.shape
+    dtype = torch.promote_types(features.dtype, torch.float32)
+    sample = nn.functional.affine_grid(bev_affine(pose_in_ego.to(dtype), grid), [N, C, H, W], align_corners=False)
+    out = torch.zeros(N, C, H * W, dtype=dtype)
+    for n in range(N):
+        cells = torch.nonzero(where[n].flatten()).flatten()
+        if len(cells):
+            points = sample[n].view(H * W, 2)[cells][None, None]  # [1, 1, cells, 2]
+            out[n][:, cells] = nn.functional.grid_sample(
+                features[n : n + 1].to(dtype), points, mode="bilinear", padding_mode="zeros", align_corners=False
+            )[0, :, 0]
+    return out.view(N, C, H, W)
+
+
 class AttentionFusion(nn.Module):
     """Eq. 3: per-cell multi-head attention, ego query over the ego and the partners that sent the cell."""
 
@@ -73,6 +95,14 @@ class AttentionFusion(nn.Module):
         weights = torch.softmax(scores.masked_fill(missing[:, None, :], float("-inf")).float(), dim=-1)
         out = torch.einsum("nha,nahd->nhd", weights.to(values.dtype), values)
         return self.attn.out_proj(out.reshape(N, h * d))
+
+    def mix_submasks(self, scores: torch.Tensor, values: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
+        """``mix`` of every cell under each of several agent sets: scores [N, heads, A] and values
+        [N, A, heads, d] of the cells' agents, ``present`` [Q, A] (bool, each set) -> [N, Q, C]."""
+        N, _, h, d = values.shape
+        hidden = scores[:, None].masked_fill(~present[None, :, None, :], float("-inf"))  # [N, Q, heads, A]
+        weights = torch.softmax(hidden.float(), dim=-1).to(values.dtype)
+        return self.attn.out_proj(torch.einsum("nqha,nahd->nqhd", weights, values).reshape(N, len(present), h * d))
 
     def attend(self, tokens: torch.Tensor, missing: torch.Tensor) -> torch.Tensor:
         """Multi-head attention of the ego token (agent 0) over the agents of each cell, [N, A, C] -> [N, C],

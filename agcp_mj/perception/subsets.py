@@ -10,7 +10,7 @@ import torch
 
 from agcp_mj.perception.ap import frame_aps
 from agcp_mj.perception.detector import decode
-from agcp_mj.perception.fusion import AttentionFusion, warp_to_ego
+from agcp_mj.perception.fusion import AttentionFusion, warp_to_ego, warp_to_ego_at
 from agcp_mj.perception.message import make_message
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
 
@@ -20,7 +20,7 @@ class PartnerMessages:
     """Every partner's message at one tau, warped into the ego's grid."""
 
     ego: torch.Tensor  # [D, H, W] the ego's features
-    warped: torch.Tensor  # [K, D, H, W]
+    warped: torch.Tensor  # [K, D, H, W], zero where not sent
     sent: torch.Tensor  # [K, H, W] bool, in the ego's grid
     bits: torch.Tensor  # [K] payload of each message (in the sender's own grid)
 
@@ -28,12 +28,13 @@ class PartnerMessages:
 def partner_messages(
     model: CoopDetector, enc: AgentFeatures, ego: int, partners: list[int], tau: float, poses_in_ego: torch.Tensor
 ) -> PartnerMessages:
-    """Messages of ``partners`` masked at ``tau`` (Eqs. 1-2) and warped to the ego (Eq. 3's W)."""
+    """Messages of ``partners`` masked at ``tau`` (Eqs. 1-2) and warped to the ego (Eq. 3's W) at the cells
+    they send (a cell is sent where the warped mask exceeds 1/2)."""
     feats = enc.features[partners]
     msg = make_message(feats, enc.confidence[partners], tau)
     poses = poses_in_ego.to(feats.device).float()
-    warped = warp_to_ego(msg.features, poses, model.cfg.grid)
     sent = warp_to_ego(msg.mask[:, None].to(feats.dtype), poses, model.cfg.grid)[:, 0] > 0.5
+    warped = warp_to_ego_at(msg.features, poses, model.cfg.grid, sent)  # fusion reads the sent cells only
     return PartnerMessages(enc.features[ego], warped, sent, msg.bits)
 
 
@@ -89,49 +90,35 @@ class SubsetFuser:
 
     def _fused_table(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """base [N, D] (the ego-alone fused features), table [N + E, D] (base, then one entry per (cell,
-        submask of its senders)) and its index [N, 2^K] (``_submask_pairs``)."""
+        nonzero submask of its senders)) and its index [N, 2^K] (row ``index[cell, submask]``; submask 0:
+        the cell's base row). The cells are taken in groups that share their senders: a group's tokens,
+        attention scores and values are computed once per cell and mixed under every submask at once
+        (``fuse_submasks``), so no entry gathers the values of its agents. Rows after the base: groups by
+        ascending senders code, then cells ascending, then submasks ascending."""
         msgs, fusion = self.msgs, self.model.fusion
         (D, H, W), K = self.shape, self.num_partners
-        ego = msgs.ego.permute(1, 2, 0).reshape(H * W, D)
-        rows = torch.nonzero(self.codes).flatten()  # cells some partner sent
-        row_of = torch.full((H * W,), -1, dtype=torch.long, device=rows.device)
-        row_of[rows] = torch.arange(len(rows), device=rows.device)
-        tokens = torch.cat([ego[None], msgs.warped.permute(0, 2, 3, 1).reshape(K, H * W, D)])[:, rows]
-        tokens = tokens.permute(1, 0, 2)  # [R, A, D]
-        if isinstance(fusion, AttentionFusion):
-            base = fusion.finish(ego, fusion.ego_only(ego))  # every cell of the ego-alone fusion
-            scores, values = fusion.scores_values(tokens)
-        else:
-            base = ego
-        cells, masks, index = self._submask_pairs(self.codes)
-        parts = [base]
-        for i in range(0, len(cells), self.BLOCK):
-            c, j = cells[i : i + self.BLOCK], row_of[cells[i : i + self.BLOCK]]
-            if isinstance(fusion, AttentionFusion):
-                mixed = self._mix_by_submask(fusion, scores, values, j, masks[i : i + self.BLOCK])
-                parts.append(fusion.finish(ego[c], mixed).to(base.dtype))
-            else:  # the same fusion on the cells, as one-cell maps
-                present = all_subsets(K, c.device)[masks[i : i + self.BLOCK]]
-                with_ego = torch.cat([torch.ones_like(present[:, :1]), present], dim=1)  # [n, A]
-                parts.append(fusion(tokens[j][..., None, None], with_ego[..., None, None])[..., 0, 0])
+        N, dev = H * W, self.codes.device
+        ego = msgs.ego.permute(1, 2, 0).reshape(N, D)
+        warped = msgs.warped.permute(0, 2, 3, 1).reshape(K, N, D)
+        base = fusion.finish(ego, fusion.ego_only(ego)) if isinstance(fusion, AttentionFusion) else ego
+        index = torch.arange(N, dtype=torch.int32, device=dev)[:, None].repeat(1, 1 << K)
+        parts, row = [base], N
+        order = torch.argsort(self.codes, stable=True)  # cells grouped by senders, ascending within a group
+        codes, counts = torch.unique_consecutive(self.codes[order], return_counts=True)
+        for code, cells in zip(codes.tolist(), torch.split(order, counts.tolist()), strict=True):
+            if code == 0:
+                continue
+            partners = torch.tensor([b for b in range(K) if code >> b & 1], device=dev)
+            local = all_subsets(len(partners), dev)[1:]  # [Q, m] the nonzero submasks, ascending
+            masks = (local.long() << partners).sum(1)  # their codes among all K partners, still ascending
+            present = torch.cat([torch.ones_like(local[:, :1]), local], dim=1)  # [Q, m + 1] the ego always
+            for c in torch.split(cells, max(1, self.BLOCK // len(masks))):
+                tokens = torch.cat([ego[c][:, None], warped[partners[:, None], c[None]].transpose(0, 1)], dim=1)
+                parts.append(fuse_submasks(fusion, tokens, present).reshape(-1, D).to(base.dtype))
+                index[c[:, None], masks[None]] = (row + torch.arange(len(c) * len(masks), device=dev)).view(
+                    len(c), len(masks)).int()  # fmt: skip
+                row += len(c) * len(masks)
         return base, torch.cat(parts), index
-
-    def _mix_by_submask(
-        self, fusion: AttentionFusion, scores: torch.Tensor, values: torch.Tensor, rows: torch.Tensor,
-        masks: torch.Tensor,
-    ) -> torch.Tensor:  # fmt: skip
-        """The attention of table entries (``rows`` into the sent cells' scores [R, heads, A] and values
-        [R, A, heads, d], ``masks`` their submasks, submask-major) over the ego and the submask's partners
-        only: the gathers and products grow with the agents present, not with every agent."""
-        out, start = [], 0
-        masks_used, counts = torch.unique_consecutive(masks, return_counts=True)
-        for p, n in zip(masks_used.tolist(), counts.tolist(), strict=True):
-            j = rows[start : start + n]
-            agents = torch.tensor([0] + [b + 1 for b in range(self.num_partners) if p >> b & 1], device=j.device)
-            present = torch.zeros(n, len(agents), dtype=torch.bool, device=j.device)
-            out.append(fusion.mix(scores[j][:, :, agents], values[j[:, None], agents[None, :]], present))
-            start += n
-        return torch.cat(out)
 
     @torch.no_grad()
     def fused(self, include: torch.Tensor) -> torch.Tensor:
@@ -139,7 +126,7 @@ class SubsetFuser:
         D, H, W = self.shape
         p = self.codes & subset_codes(include.to(self.codes.device))
         rows = self.index.gather(1, p[:, None].to(torch.long))[:, 0].long()
-        return self.table[rows].view(H, W, D).permute(2, 0, 1)
+        return self.table.index_select(0, rows).view(H, W, D).permute(2, 0, 1)
 
     @torch.no_grad()
     def heads(self, include: torch.Tensor) -> torch.Tensor:
@@ -150,7 +137,8 @@ class SubsetFuser:
         table, index, reach = self._heads()
         p = reach[None] & subset_codes(include.to(reach.device))[:, None]  # [B, N]
         rows = index.gather(1, p.T.to(torch.long)).T.long()  # [B, N]
-        return table[rows].permute(0, 2, 1).reshape(len(include), -1, H, W)
+        return table.index_select(0, rows.flatten()).view(len(include), H * W, -1).permute(0, 2, 1).reshape(
+            len(include), -1, H, W)  # fmt: skip
 
     @torch.no_grad()
     def _heads(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -178,15 +166,29 @@ class SubsetFuser:
             table = torch.cat([self.table, self.table.new_zeros(1, D)])
             index = torch.cat([self.index, torch.full_like(self.index[:1], len(self.table))])
             cells, masks, head_index = self._submask_pairs(reach)
-            w1 = conv.weight.permute(0, 2, 3, 1).reshape(conv.out_channels, 9 * D)
+            w1 = conv.weight.permute(2, 3, 1, 0).reshape(9, D, conv.out_channels)  # per neighbour
             parts = [base]
             for i in range(0, len(cells), self.BLOCK):
                 nb, q = nbr[cells[i : i + self.BLOCK]], masks[i : i + self.BLOCK, None]  # [n, 9], [n, 1]
-                patches = table[index[nb, (q & codes[nb])].long()]  # [n, 9, D]
-                hidden = torch.relu(torch.addmm(conv.bias, patches.reshape(len(nb), 9 * D).to(w1.dtype), w1.T))
+                at = index.view(-1).index_select(0, (nb * index.shape[1] + (q & codes[nb])).flatten())
+                at = at.view(len(nb), 9).long()
+                hidden = conv.bias.expand(len(nb), -1).clone()
+                for o in range(9):  # one neighbour's rows at a time: a gather that stays in the cache
+                    hidden.addmm_(table.index_select(0, at[:, o]).to(w1.dtype), w1[o])
+                hidden = torch.relu(hidden)
                 parts.append(torch.addmm(last.bias, hidden, last.weight.flatten(1).T).to(base.dtype))
             self._head_table = (torch.cat(parts), head_index, reach)
         return self._head_table
+
+
+def fuse_submasks(fusion: torch.nn.Module, tokens: torch.Tensor, present: torch.Tensor) -> torch.Tensor:
+    """Eq. 3's fusion of cells under several agent sets at once: tokens [n, A, D] (agent 0 the ego) and
+    ``present`` [Q, A] (bool; each set, the ego in all) -> [n, Q, D], equal to the fusion of each set's agents
+    alone: attention whose softmax runs over the present agents only, or the max over them."""
+    if not isinstance(fusion, AttentionFusion):
+        return torch.where(present[None, :, :, None], tokens[:, None], -torch.inf).amax(dim=2)
+    ego = tokens[:, 0]
+    return fusion.finish(ego[:, None], fusion.mix_submasks(*fusion.scores_values(tokens), present))
 
 
 @torch.no_grad()

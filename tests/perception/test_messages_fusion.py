@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from agcp_mj.perception.config import BevGridCfg
-from agcp_mj.perception.fusion import AttentionFusion, MaxFusion, warp_to_ego
+from agcp_mj.perception.fusion import AttentionFusion, MaxFusion, warp_to_ego, warp_to_ego_at
 from agcp_mj.perception.message import confidence_map, make_message
 
 GRID = BevGridCfg(x_range_m=(-16.0, 16.0), y_range_m=(-8.0, 8.0), pillar_m=1.0)  # 32 x 16 cells
@@ -54,6 +54,16 @@ def test_warp_moves_a_feature_to_the_right_cell(pose, src, dst):
     warped = warp_to_ego(feats, torch.tensor([pose]), GRID)[0, 0]
     assert cell_of(*dst) == tuple(int(i) for i in torch.nonzero(warped > 0.5)[0])
     assert float(warped.sum()) == pytest.approx(1.0, abs=1e-4)
+
+
+@pytest.mark.parametrize("density", [0.9, 0.05])  # the whole-map path and the per-cell path
+def test_a_warp_at_some_cells_equals_the_whole_warp_there_and_is_zero_elsewhere(density):
+    torch.manual_seed(0)
+    features = torch.randn(3, 4, GRID.ny, GRID.nx)
+    poses = torch.tensor([[1.3, -0.7, 0.4], [-2.0, 0.5, 2.9], [0.2, 0.1, -1.2]])
+    where = torch.rand(3, GRID.ny, GRID.nx) < density
+    at = warp_to_ego_at(features, poses, GRID, where)
+    assert torch.equal(at, warp_to_ego(features, poses, GRID) * where[:, None])  # bit for bit
 
 
 def test_attention_fusion_ignores_absent_partners_and_their_order():

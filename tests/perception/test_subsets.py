@@ -90,6 +90,16 @@ def test_the_table_rows_are_every_cell_and_nonzero_submask_of_its_senders_in_ord
     assert torch.equal(index[cells, masks], N + torch.arange(len(cells), dtype=torch.int32))
 
 
+def test_the_fused_table_has_one_row_per_cell_and_nonzero_submask_of_its_senders():
+    model, msgs = _setup("attention", 0.3, K=4)
+    fuser = SubsetFuser(model, msgs)
+    N, codes = len(fuser.codes), fuser.codes
+    pairs = [(c, p) for c in range(N) for p in range(1, 16) if int(codes[c]) & p == p]
+    rows = torch.tensor([int(fuser.index[c, p]) for c, p in pairs])
+    assert torch.equal(torch.sort(rows).values, N + torch.arange(len(pairs)))  # each entry once, none unused
+    assert len(fuser.table) == N + len(pairs)
+
+
 def test_many_fusers_decoded_together_give_each_fusers_aps_alone():
     """Two worlds' slots (other messages, other ground truth) decoded in shared chunks: every subset's AP as
     when each fuser is scored alone, whatever the chunk size. The ground truth is taken from some subsets'
