@@ -9,7 +9,15 @@ from agcp_mj.env.trace import synthetic_trace
 from tests.rl.tiny import TINY
 
 
-@pytest.mark.parametrize("algo", ["hppo-at", "hppo-gru", "himpala", "fix-frequency"])
+@pytest.mark.parametrize(
+    "algo",  # the GRU export takes 11 s and Fix-Frequency's networks are HPPO-AT's: both in the slow run
+    [
+        "hppo-at",
+        pytest.param("hppo-gru", marks=pytest.mark.slow),
+        "himpala",
+        pytest.param("fix-frequency", marks=pytest.mark.slow),
+    ],
+)
 def test_exported_policies_act_like_the_runner(tmp_path, algo):
     from onnx.reference import ReferenceEvaluator
 
