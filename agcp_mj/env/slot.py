@@ -207,17 +207,15 @@ def _c7_table(link_type: tuple[int, ...], device: str) -> tuple[torch.Tensor, to
     return totals, strides, table
 
 
-def allowed_subsets(
-    available: torch.Tensor, link_type: torch.Tensor | tuple[int, ...], limit: torch.Tensor | None
-) -> torch.Tensor:
+def allowed_subsets(available: torch.Tensor, link_type: tuple[int, ...], limit: torch.Tensor | None) -> torch.Tensor:
     """[E, 2^C] bool: the subsets a decision can end with: subsets of the available candidates ``available``
     [E, C] holding at most ``limit`` [E, types] partners of a type (C7; ``c7_limits``, None: any number).
-    The ego alone (code 0) is always among them. ``link_type`` as a tuple spares a device sync."""
+    The ego alone (code 0) is always among them. ``link_type``: each candidate's type (a tuple: no device
+    sync)."""
     codes = torch.arange(2 ** available.shape[-1], device=available.device)
     allowed = (codes[None, :] & ~subset_codes(available)[:, None]) == 0  # [E, S]
     if limit is not None:
-        types = link_type if isinstance(link_type, tuple) else tuple(int(t) for t in link_type.tolist())
-        totals, strides, table = _c7_table(types, str(available.device))
+        totals, strides, table = _c7_table(link_type, str(available.device))
         row = (torch.minimum(limit.to(totals), totals) * strides).sum(-1)  # [E]
         allowed &= table[row]
     return allowed

@@ -126,24 +126,22 @@ def frame_aps(
         gt[i, : len(g)] = g.detach().cpu().double()
     iou = bev_iou(dets, gt).numpy()  # [N, D, G]
     return [
-        _one_frame_ap(s, iou[i, : len(b), : len(g)], len(g), iou_threshold)
+        _one_frame_ap(b, s, g, iou[i, : len(b), : len(g)], iou_threshold)
         for i, ((b, s), g) in enumerate(zip(detections, gts, strict=True))
     ]
 
 
-def _one_frame_ap(scores: torch.Tensor, iou: np.ndarray, num_gt: int, iou_threshold: float) -> float:
-    """``APAccumulator`` of one frame (the matching of ``match_frame``, the sort and ``voc_ap``) in numpy,
-    without its per-call tensor overhead: a trace scores up to 2^C subsets x delays per slot this way."""
+def _one_frame_ap(
+    boxes: torch.Tensor, scores: torch.Tensor, gt_boxes: torch.Tensor, iou: np.ndarray, iou_threshold: float
+) -> float:
+    """``APAccumulator`` of one frame given its ``iou`` [D, G]: ``match_frame``, then the sort and ``voc_ap``
+    in numpy, without the accumulator's per-call tensor overhead (a trace scores up to 2^C subsets x delays
+    per slot this way)."""
+    num_gt = len(gt_boxes)
     if num_gt == 0 or len(scores) == 0:
         return 1.0 if num_gt == 0 and len(scores) == 0 else 0.0
     scores = scores.detach().cpu()
-    tp = np.zeros(len(scores), dtype=bool)
-    free = np.ones(num_gt, dtype=bool)
-    for d in torch.argsort(scores, descending=True).tolist():
-        candidates = np.where(free, iou[d], -1.0)
-        best = int(np.argmax(candidates))
-        if candidates[best] >= iou_threshold:
-            tp[d], free[best] = True, False
+    tp = match_frame(boxes, scores, gt_boxes, iou_threshold, iou).numpy()
     hits = tp[torch.argsort(scores.double(), descending=True, stable=True).numpy()].astype(np.float64)
     tp_cum, fp_cum = np.cumsum(hits), np.cumsum(1.0 - hits)
     recall = np.concatenate([[0.0], tp_cum / num_gt, [1.0]])

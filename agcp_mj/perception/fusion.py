@@ -36,12 +36,21 @@ def bev_affine(pose_in_ego: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
 def warp_to_ego(features: torch.Tensor, pose_in_ego: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
     """Partner maps [N, C, H, W] (rows = y, columns = x, each in its own frame) resampled on the ego grid, in
     float32 at least (a bfloat16 pose would be off by up to 0.5 m at 100 m)."""
+    dtype, sample = _sampling_grid(features, pose_in_ego, grid)
+    return _bilinear(features.to(dtype), sample)
+
+
+def _sampling_grid(
+    features: torch.Tensor, pose_in_ego: torch.Tensor, grid: BevGridCfg
+) -> tuple[torch.dtype, torch.Tensor]:
+    """The warp's dtype (float32 at least) and where each ego cell samples each partner map, [N, H, W, 2]."""
     dtype = torch.promote_types(features.dtype, torch.float32)
     theta = bev_affine(pose_in_ego.to(dtype), grid)
-    sample = nn.functional.affine_grid(theta, list(features.shape), align_corners=False)
-    return nn.functional.grid_sample(
-        features.to(dtype), sample, mode="bilinear", padding_mode="zeros", align_corners=False
-    )
+    return dtype, nn.functional.affine_grid(theta, list(features.shape), align_corners=False)
+
+
+def _bilinear(features: torch.Tensor, sample: torch.Tensor) -> torch.Tensor:
+    return nn.functional.grid_sample(features, sample, mode="bilinear", padding_mode="zeros", align_corners=False)
 
 
 def warp_to_ego_at(
@@ -53,16 +62,13 @@ def warp_to_ego_at(
     if features.device.type != "cpu" or where.float().mean() > 0.5:
         return warp_to_ego(features, pose_in_ego, grid) * where[:, None]
     N, C, H, W = features.shape
-    dtype = torch.promote_types(features.dtype, torch.float32)
-    sample = nn.functional.affine_grid(bev_affine(pose_in_ego.to(dtype), grid), [N, C, H, W], align_corners=False)
+    dtype, sample = _sampling_grid(features, pose_in_ego, grid)
     out = torch.zeros(N, C, H * W, dtype=dtype)
     for n in range(N):
         cells = torch.nonzero(where[n].flatten()).flatten()
         if len(cells):
             points = sample[n].view(H * W, 2)[cells][None, None]  # [1, 1, cells, 2]
-            out[n][:, cells] = nn.functional.grid_sample(
-                features[n : n + 1].to(dtype), points, mode="bilinear", padding_mode="zeros", align_corners=False
-            )[0, :, 0]
+            out[n][:, cells] = _bilinear(features[n : n + 1].to(dtype), points)[0, :, 0]
     return out.view(N, C, H, W)
 
 

@@ -185,8 +185,10 @@ def fuse_submasks(fusion: torch.nn.Module, tokens: torch.Tensor, present: torch.
     """Eq. 3's fusion of cells under several agent sets at once: tokens [n, A, D] (agent 0 the ego) and
     ``present`` [Q, A] (bool; each set, the ego in all) -> [n, Q, D], equal to the fusion of each set's agents
     alone: attention whose softmax runs over the present agents only, or the max over them."""
-    if not isinstance(fusion, AttentionFusion):
-        return torch.where(present[None, :, :, None], tokens[:, None], -torch.inf).amax(dim=2)
+    if not isinstance(fusion, AttentionFusion):  # the module itself, on one-cell maps of every (cell, set)
+        (n, A, D), Q = tokens.shape, len(present)
+        cells = tokens[:, None].expand(n, Q, A, D).reshape(n * Q, A, D, 1, 1)
+        return fusion(cells, present[None].expand(n, Q, A).reshape(n * Q, A, 1, 1)).view(n, Q, D)
     ego = tokens[:, 0]
     return fusion.finish(ego[:, None], fusion.mix_submasks(*fusion.scores_values(tokens), present))
 

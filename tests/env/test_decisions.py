@@ -55,7 +55,7 @@ def test_reward_of_a_step_matches_a_hand_computation(tmp_path):
 
 def test_subset_bounds_look_only_at_the_subsets_a_decision_can_end_with():
     ap = torch.tensor([[0.5, 0.9, 0.2, 0.95, 0.1, 1.0, 0.3, 0.4]])
-    cavs = torch.tensor([TYPE_CAV] * 3)
+    cavs = (TYPE_CAV,) * 3
     hi, lo = subset_bounds(ap, allowed_subsets(torch.tensor([[True, False, True]]), cavs, None))  # 0, 1, 4, 5
     assert float(hi) == pytest.approx(1.0) and float(lo) == pytest.approx(0.1)
     hi, lo = subset_bounds(ap, allowed_subsets(torch.tensor([[False, False, False]]), cavs, None))
@@ -76,7 +76,7 @@ def test_c7_subset_mask_counts_each_type_against_its_limit():
     members = all_subsets(6, "cpu").long()  # [S, C]
     per_type = torch.stack([members[:, link_type == t].sum(-1) for t in range(3)], dim=-1)  # [S, types]
     expect = (per_type[None] <= limit[:, None, :]).all(-1)
-    assert torch.equal(allowed_subsets(available, link_type, limit), expect)
+    assert torch.equal(allowed_subsets(available, tuple(link_type.tolist()), limit), expect)
 
 
 def test_c7_limits_come_from_the_pools_and_b_min():
