@@ -251,7 +251,7 @@ class LiveSource:
         with stage("messages"):
             poses = torch.cat([self._known_poses(e, raw, f) for e, raw, f in zip(envs, raws, frames, strict=True)])
             partners = [i * A + k for i in range(n) for k in range(1, A)]
-            batched = [partner_messages(model, enc, 0, partners, tau, poses) for tau in self.taus]
+            batched = partner_messages(model, enc, 0, partners, self.taus, poses)
         for i, (e, raw, frame) in enumerate(zip(envs, raws, frames, strict=True)):
             own, theirs = slice(i * A, (i + 1) * A), slice(i * (A - 1), (i + 1) * (A - 1))
             msgs = [PartnerMessages(enc.features[i * A], m.warped[theirs], m.sent[theirs], m.bits[theirs])

@@ -4,6 +4,7 @@ by ``SubsetFuser``, which shares the per-agent attention terms between them."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
@@ -26,16 +27,25 @@ class PartnerMessages:
 
 
 def partner_messages(
-    model: CoopDetector, enc: AgentFeatures, ego: int, partners: list[int], tau: float, poses_in_ego: torch.Tensor
-) -> PartnerMessages:
-    """Messages of ``partners`` masked at ``tau`` (Eqs. 1-2) and warped to the ego (Eq. 3's W) at the cells
-    they send (a cell is sent where the warped mask exceeds 1/2)."""
-    feats = enc.features[partners]
-    msg = make_message(feats, enc.confidence[partners], tau)
+    model: CoopDetector,
+    enc: AgentFeatures,
+    ego: int,
+    partners: list[int],
+    taus: Sequence[float],
+    poses_in_ego: torch.Tensor,
+) -> list[PartnerMessages]:
+    """Messages of ``partners`` masked at each tau of ``taus`` (Eqs. 1-2) and warped to the ego (Eq. 3's W)
+    at the cells they send (a cell is sent where the warped mask exceeds 1/2); the partners' maps are
+    gathered once for all taus."""
+    feats, conf = enc.features[partners], enc.confidence[partners]
     poses = poses_in_ego.to(feats.device).float()
-    sent = warp_to_ego(msg.mask[:, None].to(feats.dtype), poses, model.cfg.grid)[:, 0] > 0.5
-    warped = warp_to_ego_at(msg.features, poses, model.cfg.grid, sent)  # fusion reads the sent cells only
-    return PartnerMessages(enc.features[ego], warped, sent, msg.bits)
+    out = []
+    for tau in taus:
+        msg = make_message(feats, conf, tau)
+        sent = warp_to_ego(msg.mask[:, None].to(feats.dtype), poses, model.cfg.grid)[:, 0] > 0.5
+        warped = warp_to_ego_at(msg.features, poses, model.cfg.grid, sent)  # fusion reads the sent cells only
+        out.append(PartnerMessages(enc.features[ego], warped, sent, msg.bits))
+    return out
 
 
 class SubsetFuser:

@@ -1,0 +1,85 @@
+#!/usr/bin/env bash
+# The heading-aware detectors of every preset on one CUDA machine: the datasets of the expressway,
+# expressway-dense and urban presets recorded once (GPU LiDAR), then the full config and the CPU config
+# trained at the same time from them (`agcp perception pipeline --balance-types --turn-deg 180`, both
+# fusions each), evaluated per preset and exported. Resumable: run it again on the same machine and it
+# carries on. The trainings checkpoint and stop LIMIT_S seconds after the start; what exists then (exports,
+# evaluations, checkpoints, logs) is packed into PACK_DIR/detectors.tgz, also every 20 s while they run.
+#
+#   bash tools/cuda_detectors.sh LIMIT_S PACK_DIR
+#   environment: EPISODES=24 TEST_EPISODES=4 PRETRAIN=2000 COOP=1500 WORKERS=16 LIDAR=cuda:0 DEVICE=cuda
+#                SLOTS=100 ROOT=outputs   (small values and LIDAR=cpu DEVICE=cpu try it on a CPU)
+set -u
+export PYTHONUNBUFFERED=1
+T0=$(date +%s)
+LIMIT=${1:?usage: bash tools/cuda_detectors.sh LIMIT_S PACK_DIR}
+PACK=${2:?usage: bash tools/cuda_detectors.sh LIMIT_S PACK_DIR}
+ROOT=${ROOT:-outputs}
+FULL=$ROOT/detectors_full
+CPU=$ROOT/detectors_cpu
+mkdir -p "$PACK" "$ROOT"
+left() { echo $((LIMIT - ($(date +%s) - T0))); }
+elapsed() { echo $(($(date +%s) - T0)); }
+CPU_MODEL="--model.grid.pillar-m 0.8 --model.channels 32 --model.widths 32 64 --model.depth 2 --model.up-channels 32"
+COMMON="--presets expressway expressway-dense urban --data.episodes ${EPISODES:-24} --data.workers ${WORKERS:-16}
+  --data.lidar.device ${LIDAR:-cuda:0} --data.slots-per-episode ${SLOTS:-100} --test-episodes ${TEST_EPISODES:-4}
+  --pretrain-steps ${PRETRAIN:-2000} --coop-steps ${COOP:-1500} --batch-frames 4 --balance-types --turn-deg 180
+  --device ${DEVICE:-cuda} --no-progress"
+AGCP="python -m agcp_mj.cli"
+(nvidia-smi --query-gpu=name,memory.total --format=csv; nproc; free -g) >"$PACK/machine.txt" 2>&1
+
+pack() {
+  # shellcheck disable=SC2046
+  tar czf "$PACK/detectors.tgz" $(ls -d $FULL/export $CPU/export $FULL/eval_*.json $CPU/eval_*.json \
+    $FULL/*/metrics.jsonl $CPU/*/metrics.jsonl $FULL/*/model.pt $CPU/*/model.pt $ROOT/detectors_*.log 2>/dev/null) \
+    2>/dev/null
+}
+
+# 1. the datasets, once (the full-config pipeline records them; its deadline of 1 s stops it after that)
+if [ ! -f "$FULL/datasets.done" ]; then
+  echo "datasets from $(elapsed) s"
+  # shellcheck disable=SC2086
+  $AGCP perception pipeline --root $FULL --export $FULL/export $COMMON --deadline-s 1 >"$ROOT/detectors_datasets.log" 2>&1 \
+    && touch "$FULL/datasets.done"
+  echo "datasets done at $(elapsed) s"
+  tail -n 3 "$ROOT/detectors_datasets.log"
+fi
+[ -f "$FULL/datasets.done" ] || { pack; exit 1; }
+
+# 2. the CPU config reads the same episodes: only the pillar size of its grid differs in meta.json, and the
+#    recording does not depend on it (the ground truth uses the grid's extent)
+python - "$FULL" "$CPU" <<'PY'
+import json, os, sys
+from pathlib import Path
+full, cpu = Path(sys.argv[1]), Path(sys.argv[2])
+for split in ("train", "test"):
+    for src in sorted((full / f"dataset_{split}").iterdir()):
+        dst = cpu / f"dataset_{split}" / src.name
+        dst.mkdir(parents=True, exist_ok=True)
+        meta = json.loads((src / "meta.json").read_text())
+        meta["config"]["grid"]["pillar_m"] = 0.8
+        (dst / "meta.json").write_text(json.dumps(meta, indent=2))
+        for f in src.glob("episode_*.npz"):
+            if not (dst / f.name).exists():
+                os.symlink(f.resolve(), dst / f.name)
+PY
+
+# 3. both configs at once, each training both fusions in parallel
+L=$(left)
+echo "trainings from $(elapsed) s, $L s left"
+# shellcheck disable=SC2086
+timeout $((L - 15)) $AGCP perception pipeline --root $FULL --export $FULL/export $COMMON --deadline-s $((L - 75)) \
+  >>"$ROOT/detectors_full.log" 2>&1 &
+# shellcheck disable=SC2086
+timeout $((L - 15)) $AGCP perception pipeline --root $CPU --export $CPU/export $COMMON $CPU_MODEL --deadline-s $((L - 75)) \
+  >>"$ROOT/detectors_cpu.log" 2>&1 &
+while [ -n "$(jobs -r)" ]; do
+  sleep 20
+  pack
+done
+wait
+echo "end at $(elapsed) s"
+grep -h "\[pipeline\]" "$ROOT/detectors_full.log" "$ROOT/detectors_cpu.log" | tail -n 12
+tail -n 2 "$ROOT/detectors_full.log" "$ROOT/detectors_cpu.log"
+pack
+ls -la "$PACK"
