@@ -9,7 +9,6 @@ own level frame with the partners' SE(2) poses (x, y, yaw) relative to the ego.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,18 +96,10 @@ class CoopDetector(nn.Module):
         # CPU inference runs the convolutions one agent at a time: oneDNN's batched convolutions on maps that
         # leave the cache are slower than the same work per agent (406-629 vs 365 ms for 8 agents of the
         # shipped model); equal up to float rounding (tested). Eval mode only: training's batch norm needs
-        # the whole batch. There the maps also run channels-last (oneDNN's native layout: no reorder around
-        # each convolution), the results given back contiguous.
-        cpu_eval = stack.device.type == "cpu" and not self.training
-        step = 1 if cpu_eval else len(stack)
-        layout = torch.channels_last if cpu_eval else torch.contiguous_format
-
-        def per_step(module: Callable[[torch.Tensor], torch.Tensor], maps: torch.Tensor) -> torch.Tensor:
-            out = [module(maps[i : i + step].contiguous(memory_format=layout)) for i in range(0, len(maps), step)]
-            return torch.cat(out).contiguous()
-
-        features = per_step(lambda x: self.neck(self.backbone(x)), stack)
-        head = per_step(self.head, features)
+        # the whole batch.
+        step = 1 if stack.device.type == "cpu" and not self.training else len(stack)
+        features = torch.cat([self.neck(self.backbone(stack[i : i + step])) for i in range(0, len(stack), step)])
+        head = torch.cat([self.head(features[i : i + step]) for i in range(0, len(features), step)])
         return AgentFeatures(features, head, confidence_map(head[:, :1]))
 
     def fuse(
