@@ -160,7 +160,7 @@ def test_the_high_level_history_keeps_the_states_of_past_decision_points(tmp_pat
     assert bool(done.all()) and bool((obs["high_hist"][:, :2] == 0).all())  # a new episode starts empty
 
 
-URBAN_WORLDS = 4
+URBAN_WORLDS = 8
 """Held-out urban worlds shipped (seeds 2000, 2001, ...)."""
 
 SHIPPED_TRACE_SETS = [
