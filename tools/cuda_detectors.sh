@@ -20,7 +20,8 @@ CPU=$ROOT/detectors_cpu
 mkdir -p "$PACK" "$ROOT"
 left() { echo $((LIMIT - ($(date +%s) - T0))); }
 elapsed() { echo $(($(date +%s) - T0)); }
-CPU_MODEL="--model.grid.pillar-m 0.8 --model.channels 32 --model.widths 32 64 --model.depth 2 --model.up-channels 32"
+CPU_PILLAR_M=0.8
+CPU_MODEL="--model.grid.pillar-m $CPU_PILLAR_M --model.channels 32 --model.widths 32 64 --model.depth 2 --model.up-channels 32"
 COMMON="--presets expressway expressway-dense urban --data.episodes ${EPISODES:-24} --data.workers ${WORKERS:-16}
   --data.lidar.device ${LIDAR:-cuda:0} --data.slots-per-episode ${SLOTS:-100} --test-episodes ${TEST_EPISODES:-4}
   --pretrain-steps ${PRETRAIN:-2000} --coop-steps ${COOP:-1500} --batch-frames 4 --balance-types --turn-deg 180
@@ -28,11 +29,11 @@ COMMON="--presets expressway expressway-dense urban --data.episodes ${EPISODES:-
 AGCP="python -m agcp_mj.cli"
 (nvidia-smi --query-gpu=name,memory.total --format=csv; nproc; free -g) >"$PACK/machine.txt" 2>&1
 
-pack() {
+pack() {  # to a temporary name, then renamed: a stop in the middle leaves the last whole tarball
   # shellcheck disable=SC2046
-  tar czf "$PACK/detectors.tgz" $(ls -d $FULL/export $CPU/export $FULL/eval_*.json $CPU/eval_*.json \
+  tar czf "$PACK/detectors.tgz.tmp" $(ls -d $FULL/export $CPU/export $FULL/eval_*.json $CPU/eval_*.json \
     $FULL/*/metrics.jsonl $CPU/*/metrics.jsonl $FULL/*/model.pt $CPU/*/model.pt $ROOT/detectors_*.log 2>/dev/null) \
-    2>/dev/null
+    2>/dev/null && mv "$PACK/detectors.tgz.tmp" "$PACK/detectors.tgz"
 }
 
 # 1. the datasets, once (the full-config pipeline records them; its deadline of 1 s stops it after that)
@@ -48,16 +49,16 @@ fi
 
 # 2. the CPU config reads the same episodes: only the pillar size of its grid differs in meta.json, and the
 #    recording does not depend on it (the ground truth uses the grid's extent)
-python - "$FULL" "$CPU" <<'PY'
+python - "$FULL" "$CPU" "$CPU_PILLAR_M" <<'PY'
 import json, os, sys
 from pathlib import Path
-full, cpu = Path(sys.argv[1]), Path(sys.argv[2])
+full, cpu, pillar_m = Path(sys.argv[1]), Path(sys.argv[2]), float(sys.argv[3])
 for split in ("train", "test"):
     for src in sorted((full / f"dataset_{split}").iterdir()):
         dst = cpu / f"dataset_{split}" / src.name
         dst.mkdir(parents=True, exist_ok=True)
         meta = json.loads((src / "meta.json").read_text())
-        meta["config"]["grid"]["pillar_m"] = 0.8
+        meta["config"]["grid"]["pillar_m"] = pillar_m
         (dst / "meta.json").write_text(json.dumps(meta, indent=2))
         for f in src.glob("episode_*.npz"):
             if not (dst / f.name).exists():

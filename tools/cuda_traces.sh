@@ -15,7 +15,8 @@ T=${OUT:-outputs/traces/benchmark}
 mkdir -p "$PACK" "$T"
 pack() {
   for p in urban expressway-dense; do
-    ls -d "$T/${p}"_* >/dev/null 2>&1 && tar czf "$PACK/traces_$p.tgz" "$T/${p}"_* 2>/dev/null
+    ls -d "$T/${p}"_* >/dev/null 2>&1 && tar czf "$PACK/traces_$p.tgz.tmp" "$T/${p}"_* 2>/dev/null \
+      && mv "$PACK/traces_$p.tgz.tmp" "$PACK/traces_$p.tgz"  # renamed when whole
   done
   cp -f "$T/suite.log" "$PACK/" 2>/dev/null
 }
