@@ -12,13 +12,9 @@ from pathlib import Path
 from agcp_mj.output import write_text_atomic
 from agcp_mj.rl import paper
 from agcp_mj.rl.config import ReproduceCfg
-from agcp_mj.rl.rows import Cell, headroom_share, paired_difference, summarize, world_spread
+from agcp_mj.rl.findings import Point, paper_findings
+from agcp_mj.rl.rows import NAMES, Cell, headroom_share, paired_difference, summarize, world_spread
 
-NAMES = {"hdqn": "HDQN", "himpala": "HIMPALA", "hsac": "HSAC", "hddpg": "HDDPG", "htd3": "HTD3",
-         "hppo-at": "HPPO-AT", "hppo-gru": "HPPO-GRU", "hppo": "HPPO", "fix-frequency": "Fix-Frequency",
-         "nofusion-at": "NoFusionAT", "fix-all": "Fix-All", "frequent-random": "Frequent-Random",
-         "infrequent-random": "Infrequent-Random", "full-coop": "Full-Coop", "no-coop": "No-Coop",
-         "all-random": "All-Random", "oracle": "Oracle"}  # fmt: skip
 POINTS = {0.98: "high compression, mask ratio 0.98 (paper tau = 0.9818)",
           0.78: "medium compression, mask ratio 0.78 (paper tau = 0.981)"}  # fmt: skip
 
@@ -95,6 +91,28 @@ def _outcome(rows: list[tuple], point: str) -> str:
             else "; every paired 95 % interval of the difference excludes 0.")  # fmt: skip
     return (f"Required outcome at {point}: **met** — HPPO-AT has the smallest mean Tchebycheff distance, "
             f"{gap:.4f} below {ranked[1][0]}" + tail)  # fmt: skip
+
+
+def _point(ev: dict) -> Point:
+    s = _stats(ev)
+    return s["ap"][0], s["latency_s"][0] * 1e3, s["tchebycheff"][0]
+
+
+def _findings(by_table: dict[str, list[Cell]], evals: dict) -> list[str]:
+    """The section that checks the paper's findings (``agcp_mj.rl.findings``) on these tables."""
+    t3: dict[float, dict[str, Point]] = {}
+    t5: dict[float, dict[str, Point]] = {}
+    for table, out in (("III", t3), ("V", t5)):
+        for c in by_table.get(table, []):
+            out.setdefault(c.mask_ratio, {})[c.method] = _point(evals[c.eval_key()])
+    t4 = {c.label: _point(evals[c.eval_key()]) for c in by_table.get("IV", [])}
+    lines = ["## The paper's findings", "",
+             "Each finding of the paper's Sec. IV, tested on the means above (the paper's own tables pass every test).",
+             "", "| finding | here | numbers |", "| --- | --- | --- |"]  # fmt: skip
+    for f in paper_findings(t3, t4, t5):
+        verdict = f"**{f.verdict}**" if f.verdict != "not run" else f.verdict
+        lines.append(f"| {f.claim} | {verdict} | {f.numbers} |")
+    return [*lines, ""]
 
 
 def _rel(path: Path) -> str:
@@ -190,6 +208,7 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
             lines += [f"## Table V — ablations, {POINTS.get(mr, f'mask ratio {mr:g}')}", ""]
             _table(lines, data)
             lines += [""]
+    lines += _findings(by_table, evals)
     if skipped:
         lines += ["## Not run", ""]
         for c, why in skipped:

@@ -16,6 +16,13 @@ RULES = ("frequent-random", "infrequent-random", "full-coop", "no-coop", "all-ra
 hindsight (``agcp_mj.env.policies.OraclePolicy``), the ceiling the other rows are measured against."""
 
 
+NAMES = {"hdqn": "HDQN", "himpala": "HIMPALA", "hsac": "HSAC", "hddpg": "HDDPG", "htd3": "HTD3",
+         "hppo-at": "HPPO-AT", "hppo-gru": "HPPO-GRU", "hppo": "HPPO", "fix-frequency": "Fix-Frequency",
+         "nofusion-at": "NoFusionAT", "fix-all": "Fix-All", "frequent-random": "Frequent-Random",
+         "infrequent-random": "Infrequent-Random", "full-coop": "Full-Coop", "no-coop": "No-Coop",
+         "all-random": "All-Random", "oracle": "Oracle"}  # fmt: skip
+"""Display names of the rows' methods."""
+
 EVAL_SEED = 10_000
 """Test episodes of evaluation seed s draw their windows and parameters from EVAL_SEED + s."""
 

@@ -36,6 +36,7 @@ def test_reproduce_writes_tables_with_intervals_and_skips_missing_max_traces(tmp
     text = (tmp_path / "docs" / "RESULTS.md").read_text()
     assert "## Table III" in text and "## Table V" in text and "| No-Coop | " in text and "±" in text
     assert "Required outcome at mask ratio 0.98" in text
+    assert "## The paper's findings" in text and "| not run | needs Table IV's" in text  # Table IV not asked for
     assert "## Not run" in text and "NoFusionAT" in text  # no max-fusion traces here
     assert (tmp_path / "docs" / "results" / "fig4_training.png").exists()
     # resumable: a second run trains nothing and reads the stored evaluations
