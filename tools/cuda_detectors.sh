@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The heading-aware detectors of every preset on one CUDA machine: the datasets of the expressway,
 # expressway-dense and urban presets recorded once (GPU LiDAR), then the full config and the CPU config
-# trained at the same time from them (`agcp perception pipeline --balance-types --turn-deg 180`, both
+# trained at the same time from them (`agcp perception pipeline --balance-types --turn-deg 180 --model.yaw axis`, both
 # fusions each), evaluated per preset and exported. Resumable: run it again on the same machine and it
 # carries on. The trainings checkpoint and stop LIMIT_S seconds after the start; what exists then (exports,
 # evaluations, checkpoints, logs) is packed into PACK_DIR/detectors.tgz, also every 20 s while they run.
@@ -24,7 +24,7 @@ CPU_PILLAR_M=0.8
 CPU_MODEL="--model.grid.pillar-m $CPU_PILLAR_M --model.channels 32 --model.widths 32 64 --model.depth 2 --model.up-channels 32"
 COMMON="--presets expressway expressway-dense urban --data.episodes ${EPISODES:-24} --data.workers ${WORKERS:-16}
   --data.lidar.device ${LIDAR:-cuda:0} --data.slots-per-episode ${SLOTS:-100} --test-episodes ${TEST_EPISODES:-4}
-  --pretrain-steps ${PRETRAIN:-2000} --coop-steps ${COOP:-1500} --batch-frames 4 --balance-types --turn-deg 180
+  --pretrain-steps ${PRETRAIN:-2000} --coop-steps ${COOP:-1500} --batch-frames 4 --balance-types --turn-deg 180 --model.yaw axis
   --device ${DEVICE:-cuda} --no-progress"
 AGCP="python -m agcp_mj.cli"
 (nvidia-smi --query-gpu=name,memory.total --format=csv; nproc; free -g) >"$PACK/machine.txt" 2>&1

@@ -40,15 +40,19 @@ NEAR_M = 2.0
 """A detection within this distance of a vehicle's centre is its match (for the offsets)."""
 
 
-def own_errors(dets, gt: torch.Tensor) -> torch.Tensor:
-    """[M, 3] (dx, dy, dyaw) of the nearest detection to each vehicle of ``gt`` with one within NEAR_M."""
+def own_errors(dets, gt: torch.Tensor, axis: bool = False) -> torch.Tensor:
+    """[M, 3] (dx, dy, dyaw) of the nearest detection to each vehicle of ``gt`` with one within NEAR_M;
+    ``axis``: dyaw between the boxes' long axes (within 90 degrees: a model of ``PerceptionCfg.yaw`` ``axis``
+    tells no front from back)."""
     b = dets.boxes[dets.scores >= SCORE].float()
     if not len(b) or not len(gt):
         return torch.zeros(0, 3)
     d = torch.cdist(gt[:, :2], b[:, :2])
     near = d.min(1).values < NEAR_M
     m = b[d.argmin(1)][near]
-    return torch.stack([m[:, 0] - gt[near, 0], m[:, 1] - gt[near, 1], wrap_angle(m[:, 6] - gt[near, 6])], 1)
+    dyaw = m[:, 6] - gt[near, 6]
+    dyaw = wrap_angle(2 * dyaw) / 2 if axis else wrap_angle(dyaw)
+    return torch.stack([m[:, 0] - gt[near, 0], m[:, 1] - gt[near, 1], dyaw], 1)
 
 
 def in_ego(boxes: torch.Tensor, rel: torch.Tensor) -> torch.Tensor:
@@ -87,9 +91,11 @@ def main() -> None:
     for f in [] if args.no_views else frames:
         with torch.no_grad():
             enc = model.encode(f.points, f.types)
-        dets = decode(enc.head, grid, model.stride)
+        dets = decode(enc.head, grid, model.stride, yaw=model.cfg.yaw)
         for s, kind in enumerate(f.types):
-            errors.setdefault(kind, []).append(own_errors(dets[s], f.single_targets(s, grid).float()))
+            errors.setdefault(kind, []).append(
+                own_errors(dets[s], f.single_targets(s, grid).float(), model.cfg.yaw == "axis")
+            )
         keep = f.coop_mask(0, list(range(len(f.types))), grid)
         gt = boxes_in_level_frame(f.boxes, f.poses[0])[keep].float()
         rel = relative_poses(f.poses[0], f.poses[1:]).float()

@@ -27,7 +27,7 @@ def reference_aps(model, msgs: PartnerMessages, include: torch.Tensor, gt: torch
     for row in include:
         present = torch.cat([torch.ones_like(msgs.sent[:1]), msgs.sent & row.to(msgs.sent.device)[:, None, None]])
         head = model.head(model.fusion(stack, present[None])).float().cpu()
-        det = decode(head, model.cfg.grid, model.stride)[0]
+        det = decode(head, model.cfg.grid, model.stride, yaw=model.cfg.yaw)[0]
         out.append(frame_ap(det.boxes, det.scores, gt))
     return torch.tensor(out, dtype=torch.float64)
 

@@ -13,6 +13,8 @@ from agcp_mj.scene.config import PRESET_NAMES
 
 HEIGHTS = ("sensor", "ground")
 """Where the detector measures point and box heights from (``PerceptionCfg.heights``)."""
+YAW_ENCODINGS = ("direction", "axis")
+"""What the head regresses of a box's yaw (``PerceptionCfg.yaw``)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -82,7 +84,17 @@ class PerceptionCfg:
     checkpoints, trained before this setting). Frames are made to match by
     ``agcp_mj.perception.samples.episode_frames``."""
 
+    yaw: str = "direction"
+    """What the head regresses of a box's yaw: ``direction`` (sin, cos of yaw: front and back told apart; the
+    shipped checkpoints) or ``axis`` (sin, cos of twice the yaw: the box's long axis, decoded to (-90, 90]
+    degrees). A box and its 180-degree twin are the same box to BEV IoU and AP, but not to ``direction``'s
+    targets: where nothing in the points tells front from back (a vehicle seen at any heading, as the frame
+    turns of training show it), their L1 regression is pulled between opposite targets; ``axis`` gives both
+    the same one."""
+
     def __post_init__(self) -> None:
+        if self.yaw not in YAW_ENCODINGS:
+            raise ValueError(f"PerceptionCfg.yaw: must be one of {YAW_ENCODINGS}, got {self.yaw!r}")
         if self.fusion not in ("attention", "max"):
             raise ValueError(f"PerceptionCfg.fusion: must be 'attention' or 'max', got {self.fusion!r}")
         if min(self.channels, self.up_channels, self.features, self.depth, *self.widths, 1) < 1:

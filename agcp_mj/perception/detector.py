@@ -109,8 +109,10 @@ def decode(
     top_k: int = 100,
     score_threshold: float = 0.1,
     nms_iou: float = 0.1,
+    yaw: str = "direction",
 ) -> list[Detections]:
-    """Boxes of each batch element from the head output [B, 9, H, W] at ``stride`` x the pillar size."""
+    """Boxes of each batch element from the head output [B, 9, H, W] at ``stride`` x the pillar size; ``yaw``:
+    the encoding the head was trained with (``PerceptionCfg.yaw``; ``axis`` decodes to (-90, 90] degrees)."""
     B, _, H, W = head_out.shape
     heat = torch.sigmoid(head_out[:, 0])
     peaks = heat * (heat == nn.functional.max_pool2d(heat[:, None], 3, 1, 1)[:, 0])
@@ -122,8 +124,9 @@ def decode(
     x = grid.x_range_m[0] + (ix.to(reg.dtype) + 0.5 + reg[..., 0]) * cell
     y = grid.y_range_m[0] + (iy.to(reg.dtype) + 0.5 + reg[..., 1]) * cell
     size = torch.exp(reg[..., 3:6])
-    yaw = torch.atan2(reg[..., 6], reg[..., 7])
-    boxes = torch.cat([x[..., None], y[..., None], reg[..., 2:3], size, yaw[..., None]], dim=-1)  # [B, k, 7]
+    angle = torch.atan2(reg[..., 6], reg[..., 7])
+    angle = angle / 2 if yaw == "axis" else angle
+    boxes = torch.cat([x[..., None], y[..., None], reg[..., 2:3], size, angle[..., None]], dim=-1)  # [B, k, 7]
     keep = (scores > score_threshold).cpu()  # a prefix of each row: topk sorts descending
     # NMS of every batch element: one IoU call for all (over the longest prefix), the greedy loops in numpy
     longest = int(keep.sum(1).max()) if B else 0

@@ -75,7 +75,7 @@ def fused_detections(
     """Head output of the ego fused with ``partners`` masked at ``tau``, and the partners' messages."""
     poses = relative_poses(frame.poses[ego], frame.poses[partners])
     head, msgs = model.fuse_agents(enc, ego, partners, [tau] * len(partners), poses)
-    det = decode(head, model.cfg.grid, model.stride)[0]
+    det = decode(head, model.cfg.grid, model.stride, yaw=model.cfg.yaw)[0]
     return det.boxes, det.scores, msgs
 
 
@@ -85,7 +85,9 @@ def single_agent_ap(model: CoopDetector, frames: list[Frame], min_hits: int = 1,
     counts: dict[str, int] = {}
     for f in tqdm(frames, desc="single-agent AP", disable=not progress):
         enc = model.encode(f.points, f.types)
-        for s, (t, det) in enumerate(zip(f.types, decode(enc.head, model.cfg.grid, model.stride), strict=True)):
+        for s, (t, det) in enumerate(
+            zip(f.types, decode(enc.head, model.cfg.grid, model.stride, yaw=model.cfg.yaw), strict=True)
+        ):
             gt = f.single_targets(s, model.cfg.grid, min_hits).float()
             acc.setdefault(t, APAccumulator()).add(det.boxes, det.scores, gt)
             counts[t] = counts.get(t, 0) + len(gt)

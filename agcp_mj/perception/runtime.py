@@ -154,9 +154,16 @@ def weights_sha256(path: str | Path) -> str:
     return checkpoint_sha256(read_checkpoint(path))
 
 
+UNHASHED_DEFAULTS = {"yaw": "direction"}
+"""``PerceptionCfg`` fields added after checkpoints had been fingerprinted, with their defaults: hashed only at
+another value, so an older checkpoint keeps the fingerprint its traces recorded."""
+
+
 def checkpoint_sha256(ckpt: dict) -> str:
     """``weights_sha256`` of a checkpoint already read by ``read_checkpoint``."""
-    h = hashlib.sha256(json.dumps(to_plain(ckpt["model_cfg"]), sort_keys=True).encode())
+    cfg = to_plain(ckpt["model_cfg"])
+    cfg = {k: v for k, v in cfg.items() if UNHASHED_DEFAULTS.get(k, object()) != v}
+    h = hashlib.sha256(json.dumps(cfg, sort_keys=True).encode())
     for name in sorted(ckpt["model"]):
         tensor = ckpt["model"][name].contiguous()
         h.update(f"{name}:{tensor.dtype}:{tuple(tensor.shape)}".encode())

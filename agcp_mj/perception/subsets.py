@@ -237,7 +237,10 @@ def many_subset_aps(jobs: list[tuple[SubsetFuser, torch.Tensor, torch.Tensor]], 
             heads.append(jobs[j][0].heads(rows).float().cpu())
             owner += [j] * len(rows)
         fuser = jobs[owner[0]][0]
-        dets = [(d.boxes, d.scores) for d in decode(torch.cat(heads), fuser.model.cfg.grid, fuser.model.stride)]
+        dets = [
+            (d.boxes, d.scores)
+            for d in decode(torch.cat(heads), fuser.model.cfg.grid, fuser.model.stride, yaw=fuser.model.cfg.yaw)
+        ]
         flat = [(det, gt) for det, j in zip(dets, owner, strict=True) for gt in gts[j]]
         values = iter(frame_aps([det for det, _ in flat], [gt for _, gt in flat]))
         for j in owner:

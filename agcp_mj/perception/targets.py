@@ -2,7 +2,8 @@
 
 Targets on the head's grid (stride s over the pillars): a Gaussian heatmap peak at each box centre (radius
 from the box size, CornerNet/CenterNet rule with minimum overlap 0.1) and, at the centre cell, the offset
-of the true centre within the cell, z, log size and (sin, cos) of yaw. Losses: the penalty-reduced focal
+of the true centre within the cell, z, log size and (sin, cos) of yaw, or of twice the yaw (``yaw_targets``).
+Losses: the penalty-reduced focal
 loss of CenterNet (alpha 2, beta 4) on the heatmap, L1 on the regression at centre cells, both normalized
 by the number of boxes.
 """
@@ -21,9 +22,19 @@ def gaussian_radius(length_cells: torch.Tensor, width_cells: torch.Tensor, min_o
     return ((b + torch.sqrt(torch.clamp(b * b - 4 * a * c, min=0.0))) / (2 * a)).clamp(min=0.0)
 
 
-def make_targets(boxes: list[torch.Tensor], grid: BevGridCfg, stride: int = 2) -> dict[str, torch.Tensor]:
+def yaw_targets(yaw: torch.Tensor, encoding: str = "direction") -> tuple[torch.Tensor, torch.Tensor]:
+    """(sin, cos) of ``yaw`` (``direction``) or of 2 ``yaw`` (``axis``: a box and its 180-degree twin, the
+    same box, get the same targets); ``agcp_mj.perception.config.PerceptionCfg.yaw``."""
+    angle = 2.0 * yaw if encoding == "axis" else yaw
+    return torch.sin(angle), torch.cos(angle)
+
+
+def make_targets(
+    boxes: list[torch.Tensor], grid: BevGridCfg, stride: int = 2, yaw: str = "direction"
+) -> dict[str, torch.Tensor]:
     """Targets for a batch of ground-truth box sets (each [G_b, 7], ego frame) on the head grid, on the
-    boxes' device. Boxes whose centre cell lies outside the grid are left out."""
+    boxes' device, the yaw encoded as ``yaw_targets(.., yaw)``. Boxes whose centre cell lies outside the grid
+    are left out."""
     H, W = grid.ny // stride, grid.nx // stride
     cell = grid.pillar_m * stride
     B = len(boxes)
@@ -56,8 +67,7 @@ def make_targets(boxes: list[torch.Tensor], grid: BevGridCfg, stride: int = 2) -
                 torch.log(bx[:, 3]),
                 torch.log(bx[:, 4]),
                 torch.log(bx[:, 5]),
-                torch.sin(bx[:, 6]),
-                torch.cos(bx[:, 6]),
+                *yaw_targets(bx[:, 6], yaw),
             ],
             1,
         )

@@ -53,13 +53,13 @@ def single_agent_loss(
     """Loss of the agents' own heads ``head`` [B, 9, H, W] against what each hit (``boxes``, one set per
     agent): one loss over all their targets, or with ``balance_types`` the mean over agent types of each
     type's loss (``PerceptionTrainCfg.balance_types``)."""
-    grid, stride = model.cfg.grid, model.stride
+    grid, stride, yaw = model.cfg.grid, model.stride, model.cfg.yaw
     if not balance_types:
-        return head_loss(head.float(), make_targets(boxes, grid, stride))
+        return head_loss(head.float(), make_targets(boxes, grid, stride, yaw))
     losses = []
     for kind in sorted(set(types)):
         rows = [i for i, t in enumerate(types) if t == kind]
-        losses.append(head_loss(head[rows].float(), make_targets([boxes[i] for i in rows], grid, stride)))
+        losses.append(head_loss(head[rows].float(), make_targets([boxes[i] for i in rows], grid, stride, yaw)))
     return torch.stack(losses).mean()
 
 
@@ -105,7 +105,7 @@ def coop_loss(
         poses = relative_poses(f.poses[agents[0]], f.poses[agents[1:]])
         partners = list(range(first + 1, first + len(agents)))
         fused.append(model.fuse_agents(out, first, partners, taus, poses)[0])
-    fused_loss = head_loss(torch.cat(fused).float(), make_targets(coop_targets, grid, model.stride))
+    fused_loss = head_loss(torch.cat(fused).float(), make_targets(coop_targets, grid, model.stride, model.cfg.yaw))
     aux = single_agent_loss(model, out.head, single_targets, types, balance_types)
     return fused_loss + aux_weight * aux
 

@@ -197,7 +197,7 @@ class EpisodeRecorder:
         with torch.no_grad():
             fuser = live.fusers.get(self.source.tau) or SubsetFuser(model, msgs)
             head = fuser.heads(fused[None]).float().cpu()
-        det = decode(head, model.cfg.grid, model.stride)[0]
+        det = decode(head, model.cfg.grid, model.stride, yaw=model.cfg.yaw)[0]
         keep = det.scores >= self.cfg.score_min
         boxes, scores = det.boxes[keep], det.scores[keep]
         gt = live.gt[0].cpu()  # at the scans' time

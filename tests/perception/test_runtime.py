@@ -93,3 +93,17 @@ def test_the_weights_fingerprint_ignores_the_files_other_contents(tmp_path):
         next(model.parameters()).add_(1e-3)
     save_checkpoint(tmp_path / "c.pt", model=model.state_dict(), model_cfg=SMALL)
     assert weights_sha256(tmp_path / "c.pt") != weights_sha256(tmp_path / "a.pt")
+
+
+def test_the_fingerprint_of_shipped_checkpoints_is_what_their_traces_recorded(tmp_path):
+    """A config field added later (the yaw encoding) leaves older checkpoints' fingerprints as they were,
+    and counts where it is set otherwise."""
+    import json
+
+    meta = json.loads(asset_path("traces", "urban_attention_test", "meta.json").read_text())
+    assert weights_sha256(asset_path("models", "perception_mixed_attention.pt")) == meta["model_sha256"]
+    model = CoopDetector(SMALL)
+    save_checkpoint(tmp_path / "a.pt", model=model.state_dict(), model_cfg=SMALL)
+    axis = dataclasses.replace(SMALL, yaw="axis")
+    save_checkpoint(tmp_path / "b.pt", model=model.state_dict(), model_cfg=axis)
+    assert weights_sha256(tmp_path / "a.pt") != weights_sha256(tmp_path / "b.pt")

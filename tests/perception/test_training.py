@@ -32,6 +32,23 @@ def test_targets_decode_back_to_their_boxes():
     assert int(t["centre"].sum()) == 2 and float(t["heatmap"].max()) == 1.0
 
 
+def test_axis_targets_are_the_same_for_a_box_and_its_turned_twin_and_decode_to_the_same_box():
+    from agcp_mj.perception.boxes import bev_iou
+
+    box = torch.tensor([[3.3, -2.1, -0.8, 4.5, 1.9, 1.6, 2.5]])  # 143 degrees: decodes to -37 (the same box)
+    twin = box.clone()
+    twin[0, 6] -= torch.pi
+    a, b = make_targets([box], GRID, yaw="axis"), make_targets([twin], GRID, yaw="axis")
+    assert torch.allclose(a["regression"], b["regression"], atol=1e-6)
+    d = make_targets([box], GRID), make_targets([twin], GRID)  # the direction targets tell them apart
+    assert not torch.allclose(d[0]["regression"], d[1]["regression"], atol=1e-3)
+    head = torch.cat([torch.where(a["heatmap"] == 1, 8.0, -8.0)[:, None], a["regression"]], 1)
+    det = decode(head, GRID, yaw="axis")[0]
+    assert -torch.pi / 2 < float(det.boxes[0, 6]) <= torch.pi / 2
+    assert float(det.boxes[0, 6]) == pytest.approx(2.5 - torch.pi, abs=1e-4)
+    assert float(bev_iou(det.boxes, box)[0, 0]) == pytest.approx(1.0, abs=1e-4)
+
+
 def test_focal_loss_is_lower_for_better_predictions():
     target = torch.zeros(1, 8, 8)
     target[0, 3, 3] = 1.0
