@@ -9,6 +9,8 @@ feed-forward network and LayerNorm; or an element-wise max over the same set (th
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import torch
 from torch import nn
 
@@ -33,20 +35,30 @@ def bev_affine(pose_in_ego: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
     return (n_inv @ m @ n)[:, :2]
 
 
-def warp_to_ego(features: torch.Tensor, pose_in_ego: torch.Tensor, grid: BevGridCfg) -> torch.Tensor:
+def warp_to_ego(
+    features: torch.Tensor, pose_in_ego: torch.Tensor, grid: BevGridCfg, sample: torch.Tensor | None = None
+) -> torch.Tensor:
     """Partner maps [N, C, H, W] (rows = y, columns = x, each in its own frame) resampled on the ego grid, in
-    float32 at least (a bfloat16 pose would be off by up to 0.5 m at 100 m)."""
-    dtype, sample = _sampling_grid(features, pose_in_ego, grid)
+    float32 at least (a bfloat16 pose would be off by up to 0.5 m at 100 m). ``sample``: the
+    ``sampling_grid`` of these poses, where the caller warps several maps of them."""
+    dtype = warp_dtype(features)
+    if sample is None:
+        sample = sampling_grid(pose_in_ego, grid, features.shape, dtype)
     return _bilinear(features.to(dtype), sample)
 
 
-def _sampling_grid(
-    features: torch.Tensor, pose_in_ego: torch.Tensor, grid: BevGridCfg
-) -> tuple[torch.dtype, torch.Tensor]:
-    """The warp's dtype (float32 at least) and where each ego cell samples each partner map, [N, H, W, 2]."""
-    dtype = torch.promote_types(features.dtype, torch.float32)
+def warp_dtype(features: torch.Tensor) -> torch.dtype:
+    """The dtype a warp of ``features`` runs in: float32 at least."""
+    return torch.promote_types(features.dtype, torch.float32)
+
+
+def sampling_grid(
+    pose_in_ego: torch.Tensor, grid: BevGridCfg, shape: Sequence[int], dtype: torch.dtype
+) -> torch.Tensor:
+    """Where each ego cell samples each partner map, [N, H, W, 2], for maps of ``shape`` [N, C, H, W] (the same
+    for any C)."""
     theta = bev_affine(pose_in_ego.to(dtype), grid)
-    return dtype, nn.functional.affine_grid(theta, list(features.shape), align_corners=False)
+    return nn.functional.affine_grid(theta, list(shape), align_corners=False)
 
 
 def _bilinear(features: torch.Tensor, sample: torch.Tensor) -> torch.Tensor:
@@ -54,22 +66,30 @@ def _bilinear(features: torch.Tensor, sample: torch.Tensor) -> torch.Tensor:
 
 
 def warp_to_ego_at(
-    features: torch.Tensor, pose_in_ego: torch.Tensor, grid: BevGridCfg, where: torch.Tensor
+    features: torch.Tensor,
+    pose_in_ego: torch.Tensor,
+    grid: BevGridCfg,
+    where: torch.Tensor,
+    sample: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """``warp_to_ego`` at the ego cells ``where`` [N, H, W] (bool) only, zero elsewhere: the same bilinear
     samples there. On the CPU, where fewer than half the cells are asked for (sparse messages cover a few per
-    cent of the ego's grid), only those are sampled; otherwise the whole map is warped and the rest zeroed."""
+    cent of the ego's grid), only those are sampled, into a map laid out channels-last (its [N, H, W, C]
+    permutation is contiguous: the layout ``SubsetFuser`` reads); otherwise the whole map is warped and the
+    rest zeroed. ``sample``: as for ``warp_to_ego``."""
     if features.device.type != "cpu" or where.float().mean() > 0.5:
-        return warp_to_ego(features, pose_in_ego, grid) * where[:, None]
+        return warp_to_ego(features, pose_in_ego, grid, sample) * where[:, None]
     N, C, H, W = features.shape
-    dtype, sample = _sampling_grid(features, pose_in_ego, grid)
-    out = torch.zeros(N, C, H * W, dtype=dtype)
+    dtype = warp_dtype(features)
+    if sample is None:
+        sample = sampling_grid(pose_in_ego, grid, features.shape, dtype)
+    out = torch.zeros(N, H * W, C, dtype=dtype)
     for n in range(N):
         cells = torch.nonzero(where[n].flatten()).flatten()
         if len(cells):
             points = sample[n].view(H * W, 2)[cells][None, None]  # [1, 1, cells, 2]
-            out[n][:, cells] = _bilinear(features[n : n + 1].to(dtype), points)[0, :, 0]
-    return out.view(N, C, H, W)
+            out[n, cells] = _bilinear(features[n : n + 1].to(dtype), points)[0, :, 0].T
+    return out.view(N, H, W, C).permute(0, 3, 1, 2)
 
 
 class AttentionFusion(nn.Module):

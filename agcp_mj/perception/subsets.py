@@ -11,7 +11,7 @@ import torch
 
 from agcp_mj.perception.ap import frame_aps
 from agcp_mj.perception.detector import decode
-from agcp_mj.perception.fusion import AttentionFusion, warp_to_ego, warp_to_ego_at
+from agcp_mj.perception.fusion import AttentionFusion, sampling_grid, warp_dtype, warp_to_ego, warp_to_ego_at
 from agcp_mj.perception.message import make_message
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
 
@@ -36,15 +36,19 @@ def partner_messages(
 ) -> list[PartnerMessages]:
     """Messages of ``partners`` masked at each tau of ``taus`` (Eqs. 1-2) and warped to the ego (Eq. 3's W)
     at the cells they send (a cell is sent where the warped mask exceeds 1/2); the partners' maps are
-    gathered once for all taus."""
+    gathered, their sampling grid made and the masks of all taus warped once."""
     feats, conf = enc.features[partners], enc.confidence[partners]
     poses = poses_in_ego.to(feats.device).float()
+    grid, dtype = model.cfg.grid, warp_dtype(feats)
+    sample = sampling_grid(poses, grid, feats.shape, dtype)
+    msgs = [make_message(feats, conf, tau) for tau in taus]
+    masks = torch.stack([msg.mask for msg in msgs], dim=1).to(feats.dtype)  # [K, T, H, W]
+    sent = warp_to_ego(masks, poses, grid, sample) > 0.5
     out = []
-    for tau in taus:
-        msg = make_message(feats, conf, tau)
-        sent = warp_to_ego(msg.mask[:, None].to(feats.dtype), poses, model.cfg.grid)[:, 0] > 0.5
-        warped = warp_to_ego_at(msg.features, poses, model.cfg.grid, sent)  # fusion reads the sent cells only
-        out.append(PartnerMessages(enc.features[ego], warped, sent, msg.bits))
+    for t, msg in enumerate(msgs):
+        at = sent[:, t].contiguous()
+        warped = warp_to_ego_at(msg.features, poses, grid, at, sample)  # fusion reads the sent cells only
+        out.append(PartnerMessages(enc.features[ego], warped, at, msg.bits))
     return out
 
 
@@ -99,9 +103,10 @@ class SubsetFuser:
         return cells, masks, index
 
     def _fused_table(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """base [N, D] (the ego-alone fused features), table [N + E, D] (base, then one entry per (cell,
-        nonzero submask of its senders)) and its index [N, 2^K] (row ``index[cell, submask]``; submask 0:
-        the cell's base row). The cells are taken in groups that share their senders: a group's tokens,
+        """base [N, D] (the ego-alone fused features), table [N + E + 1, D] (base, then one entry per (cell,
+        nonzero submask of its senders), then a zero row: the feature off the map that the head table reads)
+        and its index [N + 1, 2^K] (row ``index[cell, submask]``; submask 0: the cell's base row; row N, off
+        the map: the zero row). The cells are taken in groups that share their senders: a group's tokens,
         attention scores and values are computed once per cell and mixed under every submask at once
         (``fuse_submasks``), so no entry gathers the values of its agents. Rows after the base: groups by
         ascending senders code, then cells ascending, then submasks ascending."""
@@ -111,7 +116,7 @@ class SubsetFuser:
         ego = msgs.ego.permute(1, 2, 0).reshape(N, D)
         warped = msgs.warped.permute(0, 2, 3, 1).reshape(K, N, D)
         base = fusion.finish(ego, fusion.ego_only(ego)) if isinstance(fusion, AttentionFusion) else ego
-        index = torch.arange(N, dtype=torch.int32, device=dev)[:, None].repeat(1, 1 << K)
+        index = torch.arange(N + 1, dtype=torch.int32, device=dev)[:, None].repeat(1, 1 << K)
         parts, row = [base], N
         order = torch.argsort(self.codes, stable=True)  # cells grouped by senders, ascending within a group
         codes, counts = torch.unique_consecutive(self.codes[order], return_counts=True)
@@ -128,7 +133,8 @@ class SubsetFuser:
                 index[c[:, None], masks[None]] = (row + torch.arange(len(c) * len(masks), device=dev)).view(
                     len(c), len(masks)).int()  # fmt: skip
                 row += len(c) * len(masks)
-        return base, torch.cat(parts), index
+        index[N] = row  # the zero row
+        return base, torch.cat([*parts, base.new_zeros(1, D)]), index
 
     @torch.no_grad()
     def fused(self, include: torch.Tensor) -> torch.Tensor:
@@ -173,8 +179,7 @@ class SubsetFuser:
             reach = torch.zeros_like(self.codes)
             for o in range(9):
                 reach |= codes[nbr[:, o]]
-            table = torch.cat([self.table, self.table.new_zeros(1, D)])
-            index = torch.cat([self.index, torch.full_like(self.index[:1], len(self.table))])
+            table, index = self.table, self.index  # row N of the index: off the map, the table's zero row
             cells, masks, head_index = self._submask_pairs(reach)
             w1 = conv.weight.permute(2, 3, 1, 0).reshape(9, D, conv.out_channels)  # per neighbour
             parts = [base]

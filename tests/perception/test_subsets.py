@@ -97,7 +97,8 @@ def test_the_fused_table_has_one_row_per_cell_and_nonzero_submask_of_its_senders
     pairs = [(c, p) for c in range(N) for p in range(1, 16) if int(codes[c]) & p == p]
     rows = torch.tensor([int(fuser.index[c, p]) for c, p in pairs])
     assert torch.equal(torch.sort(rows).values, N + torch.arange(len(pairs)))  # each entry once, none unused
-    assert len(fuser.table) == N + len(pairs)
+    assert len(fuser.table) == N + len(pairs) + 1  # and the zero row off the map, where row N points
+    assert not fuser.table[-1].any() and torch.equal(fuser.index[N], torch.full_like(fuser.index[N], N + len(pairs)))
 
 
 def test_many_fusers_decoded_together_give_each_fusers_aps_alone():
