@@ -199,6 +199,9 @@ class DatasetCfg(RecordingCfg):
     def __post_init__(self) -> None:
         super().__post_init__()
         check_min(self, ("slots_per_episode", "frame_every"), 1)
+        check(self.slots_per_episode >= self.frame_every, self, "slots_per_episode",
+              f"an episode of {self.slots_per_episode} slots records no frame at one every {self.frame_every} "
+              "(lower --frame-every)")  # fmt: skip
 
 
 @dataclass(frozen=True, kw_only=True)

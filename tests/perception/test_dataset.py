@@ -95,6 +95,8 @@ def test_bad_files_are_rejected(tmp_path):
         load_episode(tmp_path / "y.npz")
     with pytest.raises(ValueError, match=r"DatasetCfg\.frame_every"):
         DatasetCfg(frame_every=0)
+    with pytest.raises(ValueError, match=r"an episode of 4 slots records no frame at one every 5"):
+        DatasetCfg(slots_per_episode=4, frame_every=5)
 
 
 def test_ground_heights_put_the_road_at_zero_for_every_agent(tmp_path):
