@@ -157,7 +157,9 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
     """``cfg.results`` (Markdown) and its figures; ``skipped``: the rows not run, each with the reason."""
     figs = cfg.results.parent / "results"
     lines = ["# Results: the paper's Tables III-V regenerated on agcp-mj", ""]
-    cmd = "agcp rl reproduce " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if "reproduce" in sys.argv else ""
+    cmd = ""
+    if "reproduce" in sys.argv:  # agcp rl reproduce ...: the options as given
+        cmd = " ".join(["agcp rl reproduce", *(shlex.quote(a) for a in sys.argv[sys.argv.index("reproduce") + 1 :])])
     m = meta["machine"]
     run_s, runs = _run_seconds(cfg, rows)
     lines += [
