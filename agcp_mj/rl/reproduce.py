@@ -133,10 +133,11 @@ def run_reproduce(cfg: ReproduceCfg) -> dict[str, dict]:
         key = c.eval_key()
         path = cfg.out / "evals" / f"{key}.json"
         if key not in evals:
-            if path.exists():
-                evals[key] = json.loads(path.read_text())
+            runs = [cfg.out / "runs" / c.run_key(s) for s in cfg.train_seeds] if c.algo else []
+            stored = json.loads(path.read_text()) if path.exists() else None
+            if stored is not None and stored.get("runs") == [str(r) for r in runs]:
+                evals[key] = stored  # the same trainings scored before (other training seeds: scored again)
             else:
-                runs = [cfg.out / "runs" / c.run_key(s) for s in cfg.train_seeds] if c.algo else []
                 evals[key] = evaluate_cell(c, cfg, runs)
                 write_text_atomic(path, json.dumps(evals[key]))
     meta = {"train_s": train_s, "total_s": time.monotonic() - t0, "machine": machine(),

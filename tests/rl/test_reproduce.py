@@ -1,5 +1,6 @@
 """agcp rl reproduce on tiny traces: trains the learned rows, evaluates every row, writes the report."""
 
+import dataclasses
 import json
 
 import pytest
@@ -46,6 +47,10 @@ def test_reproduce_writes_tables_with_intervals_and_skips_missing_max_traces(tmp
     again = run_reproduce(cfg)
     assert json.dumps(again, sort_keys=True) == json.dumps(evals, sort_keys=True)
     assert {p: p.stat().st_mtime for p in (tmp_path / "out" / "evals").iterdir()} == before
+    # another training seed: the learned row is scored again over both seeds' runs, not read from before
+    more = dataclasses.replace(cfg, tables=("III",), train_seeds=(0, 1))
+    ev2 = run_reproduce(more)["hppo-at_attention_mr0.98_w5-1_cav-rsu-uav"]
+    assert [r.rsplit("_", 1)[1] for r in ev2["runs"]] == ["s0", "s1"] and ev2["paired"] != ev["paired"]
 
 
 def test_rows_at_an_operating_point_the_traces_lack_are_reported_not_run(tmp_path):
