@@ -36,12 +36,17 @@ class Message:
         return 1.0 - self.mask.flatten(1).float().mean(1)
 
 
+def send_mask(confidence: torch.Tensor, tau: float) -> torch.Tensor:
+    """Eq. 1: M = C > tau, the cells a partner transmits."""
+    return confidence > tau
+
+
 def make_message(
     features: torch.Tensor, confidence: torch.Tensor, tau: float, is_ego: bool = False, bits_per_value: int = 8
 ) -> Message:
     """Mask M = C > tau (Eq. 1; the ego is never masked) and sparse Z = F * M (Eq. 2) of features
     [B, C, H, W] with confidence [B, H, W]."""
-    mask = torch.ones_like(confidence, dtype=torch.bool) if is_ego else confidence > tau
+    mask = torch.ones_like(confidence, dtype=torch.bool) if is_ego else send_mask(confidence, tau)
     sparse = features * mask[:, None].to(features.dtype)
     bits = (
         torch.zeros(len(mask), dtype=torch.float64)

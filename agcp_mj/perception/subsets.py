@@ -12,7 +12,7 @@ import torch
 from agcp_mj.perception.ap import frame_aps
 from agcp_mj.perception.detector import decode
 from agcp_mj.perception.fusion import AttentionFusion, sampling_grid, warp_dtype, warp_to_ego, warp_to_ego_at
-from agcp_mj.perception.message import make_message
+from agcp_mj.perception.message import make_message, send_mask
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
 
 
@@ -41,11 +41,11 @@ def partner_messages(
     poses = poses_in_ego.to(feats.device).float()
     grid, dtype = model.cfg.grid, warp_dtype(feats)
     sample = sampling_grid(poses, grid, feats.shape, dtype)
-    msgs = [make_message(feats, conf, tau) for tau in taus]
-    masks = torch.stack([msg.mask for msg in msgs], dim=1).to(feats.dtype)  # [K, T, H, W]
+    masks = torch.stack([send_mask(conf, tau) for tau in taus], dim=1).to(feats.dtype)  # [K, T, H, W]
     sent = warp_to_ego(masks, poses, grid, sample) > 0.5
     out = []
-    for t, msg in enumerate(msgs):
+    for t, tau in enumerate(taus):  # one tau's dense sparse-features map at a time
+        msg = make_message(feats, conf, tau)
         at = sent[:, t].contiguous()
         warped = warp_to_ego_at(msg.features, poses, grid, at, sample)  # fusion reads the sent cells only
         out.append(PartnerMessages(enc.features[ego], warped, at, msg.bits))
