@@ -22,7 +22,6 @@ from pathlib import Path
 import torch
 
 from agcp_mj.perception.boxes import bev_iou
-from agcp_mj.perception.detector import decode
 from agcp_mj.perception.evaluate import fused_detections, single_agent_ap
 from agcp_mj.perception.runtime import load_model
 from agcp_mj.perception.samples import (
@@ -91,7 +90,7 @@ def main() -> None:
     for f in [] if args.no_views else frames:
         with torch.no_grad():
             enc = model.encode(f.points, f.types)
-        dets = decode(enc.head, grid, model.stride, yaw=model.cfg.yaw)
+        dets = model.decode(enc.head)
         for s, kind in enumerate(f.types):
             errors.setdefault(kind, []).append(
                 own_errors(dets[s], f.single_targets(s, grid).float(), model.cfg.yaw == "axis")

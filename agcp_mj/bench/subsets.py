@@ -14,7 +14,6 @@ from agcp_mj.env.live import LiveSource
 from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.output import machine, print_table, write_json
 from agcp_mj.perception.ap import frame_ap
-from agcp_mj.perception.detector import decode
 from agcp_mj.perception.runtime import load_detector, resolve_device
 from agcp_mj.perception.subsets import PartnerMessages, SubsetFuser, all_subsets, subset_aps
 from agcp_mj.plain import to_plain
@@ -27,7 +26,7 @@ def reference_aps(model, msgs: PartnerMessages, include: torch.Tensor, gt: torch
     for row in include:
         present = torch.cat([torch.ones_like(msgs.sent[:1]), msgs.sent & row.to(msgs.sent.device)[:, None, None]])
         head = model.head(model.fusion(stack, present[None])).float().cpu()
-        det = decode(head, model.cfg.grid, model.stride, yaw=model.cfg.yaw)[0]
+        det = model.decode(head)[0]
         out.append(frame_ap(det.boxes, det.scores, gt))
     return torch.tensor(out, dtype=torch.float64)
 

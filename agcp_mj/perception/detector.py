@@ -19,6 +19,7 @@ from torch import nn
 
 from agcp_mj.perception.boxes import bev_iou, greedy_nms
 from agcp_mj.perception.config import BevGridCfg
+from agcp_mj.perception.targets import yaw_from_targets
 
 HEAD_CHANNELS = 1 + 2 + 1 + 3 + 2
 
@@ -124,8 +125,7 @@ def decode(
     x = grid.x_range_m[0] + (ix.to(reg.dtype) + 0.5 + reg[..., 0]) * cell
     y = grid.y_range_m[0] + (iy.to(reg.dtype) + 0.5 + reg[..., 1]) * cell
     size = torch.exp(reg[..., 3:6])
-    angle = torch.atan2(reg[..., 6], reg[..., 7])
-    angle = angle / 2 if yaw == "axis" else angle
+    angle = yaw_from_targets(reg[..., 6], reg[..., 7], yaw)
     boxes = torch.cat([x[..., None], y[..., None], reg[..., 2:3], size, angle[..., None]], dim=-1)  # [B, k, 7]
     keep = (scores > score_threshold).cpu()  # a prefix of each row: topk sorts descending
     # NMS of every batch element: one IoU call for all (over the longest prefix), the greedy loops in numpy

@@ -23,7 +23,6 @@ from tqdm import tqdm
 from agcp_mj.output import write_text_atomic
 from agcp_mj.perception.ap import APAccumulator
 from agcp_mj.perception.config import BevGridCfg, PerceptionEvalCfg
-from agcp_mj.perception.detector import decode
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
 from agcp_mj.perception.runtime import device_name, load_model, resolve_device
 from agcp_mj.perception.samples import Frame, episode_paths, load_frames, relative_poses
@@ -75,7 +74,7 @@ def fused_detections(
     """Head output of the ego fused with ``partners`` masked at ``tau``, and the partners' messages."""
     poses = relative_poses(frame.poses[ego], frame.poses[partners])
     head, msgs = model.fuse_agents(enc, ego, partners, [tau] * len(partners), poses)
-    det = decode(head, model.cfg.grid, model.stride, yaw=model.cfg.yaw)[0]
+    det = model.decode(head)[0]
     return det.boxes, det.scores, msgs
 
 
@@ -85,9 +84,7 @@ def single_agent_ap(model: CoopDetector, frames: list[Frame], min_hits: int = 1,
     counts: dict[str, int] = {}
     for f in tqdm(frames, desc="single-agent AP", disable=not progress):
         enc = model.encode(f.points, f.types)
-        for s, (t, det) in enumerate(
-            zip(f.types, decode(enc.head, model.cfg.grid, model.stride, yaw=model.cfg.yaw), strict=True)
-        ):
+        for s, (t, det) in enumerate(zip(f.types, model.decode(enc.head), strict=True)):
             gt = f.single_targets(s, model.cfg.grid, min_hits).float()
             acc.setdefault(t, APAccumulator()).add(det.boxes, det.scores, gt)
             counts[t] = counts.get(t, 0) + len(gt)

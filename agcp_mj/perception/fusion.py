@@ -41,9 +41,7 @@ def warp_to_ego(
     """Partner maps [N, C, H, W] (rows = y, columns = x, each in its own frame) resampled on the ego grid, in
     float32 at least (a bfloat16 pose would be off by up to 0.5 m at 100 m). ``sample``: the
     ``sampling_grid`` of these poses, where the caller warps several maps of them."""
-    dtype = warp_dtype(features)
-    if sample is None:
-        sample = sampling_grid(pose_in_ego, grid, features.shape, dtype)
+    dtype, sample = _warp_setup(features, pose_in_ego, grid, sample)
     return _bilinear(features.to(dtype), sample)
 
 
@@ -59,6 +57,14 @@ def sampling_grid(
     for any C)."""
     theta = bev_affine(pose_in_ego.to(dtype), grid)
     return nn.functional.affine_grid(theta, list(shape), align_corners=False)
+
+
+def _warp_setup(
+    features: torch.Tensor, pose_in_ego: torch.Tensor, grid: BevGridCfg, sample: torch.Tensor | None
+) -> tuple[torch.dtype, torch.Tensor]:
+    """The warp's dtype and sampling grid (``sample`` if the caller made it)."""
+    dtype = warp_dtype(features)
+    return dtype, sampling_grid(pose_in_ego, grid, features.shape, dtype) if sample is None else sample
 
 
 def _bilinear(features: torch.Tensor, sample: torch.Tensor) -> torch.Tensor:
@@ -80,9 +86,7 @@ def warp_to_ego_at(
     if features.device.type != "cpu" or where.float().mean() > 0.5:
         return warp_to_ego(features, pose_in_ego, grid, sample) * where[:, None]
     N, C, H, W = features.shape
-    dtype = warp_dtype(features)
-    if sample is None:
-        sample = sampling_grid(pose_in_ego, grid, features.shape, dtype)
+    dtype, sample = _warp_setup(features, pose_in_ego, grid, sample)
     out = torch.zeros(N, H * W, C, dtype=dtype)
     for n in range(N):
         cells = torch.nonzero(where[n].flatten()).flatten()

@@ -17,8 +17,8 @@ from torch import nn
 
 from agcp_mj.agents import AGENT_TYPES
 from agcp_mj.perception.config import PerceptionCfg
-from agcp_mj.perception.detector import BevBackbone, CenterHead, Neck
-from agcp_mj.perception.fusion import AttentionFusion, MaxFusion, warp_to_ego
+from agcp_mj.perception.detector import BevBackbone, CenterHead, Detections, Neck, decode
+from agcp_mj.perception.fusion import AttentionFusion, MaxFusion, sampling_grid, warp_dtype, warp_to_ego
 from agcp_mj.perception.message import Message, confidence_map, make_message
 from agcp_mj.perception.pillars import PillarEncoder, crop
 
@@ -81,6 +81,10 @@ class CoopDetector(nn.Module):
     stride = 1
     """The head's cells per pillar: F and the head are at the pillar resolution."""
 
+    def decode(self, head_out: torch.Tensor) -> list[Detections]:
+        """``detector.decode`` of this model's head output [B, 9, H, W]: its grid, stride and yaw encoding."""
+        return decode(head_out, self.cfg.grid, self.stride, yaw=self.cfg.yaw)
+
     def encode(self, points: list[torch.Tensor], types: list[str]) -> AgentFeatures:
         """Per-agent features from level-frame points [N_i, 4] of agents of ``types``."""
         canvases: list[torch.Tensor | None] = [None] * len(points)
@@ -111,8 +115,9 @@ class CoopDetector(nn.Module):
             stack = ego[:, None]
             present = torch.ones(1, 1, *ego.shape[-2:], dtype=torch.bool, device=ego.device)
         else:
-            warped = warp_to_ego(partners, poses_in_ego, self.cfg.grid)
-            sent = warp_to_ego(masks[:, None].to(partners.dtype), poses_in_ego, self.cfg.grid)[:, 0] > 0.5
+            sample = sampling_grid(poses_in_ego, self.cfg.grid, partners.shape, warp_dtype(partners))
+            warped = warp_to_ego(partners, poses_in_ego, self.cfg.grid, sample)
+            sent = warp_to_ego(masks[:, None].to(partners.dtype), poses_in_ego, self.cfg.grid, sample)[:, 0] > 0.5
             stack = torch.cat([ego, warped])[None]
             present = torch.cat([torch.ones_like(sent[:1]), sent])[None]
         return self.head(self.fusion(stack, present))

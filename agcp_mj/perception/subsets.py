@@ -10,7 +10,6 @@ from dataclasses import dataclass
 import torch
 
 from agcp_mj.perception.ap import frame_aps
-from agcp_mj.perception.detector import decode
 from agcp_mj.perception.fusion import AttentionFusion, sampling_grid, warp_dtype, warp_to_ego, warp_to_ego_at
 from agcp_mj.perception.message import make_message, send_mask
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
@@ -242,10 +241,7 @@ def many_subset_aps(jobs: list[tuple[SubsetFuser, torch.Tensor, torch.Tensor]], 
             heads.append(jobs[j][0].heads(rows).float().cpu())
             owner += [j] * len(rows)
         fuser = jobs[owner[0]][0]
-        dets = [
-            (d.boxes, d.scores)
-            for d in decode(torch.cat(heads), fuser.model.cfg.grid, fuser.model.stride, yaw=fuser.model.cfg.yaw)
-        ]
+        dets = [(d.boxes, d.scores) for d in fuser.model.decode(torch.cat(heads))]
         flat = [(det, gt) for det, j in zip(dets, owner, strict=True) for gt in gts[j]]
         values = iter(frame_aps([det for det, _ in flat], [gt for _, gt in flat]))
         for j in owner:

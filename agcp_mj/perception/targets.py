@@ -3,9 +3,8 @@
 Targets on the head's grid (stride s over the pillars): a Gaussian heatmap peak at each box centre (radius
 from the box size, CornerNet/CenterNet rule with minimum overlap 0.1) and, at the centre cell, the offset
 of the true centre within the cell, z, log size and (sin, cos) of yaw, or of twice the yaw (``yaw_targets``).
-Losses: the penalty-reduced focal
-loss of CenterNet (alpha 2, beta 4) on the heatmap, L1 on the regression at centre cells, both normalized
-by the number of boxes.
+Losses: the penalty-reduced focal loss of CenterNet (alpha 2, beta 4) on the heatmap, L1 on the regression
+at centre cells, both normalized by the number of boxes.
 """
 
 from __future__ import annotations
@@ -27,6 +26,12 @@ def yaw_targets(yaw: torch.Tensor, encoding: str = "direction") -> tuple[torch.T
     same box, get the same targets); ``agcp_mj.perception.config.PerceptionCfg.yaw``."""
     angle = 2.0 * yaw if encoding == "axis" else yaw
     return torch.sin(angle), torch.cos(angle)
+
+
+def yaw_from_targets(sin: torch.Tensor, cos: torch.Tensor, encoding: str = "direction") -> torch.Tensor:
+    """The yaw that ``yaw_targets`` encoded as (sin, cos): in (-180, 180] degrees, or (-90, 90] for ``axis``."""
+    angle = torch.atan2(sin, cos)
+    return angle / 2 if encoding == "axis" else angle
 
 
 def make_targets(

@@ -32,7 +32,6 @@ import torch
 
 from agcp_mj.agents import AGENT_TYPES
 from agcp_mj.perception.ap import match_frame
-from agcp_mj.perception.detector import decode
 from agcp_mj.perception.model import model_heights_to_world
 from agcp_mj.perception.subsets import SubsetFuser
 from agcp_mj.scene.junctions import GREEN, RED, YELLOW
@@ -197,7 +196,7 @@ class EpisodeRecorder:
         with torch.no_grad():
             fuser = live.fusers.get(self.source.tau) or SubsetFuser(model, msgs)
             head = fuser.heads(fused[None]).float().cpu()
-        det = decode(head, model.cfg.grid, model.stride, yaw=model.cfg.yaw)[0]
+        det = model.decode(head)[0]
         keep = det.scores >= self.cfg.score_min
         boxes, scores = det.boxes[keep], det.scores[keep]
         gt = live.gt[0].cpu()  # at the scans' time
