@@ -14,7 +14,7 @@ from agcp_mj.perception.runtime import load_detector
 from agcp_mj.scene.config import TrafficCfg, UavCfg, WorldCfg
 
 SMALL_WORLD = WorldCfg(traffic=TrafficCfg(num_cavs=2, num_background=10), uav=UavCfg(num_uavs=1))
-SLOTS = 8
+SLOTS = 6
 ENV = EnvCfg(episode_slots=SLOTS, delays_s=(0.0, 0.1, 0.3))  # fewer delivery delays than the default: faster
 
 

@@ -16,9 +16,10 @@ def _slots(shipped, cfg: EnvCfg, num_envs: int, seed: int, slots: int = 2) -> li
     model, taus = shipped
     source = LiveSource(cfg, model, taus, num_envs=num_envs, seed=seed, world=SMALL_WORLD, chunk=8)
     out = []
-    for _ in range(slots):  # per slot and env: the ego's features and the partners' warped into its grid
+    for n in range(slots):  # per slot and env: the ego's features and the partners' warped into its grid
         out.append([(source.slots[e].messages[-1].ego, source.slots[e].messages[-1].warped) for e in range(num_envs)])
-        source.advance(torch.ones(num_envs, dtype=torch.bool))
+        if n + 1 < slots:
+            source.advance(torch.ones(num_envs, dtype=torch.bool))
     return out
 
 
