@@ -393,6 +393,14 @@ def holds_world(cls: type) -> bool:
     return _holds(cls, WorldCfg)
 
 
+def has_world_option(cls: type) -> bool:
+    """Whether ``--world.preset`` is an option of the config class ``cls`` itself (a ``WorldCfg`` field named
+    ``world``); where its world sits deeper (``rl train``'s ``live.world``) the preset only sets defaults."""
+    from agcp_mj.scene.config import WorldCfg
+
+    return typing.get_type_hints(cls).get("world") is WorldCfg
+
+
 def holds_env(cls: type) -> bool:
     """Whether the config class ``cls`` has an ``EnvCfg`` at some depth."""
     from agcp_mj.env.config import EnvCfg
@@ -415,7 +423,7 @@ def parse(name: str, args: list[str]) -> object:
             _fail(f"--world.preset: unknown preset {preset!r}; known: {', '.join(PRESET_NAMES)}")
         if holds_world(cls) or holds_env(cls):
             default = with_preset(cls(), world_preset(preset), preset)
-        if not holds_world(cls):  # the preset named only the env's defaults: not an option of this command
+        if not has_world_option(cls):  # the preset named only defaults: not an option of this command
             args = without_preset(args)
     doc = COMMANDS[name].run.__doc__
     return tyro.cli(cls, args=args, default=default, prog=f"agcp {name}", description=inspect.cleandoc(doc or ""))

@@ -82,6 +82,11 @@ def test_preset_reaches_nested_worlds():
     assert with_preset(TrainCfg(), world_preset("expressway"), "expressway").env == TrainCfg().env
 
 
+def test_a_preset_reaches_a_world_nested_in_the_command_line():
+    cfg = parse("rl train", ["--world.preset", "urban", "--env.mask-ratio", "0.98"])
+    assert cfg.live.world == world_preset("urban") and cfg.env.delivery_delay and cfg.env.mask_ratio == 0.98
+
+
 def test_a_preset_sets_the_env_of_trace_commands_and_an_option_still_wins():
     cfg = parse("rl eval", ["--world.preset", "urban", "--env.l-max-s", "0.3"])
     assert cfg.env.delivery_delay and cfg.env.l_max_s == 0.3
