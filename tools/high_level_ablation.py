@@ -22,9 +22,10 @@ from pathlib import Path
 import torch
 
 from agcp_mj.env.trace import load_trace_set
+from agcp_mj.output import write_text_atomic
 from agcp_mj.rl.checkpoint import read_policy
 from agcp_mj.rl.evaluate import learned_policy
-from agcp_mj.rl.reproduce import score_episodes
+from agcp_mj.rl.reproduce import paired_episodes, score_episodes
 from agcp_mj.rl.rows import paired_difference, summarize
 
 
@@ -63,10 +64,11 @@ def main() -> None:
     for name, *runs in args.group:
         if not runs:
             p.error(f"--group {name}: name its training runs")
-        cfg = read_policy(Path(runs[0]) / "last.pt")["env_cfg"]
-        if env_cfg is not None and cfg != env_cfg:
-            p.error(f"--group {name}: its runs were trained in another env setting than the first group's")
-        env_cfg = cfg
+        for run in runs:
+            cfg = read_policy(Path(run) / "last.pt")["env_cfg"]
+            if env_cfg is not None and cfg != env_cfg:
+                p.error(f"--group {name}: {run} was trained in another env setting than the first run's")
+            env_cfg = cfg
     bad = [k for k in args.intervals if k not in env_cfg.intervals]
     if bad:
         p.error(f"--intervals {bad}: not among the env's intervals {list(env_cfg.intervals)}")
@@ -77,10 +79,9 @@ def main() -> None:
             index = None if k is None else list(env_cfg.intervals).index(k)
             policies = [held_policy(Path(r), index) for r in runs]
             per_slot = score_episodes(traces, env_cfg, args.eval_seeds, args.envs, policies)
-            shape = (args.eval_seeds, len(runs), args.envs)  # per test episode, averaged over the runs
-            paired = {key: v.mean(1).view(shape).mean(1).flatten().tolist() for key, v in per_slot.items()}
+            per_slot.pop("world")
             label = f"{name}, {'own k' if k is None else f'k = {k}'}"
-            rows[label] = paired
+            rows[label] = paired_episodes(per_slot, args.eval_seeds, len(runs), args.envs)
             print(f"scored {label}", flush=True)
     first = next(iter(rows))
     out = {}
@@ -97,7 +98,7 @@ def main() -> None:
         groups = {n: r for n, *r in args.group}
         payload = {"test_traces": str(args.test_traces), "groups": groups, "intervals": args.intervals,
                    "eval_seeds": args.eval_seeds, "envs": args.envs, "rows": out}  # fmt: skip
-        args.out.write_text(json.dumps(payload, indent=2))
+        write_text_atomic(args.out, json.dumps(payload, indent=2))
 
 
 if __name__ == "__main__":

@@ -75,6 +75,13 @@ def score_episodes(traces: TraceSet, env_cfg: EnvCfg, eval_seeds: int, envs: int
     return {k: torch.cat(v) for k, v in per_slot.items()}
 
 
+def paired_episodes(per_slot: dict, eval_seeds: int, policies: int, envs: int) -> dict[str, list[float]]:
+    """What rows are paired on: ``score_episodes``' values of ``policies`` policies (a row's training runs)
+    averaged per test episode (evaluation seed x env), over its slots and then over the policies."""
+    shape = (eval_seeds, policies, envs)
+    return {k: v.mean(dim=1).view(shape).mean(1).flatten().tolist() for k, v in per_slot.items()}
+
+
 def evaluate_cell(cell: Cell, cfg: ReproduceCfg, runs: list[Path]) -> dict:
     """Every row of a table is scored this way: ``cfg.eval_seeds`` x ``cfg.envs`` held-out test episodes of
     the cell's setting, under the rule or each of ``runs`` (deterministic); per-episode and 10-slot means."""
@@ -88,9 +95,8 @@ def evaluate_cell(cell: Cell, cfg: ReproduceCfg, runs: list[Path]) -> dict:
     episodes = {k: v.mean(dim=1).tolist() for k, v in stacked.items()}
     steps = stacked["ap"].shape[1]
     stepwise = {k: [float(v[:, i : i + 10].mean()) for i in range(0, steps, 10)] for k, v in stacked.items()}
-    # per test episode (evaluation seed x env), averaged over the training seeds: what rows are paired on
+    paired = paired_episodes(stacked, cfg.eval_seeds, len(policies), cfg.envs)
     shape = (cfg.eval_seeds, len(policies), cfg.envs)
-    paired = {k: v.mean(dim=1).view(shape).mean(1).flatten().tolist() for k, v in stacked.items()}
     return {"cell": dataclasses.asdict(cell), "episodes": episodes, "stepwise_10": stepwise, "paired": paired,
             "worlds": world.view(shape)[:, 0].flatten().tolist(), "runs": [str(r) for r in runs]}  # fmt: skip
 
