@@ -65,7 +65,10 @@ for split in ("train", "test"):
                 os.symlink(f.resolve(), dst / f.name)
 PY
 
-# 3. both configs at once, each training both fusions in parallel
+# 3. both configs at once, each training both fusions in parallel. The threads of the machine are shared out:
+#    two pipelines with torch's default (every core each) spent 390 s loading the 1,440 frames a training
+#    reads, one alone with 8 threads 40 s.
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-$(( $(nproc) / 4 > 0 ? $(nproc) / 4 : 1 ))}
 L=$(left)
 echo "trainings from $(elapsed) s, $L s left"
 # shellcheck disable=SC2086

@@ -6,8 +6,8 @@ model is evaluated on every preset's held-out set together (its operating points
 partner set and, agent type by agent type, alone (the model card).
 
 Every stage is resumable: run it again (on the same ``root``) after an interruption or a ``deadline_s`` stop
-and it carries on where it stopped. With ``parallel`` the two cooperative trainings, and the two
-evaluations, run as two processes sharing the device.
+and it carries on where it stopped. With ``parallel`` the two cooperative trainings, and the
+evaluations two at a time, run as processes sharing the device.
 """
 
 from __future__ import annotations
@@ -33,20 +33,24 @@ TRAINING_OPTIONS = ("device", "seed", "batch_frames", "balance_types", "turn_deg
 are set per stage)."""
 
 
-def _run_all(fn, cfgs: list, parallel: bool) -> None:
-    if parallel and len(cfgs) > 1:
-        ctx = multiprocessing.get_context("spawn")
-        procs = [ctx.Process(target=fn, args=(c,)) for c in cfgs]
+def _run_all(fn, cfgs: list, parallel: bool, processes: int = len(FUSIONS)) -> None:
+    """``fn`` on each of ``cfgs``: with ``parallel`` as spawned processes, at most ``processes`` at a time
+    (one per fusion: every evaluation of a multi-preset card at once would oversubscribe the machine)."""
+    if not (parallel and len(cfgs) > 1):
+        for c in cfgs:
+            fn(c)
+        return
+    ctx = multiprocessing.get_context("spawn")
+    failed = []
+    for i in range(0, len(cfgs), processes):
+        procs = [ctx.Process(target=fn, args=(c,)) for c in cfgs[i : i + processes]]
         for p in procs:
             p.start()
         for p in procs:
             p.join()
-        failed = [p.exitcode for p in procs if p.exitcode]
-        if failed:
-            raise RuntimeError(f"a parallel stage failed (exit codes {failed})")
-    else:
-        for c in cfgs:
-            fn(c)
+        failed += [p.exitcode for p in procs if p.exitcode]
+    if failed:
+        raise RuntimeError(f"a parallel stage failed (exit codes {failed})")
 
 
 def run_pipeline(cfg: PipelineCfg) -> dict:

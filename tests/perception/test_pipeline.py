@@ -66,3 +66,25 @@ def test_every_training_option_of_the_pipeline_reaches_both_stages():
     shared = names(PipelineCfg) & names(PerceptionTrainCfg)
     per_stage = {"data", "model", "pretrain_steps", "coop_steps", "progress"}  # set by the pipeline stage by stage
     assert set(TRAINING_OPTIONS) == shared - per_stage
+
+
+def _count_running(folder) -> None:
+    """A stage's job: marks itself running, notes how many jobs run beside it, then finishes."""
+    import time
+    from pathlib import Path
+
+    folder = Path(folder)
+    me = folder / f"running_{time.monotonic_ns()}"
+    me.touch()
+    time.sleep(0.5)
+    (folder / f"seen_{me.name}").write_text(str(len(list(folder.glob("running_*")))))
+    me.unlink()
+
+
+@pytest.mark.slow  # five spawned interpreters
+def test_parallel_stages_run_at_most_one_process_per_fusion_at_a_time(tmp_path):
+    from agcp_mj.perception.pipeline import _run_all
+
+    _run_all(_count_running, [tmp_path] * 5, parallel=True)  # a multi-preset card has 14 evaluations
+    seen = [int(p.read_text()) for p in tmp_path.glob("seen_*")]
+    assert len(seen) == 5 and max(seen) <= len(FUSIONS)
