@@ -41,16 +41,15 @@ def _run_all(fn, cfgs: list, parallel: bool, processes: int = len(FUSIONS)) -> N
             fn(c)
         return
     ctx = multiprocessing.get_context("spawn")
-    failed = []
     for i in range(0, len(cfgs), processes):
         procs = [ctx.Process(target=fn, args=(c,)) for c in cfgs[i : i + processes]]
         for p in procs:
             p.start()
         for p in procs:
             p.join()
-        failed += [p.exitcode for p in procs if p.exitcode]
-    if failed:
-        raise RuntimeError(f"a parallel stage failed (exit codes {failed})")
+        failed = [p.exitcode for p in procs if p.exitcode]
+        if failed:  # the rest is not started
+            raise RuntimeError(f"a parallel stage failed (exit codes {failed})")
 
 
 def run_pipeline(cfg: PipelineCfg) -> dict:

@@ -88,3 +88,23 @@ def test_parallel_stages_run_at_most_one_process_per_fusion_at_a_time(tmp_path):
     _run_all(_count_running, [tmp_path] * 5, parallel=True)  # a multi-preset card has 14 evaluations
     seen = [int(p.read_text()) for p in tmp_path.glob("seen_*")]
     assert len(seen) == 5 and max(seen) <= len(FUSIONS)
+
+
+def _fail_on_first(folder) -> None:
+    """Fails if no job has run before it, else leaves a mark."""
+    from pathlib import Path
+
+    marks = sorted(Path(folder).glob("mark_*"))
+    if not (Path(folder) / "first").exists():
+        (Path(folder) / "first").touch()
+        raise SystemExit(3)
+    (Path(folder) / f"mark_{len(marks)}").touch()
+
+
+@pytest.mark.slow  # spawned interpreters
+def test_a_failed_parallel_batch_stops_the_stage_before_the_next_batch(tmp_path):
+    from agcp_mj.perception.pipeline import _run_all
+
+    with pytest.raises(RuntimeError, match="exit codes"):
+        _run_all(_fail_on_first, [tmp_path] * 4, parallel=True, processes=1)
+    assert not list(tmp_path.glob("mark_*"))  # nothing after the failed one ran

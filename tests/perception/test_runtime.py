@@ -24,14 +24,16 @@ SMALL = PerceptionCfg(grid=BevGridCfg(x_range_m=(-12.8, 12.8), y_range_m=(-6.4, 
                       widths=(8, 8), depth=1, up_channels=8, features=8, heads=2)  # fmt: skip
 
 
-@pytest.mark.parametrize("name", ["attention", "max", "full_attention", "full_max"])
+@pytest.mark.parametrize(
+    "name", ["attention", "max", "full_attention", "full_max", "mixed_axis_attention", "mixed_axis_max"]
+)
 def test_every_shipped_checkpoint_loads_as_plain_data_with_its_operating_points(name):
     path = asset_path("models", f"perception_{name}.pt")
     raw = torch.load(path, weights_only=True)  # no class is unpickled
     assert raw["kind"] == "agcp-perception" and isinstance(raw["model_cfg"], dict)
     detector = load_detector(path)
     assert {0.78, 0.98} <= set(detector.points.mask_ratios) and detector.points.tau(0.98) > detector.points.tau(0.78)
-    assert detector.cfg.fusion == name.removeprefix("full_")
+    assert detector.cfg.fusion == name.rsplit("_", 1)[-1]
 
 
 def _stand_in(module: str, name: str, **fields: object) -> object:

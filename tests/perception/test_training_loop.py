@@ -217,6 +217,8 @@ def test_asking_for_cuda_without_it_is_a_clear_error(tmp_path):
 SHIPPED_MODELS = [
     ("perception_attention", "attention", (352, 100), "sensor"),  # checkpoints from before the setting read as
     ("perception_max", "max", (352, 100), "sensor"),  # what they were trained with
+    ("perception_mixed_axis_attention", "attention", (352, 100), "ground"),  # every preset, every heading
+    ("perception_mixed_axis_max", "max", (352, 100), "ground"),
     # the paper's full config (GPU-trained); on the 2-core CPU 10 s and 6 s: in the slow run
     pytest.param("perception_full_attention", "attention", (704, 200), "ground", marks=pytest.mark.slow),
     pytest.param("perception_full_max", "max", (704, 200), "ground", marks=pytest.mark.slow),
