@@ -169,7 +169,7 @@ SHIPPED_TRACE_SETS = [
     ("max", "max", [0.78, 0.98], 8, "perception_max"),
     ("max_test", "max", [0.78, 0.98], 4, "perception_max"),
     ("urban_attention_test", "attention", [0.0, 0.78, 0.98], URBAN_WORLDS, "perception_mixed_attention"),
-    ("urban_axis_attention_test", "attention", [0.0, 0.78, 0.98], 5, "perception_mixed_axis_attention"),
+    ("urban_axis_attention_test", "attention", [0.0, 0.78, 0.98], 7, "perception_mixed_axis_attention"),
 ]
 """The expressway's training and held-out set per fusion and the urban held-out set: (folder, fusion,
 operating points, worlds, the shipped model that recorded it)."""
