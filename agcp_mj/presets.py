@@ -92,14 +92,16 @@ PRESET_SUMMARIES: dict[str, tuple[str, str]] = {
 
 
 PHYSICAL_ENV: dict[str, object] = {
+    "merge": "boxes",
     "delivery_delay": True,
     "pose_error_m": 0.2,
     "pose_error_deg": 0.2,
     "l_max_s": 0.25,
 }
-"""The decision env of the new presets: latency costs AP (the detections are delivered L_total late), the
-partners' poses are off by V2XSet's noisy setting (0.2 m, 0.2 deg), and L_max admits the paper's 0 %
-mask-ratio latencies (235 ms)."""
+"""The decision env of the new presets: the ego merges its partners' messages at box level (its feature
+fusion loses most of what only a partner sees: ``agcp_mj.perception.boxmerge``), latency costs AP (the
+detections are delivered L_total late), the partners' poses are off by V2XSet's noisy setting (0.2 m,
+0.2 deg), and L_max admits the paper's 0 % mask-ratio latencies (235 ms)."""
 ENV_PRESETS: dict[str, dict[str, object]] = {
     "expressway": {},  # the paper's model: messages fused as if they arrived at once, exact poses, L_max 0.1 s
     "expressway-dense": PHYSICAL_ENV,

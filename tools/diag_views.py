@@ -22,6 +22,7 @@ from pathlib import Path
 import torch
 
 from agcp_mj.perception.boxes import bev_iou
+from agcp_mj.perception.boxmerge import boxes_to_ego
 from agcp_mj.perception.evaluate import fused_detections, single_agent_ap
 from agcp_mj.perception.runtime import load_model
 from agcp_mj.perception.samples import (
@@ -52,16 +53,6 @@ def own_errors(dets, gt: torch.Tensor, axis: bool = False) -> torch.Tensor:
     dyaw = m[:, 6] - gt[near, 6]
     dyaw = wrap_angle(2 * dyaw) / 2 if axis else wrap_angle(dyaw)
     return torch.stack([m[:, 0] - gt[near, 0], m[:, 1] - gt[near, 1], dyaw], 1)
-
-
-def in_ego(boxes: torch.Tensor, rel: torch.Tensor) -> torch.Tensor:
-    """Boxes [N, 7] of a partner's frame in the ego's, the partner at ``rel`` (x, y, yaw) there."""
-    c, s = torch.cos(rel[2]), torch.sin(rel[2])
-    out = boxes.clone()
-    out[:, 0] = rel[0] + c * boxes[:, 0] - s * boxes[:, 1]
-    out[:, 1] = rel[1] + s * boxes[:, 0] + c * boxes[:, 1]
-    out[:, 6] = boxes[:, 6] + rel[2]
-    return out
 
 
 def found(gt: torch.Tensor, boxes: torch.Tensor, iou: float | None) -> int:
@@ -104,7 +95,7 @@ def main() -> None:
                 continue
             turned = math.pi / 4 < abs(float(rel[s - 1, 2])) < 3 * math.pi / 4
             row = partners.setdefault(f"{f.types[s]}, {'turned' if turned else 'aligned'}", {})
-            late = in_ego(dets[s].boxes[dets[s].scores >= SCORE].float(), rel[s - 1])
+            late = boxes_to_ego(dets[s].boxes[dets[s].scores >= SCORE].float(), rel[s - 1])
             with torch.no_grad():
                 boxes, scores, _ = fused_detections(model, f, enc, [s], 0.0)
             fused = boxes[scores >= SCORE].float()

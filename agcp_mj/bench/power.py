@@ -77,8 +77,8 @@ def run_power_bench(cfg: PowerBenchCfg) -> dict:
     for folder in cfg.traces:
         traces = load_trace_set(folder)
         for tau, ratio in enumerate(traces.mask_ratios.tolist()):
-            r = {"traces": portable_path(folder), "fusion": traces.fusion, "worlds": traces.num_episodes,
-                 "mask_ratio": ratio, **power_of(traces, tau, cfg.near_best),
+            r = {"traces": portable_path(folder), "fusion": traces.fusion, "merge": traces.merge,
+                 "worlds": traces.num_episodes, "mask_ratio": ratio, **power_of(traces, tau, cfg.near_best),
                  **full_coop(traces, cfg.env, ratio, cfg.envs, cfg.seed)}  # fmt: skip
             results.append(r)
             rows.append({

@@ -69,9 +69,16 @@ class EnvCfg:
     delays_s: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.3)
     """Live mode and recording: the delivery delays (s, ascending, from 0, whole physics steps) at which each
     subset's AP is computed; traces record them (a trace replays its own)."""
+    merge: str = "features"
+    """Live mode and recording: how the ego combines the partners' messages (the same messages and payloads
+    either way): ``features``, fused into its feature map by the detector's fusion (Eq. 3, the paper's
+    model); ``boxes``, each message decoded into boxes by the shared head in its sender's frame, moved into
+    the ego's and merged with the ego's own by NMS (``agcp_mj.perception.boxmerge``: this detector's
+    feature fusion loses most vehicles only a partner sees). ``boxes`` in the ``urban`` and
+    ``expressway-dense`` presets. A trace replays what it was recorded with (its ``merge``)."""
     pose_error_m: float = 0.0
     """Live mode and recording: standard deviation of the error of each partner's position (x and y) as the
-    ego knows it when it warps the partner's features into its frame (0: exact poses, the paper's model;
+    ego knows it when it moves the partner's features (or boxes) into its frame (0: exact poses, the paper's model;
     V2XSet's noisy setting, and the ``urban`` and ``expressway-dense`` presets: 0.2 m). Drawn per slot and
     partner from the episode's seed (the same in every batching). A trace replays the errors it was recorded
     with (its ``pose_error``)."""
@@ -90,6 +97,7 @@ class EnvCfg:
         )
         check(len(set(self.intervals)) == len(self.intervals), self, "intervals", f"repeats values: {self.intervals}")
         check_min(self, ("pose_error_m", "pose_error_deg"), 0)
+        check(self.merge in ("features", "boxes"), self, "merge", f"must be 'features' or 'boxes', got {self.merge!r}")
         d = self.delays_s
         check(
             len(d) > 0 and d[0] == 0.0 and all(b > a for a, b in itertools.pairwise(d)),

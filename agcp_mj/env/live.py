@@ -27,6 +27,7 @@ from agcp_mj.env.slot import SlotInputs, link_geometry
 from agcp_mj.env.trace import confidence_features
 from agcp_mj.lidar import WorldLidar
 from agcp_mj.lidar.config import LidarCfg
+from agcp_mj.perception.boxmerge import BoxMerger
 from agcp_mj.perception.dataset import record_frame
 from agcp_mj.perception.message import confidence_map
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
@@ -37,6 +38,8 @@ from agcp_mj.perception.subsets import (
     PartnerMessages,
     SubsetFuser,
     all_subsets,
+    ego_detections,
+    make_fuser,
     many_subset_aps,
     partner_messages,
     subset_codes,
@@ -92,18 +95,19 @@ class LiveSlot:
     yaw_roll: torch.Tensor  # [A, 2]
     speed: torch.Tensor  # [A]
     ap_cache: dict[tuple[int, int], tuple[float, ...]]  # (tau, subset) -> AP at each delivery delay
-    fusers: dict[int, SubsetFuser] = field(default_factory=dict)
+    fusers: dict[int, SubsetFuser | BoxMerger] = field(default_factory=dict)
     """The slot's subset fusers by tau index, built when an AP is first asked for."""
     view: dict | None = None
     """With ``LiveSource.keep_views``: the raw frame (``record_frame``'s arrays: sensor-frame points, world
     poses and boxes) and every agent's confidence map [A, H, W] (visualisation)."""
 
 
-def perception_flops(model: CoopDetector, frame: Frame) -> dict[str, torch.Tensor]:
+def perception_flops(model: CoopDetector, frame: Frame, merge: str = "features") -> dict[str, torch.Tensor]:
     """FLOPs of the model's stages on one frame (counted on the real modules, ``agcp_mj.compute``):
     ``light`` (the ego's encoder, without the head: it makes no mask), ``send`` [A] (each agent's encoder,
     head, confidence map and, counted analytically, the mask: H W compares plus H W D multiplies) and
-    ``fusion`` [A] (Phi_fusion(k) for k = 1..A: warping k - 1 partners, fusion, head)."""
+    ``fusion`` [A] (Phi_fusion(k) for k = 1..A: warping k - 1 partners, fusion, head; with ``merge``
+    ``boxes``: the head on the ego's and k - 1 partners' maps, NMS not counted)."""
     types = frame.types
     grid = model.cfg.grid
 
@@ -121,6 +125,8 @@ def perception_flops(model: CoopDetector, frame: Frame) -> dict[str, torch.Tenso
     poses = relative_poses(frame.poses[0], frame.poses[1:])
 
     def fuse(k: int):
+        if merge == "boxes":
+            return lambda: model.head(enc.features[:k])
         feats, masks = enc.features[1:k], torch.ones_like(enc.confidence[1:k], dtype=torch.bool)
         return lambda: model.fuse(enc.features[:1], feats, masks, poses[: k - 1].float())
 
@@ -244,18 +250,19 @@ class LiveSource:
             with stage("frame to tensors"):
                 frames.append(frame_from_record(raws[-1], world, lidar, model.cfg, self.model_device))
         if self.flops is None:
-            self.flops = perception_flops(model, frames[0])
+            self.flops = perception_flops(model, frames[0], self.cfg.merge)
         A, n = len(frames[0].types), len(envs)
         with stage("encode all agents"):
             enc = model.encode([p for f in frames for p in f.points], [t for f in frames for t in f.types])
         with stage("messages"):
             poses = torch.cat([self._known_poses(e, raw, f) for e, raw, f in zip(envs, raws, frames, strict=True)])
             partners = [i * A + k for i in range(n) for k in range(1, A)]
-            batched = partner_messages(model, enc, 0, partners, self.taus, poses)
+            batched = partner_messages(model, enc, 0, partners, self.taus, poses, self.cfg.merge)
+            egos = [i * A for i in range(n)]
+            ego_boxes = ego_detections(model, enc, egos) if self.cfg.merge == "boxes" else [None] * n
         for i, (e, raw, frame) in enumerate(zip(envs, raws, frames, strict=True)):
             own, theirs = slice(i * A, (i + 1) * A), slice(i * (A - 1), (i + 1) * (A - 1))
-            msgs = [PartnerMessages(enc.features[i * A], m.warped[theirs], m.sent[theirs], m.bits[theirs])
-                    for m in batched]  # fmt: skip
+            msgs = [m.of_world(enc.features[i * A], ego_boxes[i], theirs) for m in batched]
             world_enc = AgentFeatures(enc.features[own], enc.head[own], enc.confidence[own])
             self.slots[e] = self._slot(e, raw, frame, world_enc, msgs)
 
@@ -363,8 +370,8 @@ class LiveSource:
 
     def subset_ap(self, env: int, codes: list[int], tau: int | None = None) -> list[tuple[float, ...]]:
         """AP of the subsets ``codes`` at env ``env``'s current slot, at each of ``delays_s`` (cached per slot,
-        as is the slot's ``SubsetFuser`` per tau). A subset's AP does not depend on which others are asked for
-        with it, so live mode and a trace of the same world agree exactly on one device."""
+        as is the slot's fuser per tau: ``subsets.make_fuser``). A subset's AP does not depend on which others
+        are asked for with it, so live mode and a trace of the same world agree exactly on one device."""
         return self.subset_aps_of({env: codes}, tau)[env]
 
     def subset_aps_of(
@@ -383,7 +390,7 @@ class LiveSource:
                 for e, codes in todo.items():
                     slot = self.slots[e]
                     if tau not in slot.fusers:
-                        slot.fusers[tau] = SubsetFuser(self.model, slot.messages[tau])
+                        slot.fusers[tau] = make_fuser(self.model, slot.messages[tau])
                     jobs.append((slot.fusers[tau], masks[codes], slot.gt))
                 aps = many_subset_aps(jobs, self.chunk)
             for (e, codes), job_aps in zip(todo.items(), aps, strict=True):

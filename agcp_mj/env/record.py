@@ -29,7 +29,7 @@ from agcp_mj.perception.runtime import (
     resolve_device,
     weights_sha256,
 )
-from agcp_mj.perception.subsets import SubsetFuser, all_subsets, subset_aps
+from agcp_mj.perception.subsets import all_subsets, make_fuser, subset_aps
 from agcp_mj.recording import compile_lidar, record_episodes, recording_meta
 
 
@@ -49,7 +49,7 @@ def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.n
         rec["conf_feat"].append(s.conf_feat.numpy())
         rec["conf_peak"].append(s.conf_peak.numpy())
         rec["payload_bits"].append(np.stack([m.bits.cpu().numpy() for m in s.messages]))
-        aps = [subset_aps(SubsetFuser(source.model, m), include, s.gt, chunk).T.numpy() for m in s.messages]
+        aps = [subset_aps(make_fuser(source.model, m), include, s.gt, chunk).T.numpy() for m in s.messages]
         rec["ap"].append(np.stack(aps).astype(np.float32))  # [T, D, S]
         rec["num_gt"].append(s.gt.shape[1])
         if n + 1 < slots:
@@ -58,6 +58,7 @@ def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.n
     flops = source.flops
     return {
         "version": np.array(TRACE_VERSION),
+        "merge": np.array(source.cfg.merge),
         "seed": np.array(source.episode_seed[0]),
         "slot_s": np.array(source.cfg.compute.slot_s),
         "agent_names": np.array(source.agent_names),

@@ -2,10 +2,11 @@
 mode). A trace is a cache of live results: radio and compute are evaluated online from its geometry.
 
 Format (version ``TRACE_VERSION``; version 1, without delays and pose errors, is read as delay 0 and exact
-poses), one compressed ``.npz`` per episode, N slots, A agents (agent 0 the ego,
-agents 1..C the candidates, C = A - 1), T operating points of tau, D_g confidence features:
+poses; versions 1 and 2, without ``merge``, as feature fusion), one compressed ``.npz`` per episode, N slots,
+A agents (agent 0 the ego, agents 1..C the candidates, C = A - 1), T operating points of tau, D_g confidence features:
 
-- ``version`` int; ``fusion`` str (``attention`` / ``max``); ``seed`` int (the world's); ``slot_s`` float;
+- ``version`` int; ``fusion`` str (``attention`` / ``max``); ``merge`` str (``features`` / ``boxes``: how
+  the ego combined the messages, ``EnvCfg.merge``); ``seed`` int (the world's); ``slot_s`` float;
   ``model_sha256`` str (the detector it was made with: ``agcp_mj.perception.runtime.weights_sha256``).
 - ``agent_names`` str [A], ``agent_types`` int8 [A] (``agcp_mj.comm.TYPE_*``).
 - ``taus`` float64 [T] and ``mask_ratios`` float64 [T]: tau of each operating point and the held-out mask
@@ -41,7 +42,7 @@ import torch
 from agcp_mj.paths import episode_files, read_npz
 from agcp_mj.perception.operating_points import OperatingPoints, operating_point
 
-TRACE_VERSION = 2
+TRACE_VERSION = 3
 CONF_FEATURES = ("max", "mean", "std", "frac>0.05", "frac>0.1", "frac>0.2", "frac>0.3", "frac>0.5")
 """The D_g = 8 entries of a candidate's confidence summary g_i."""
 CONF_LEVELS = (0.05, 0.1, 0.2, 0.3, 0.5)
@@ -51,6 +52,7 @@ CONF_LEVELS = (0.05, 0.1, 0.2, 0.3, 0.5)
 FIELDS = {
     "version": ("i", ()),
     "fusion": ("U", ()),
+    "merge": ("U", ()),
     "seed": ("i", ()),
     "slot_s": ("f", ()),
     "model_sha256": ("U", ()),
@@ -125,14 +127,14 @@ def validate(data: dict[str, np.ndarray], source: str = "trace") -> None:
         raise TraceError(f"{source}: agent 0 (the ego) must be a CAV")
 
 
-def upgrade_v1(data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The fields that make a version-1 trace (AP at delay 0 only, exact poses) one of this version."""
-    return {
-        "version": np.array(TRACE_VERSION),
-        "delays_s": np.zeros(1),
-        "ap": np.asarray(data["ap"])[:, :, None, :],
-        "pose_error": np.zeros(2),
-    }
+def upgrade(data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The fields that make a trace of an earlier version one of this version: version 1 (AP at delay 0
+    only, exact poses) and 2 (no ``merge``: feature fusion, the only one then)."""
+    version = int(data["version"])
+    out: dict[str, np.ndarray] = {"version": np.array(TRACE_VERSION), "merge": np.array("features")}
+    if version == 1:
+        out |= {"delays_s": np.zeros(1), "ap": np.asarray(data["ap"])[:, :, None, :], "pose_error": np.zeros(2)}
+    return out
 
 
 def save_trace(path: str | Path, data: dict[str, np.ndarray]) -> Path:
@@ -147,10 +149,10 @@ def save_trace(path: str | Path, data: dict[str, np.ndarray]) -> Path:
 
 
 def load_trace(path: str | Path) -> dict[str, np.ndarray]:
-    """One validated episode (a version-1 file upgraded: ``upgrade_v1``)."""
+    """One validated episode (a file of an earlier version upgraded: ``upgrade``)."""
     data = read_npz(path, "a trace", TraceError)
-    if "version" in data and int(data["version"]) == 1 and "ap" in data:
-        data.update(upgrade_v1(data))
+    if "version" in data and int(data["version"]) in (1, 2) and "ap" in data:
+        data.update(upgrade(data))
     validate(data, str(path))
     return data
 
@@ -167,6 +169,7 @@ class TraceSet:
     """Episodes stacked as tensors [E, ...] on one device, for the batched replay."""
 
     fusion: str
+    merge: str  # EnvCfg.merge it was recorded with
     agent_types: torch.Tensor  # [A] long
     taus: torch.Tensor  # [T]
     mask_ratios: torch.Tensor  # [T]
@@ -218,7 +221,7 @@ def load_trace_set(paths: list[Path] | str | Path, device: str | torch.device = 
     eps = [load_trace(p) for p in paths]
     first = eps[0]
     for p, e in zip(paths, eps, strict=True):
-        for key in ("fusion", "agent_types", "taus", "mask_ratios", "delays_s", "pose_error"):
+        for key in ("fusion", "merge", "agent_types", "taus", "mask_ratios", "delays_s", "pose_error"):
             if not np.array_equal(e[key], first[key]):
                 raise TraceError(f"{p}: '{key}' differs from {paths[0]}'s; a trace set must share it")
         if e["pos"].shape != first["pos"].shape:
@@ -231,6 +234,7 @@ def load_trace_set(paths: list[Path] | str | Path, device: str | torch.device = 
     f64, f32 = torch.float64, torch.float32
     return TraceSet(
         fusion=str(first["fusion"]),
+        merge=str(first["merge"]),
         agent_types=torch.as_tensor(first["agent_types"], dtype=torch.long, device=device),
         taus=torch.as_tensor(first["taus"], dtype=f64, device=device),
         mask_ratios=torch.as_tensor(first["mask_ratios"], dtype=f64),
@@ -301,6 +305,7 @@ def synthetic_trace(seed: int = 0, slots: int = 12, candidates: int = 3, taus: i
     return {
         "version": np.array(TRACE_VERSION),
         "fusion": np.array("attention"),
+        "merge": np.array("features"),
         "seed": np.array(seed),
         "slot_s": np.array(0.2),
         "model_sha256": np.array("synthetic"),

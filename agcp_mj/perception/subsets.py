@@ -1,28 +1,64 @@
 """Detections and AP of the ego fused with many partner subsets at once (the env's per-slot AP, and the
 2^C subsets of every trace slot): each partner's message is made and warped once, and the subsets are fused
-by ``SubsetFuser``, which shares the per-agent attention terms between them."""
+by ``SubsetFuser``, which shares the per-agent attention terms between them; or, with box-level merging
+(``EnvCfg.merge`` ``boxes``), each message is decoded once and the subsets' boxes merged by ``BoxMerger``."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
 
 from agcp_mj.perception.ap import frame_aps
+from agcp_mj.perception.boxmerge import BoxMerger, message_detections
+from agcp_mj.perception.detector import Detections
 from agcp_mj.perception.fusion import AttentionFusion, sampling_grid, warp_dtype, warp_to_ego, warp_to_ego_at
 from agcp_mj.perception.message import make_message, send_mask
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
 
+MERGES = ("features", "boxes")
+"""How the ego combines the partners' messages (``EnvCfg.merge``): fused into its feature map (Eq. 3), or
+each decoded and the boxes merged (``agcp_mj.perception.boxmerge``)."""
+
 
 @dataclass
 class PartnerMessages:
-    """Every partner's message at one tau, warped into the ego's grid."""
+    """Every partner's message at one tau, warped into the ego's grid (``features`` merging) or decoded into
+    its boxes in the ego frame (``boxes`` merging)."""
 
     ego: torch.Tensor  # [D, H, W] the ego's features
-    warped: torch.Tensor  # [K, D, H, W], zero where not sent
+    warped: torch.Tensor | None  # [K, D, H, W], zero where not sent; None with box merging
     sent: torch.Tensor  # [K, H, W] bool, in the ego's grid
     bits: torch.Tensor  # [K] payload of each message (in the sender's own grid)
+    boxes: list[Detections] | None = None  # box merging: each partner's message boxes, ego frame
+    ego_boxes: Detections | None = None  # box merging: the ego's own single-agent detections
+
+    def of_world(self, ego: torch.Tensor, ego_boxes: Detections | None, theirs: slice) -> PartnerMessages:
+        """The messages of partners ``theirs`` (one world of a batch) to the ego of features ``ego``."""
+        return dataclasses.replace(
+            self,
+            ego=ego,
+            warped=None if self.warped is None else self.warped[theirs],
+            sent=self.sent[theirs],
+            bits=self.bits[theirs],
+            boxes=None if self.boxes is None else self.boxes[theirs],
+            ego_boxes=ego_boxes,
+        )
+
+
+def ego_detections(model: CoopDetector, enc: AgentFeatures, egos: list[int]) -> list[Detections]:
+    """The single-agent detections of agents ``egos`` of ``enc`` (their own heads), float32 on the CPU: what
+    an ego adds to its partners' boxes under box merging."""
+    return [Detections(d.boxes.cpu().float(), d.scores.cpu().float()) for d in model.decode(enc.head[egos])]
+
+
+def make_fuser(model: CoopDetector, msgs: PartnerMessages) -> SubsetFuser | BoxMerger:
+    """The subset fuser of ``msgs``: a ``BoxMerger`` for box-merged messages, else a ``SubsetFuser``."""
+    if msgs.boxes is not None:
+        return BoxMerger(model, msgs.ego_boxes, msgs.boxes)
+    return SubsetFuser(model, msgs)
 
 
 def partner_messages(
@@ -32,10 +68,15 @@ def partner_messages(
     partners: list[int],
     taus: Sequence[float],
     poses_in_ego: torch.Tensor,
+    merge: str = "features",
 ) -> list[PartnerMessages]:
     """Messages of ``partners`` masked at each tau of ``taus`` (Eqs. 1-2) and warped to the ego (Eq. 3's W)
     at the cells they send (a cell is sent where the warped mask exceeds 1/2); the partners' maps are
-    gathered, their sampling grid made and the masks of all taus warped once."""
+    gathered, their sampling grid made and the masks of all taus warped once. ``merge`` ``boxes``: each
+    message decoded into its boxes in the ego frame instead of its features warped (``MERGES``), and the
+    ego's own detections."""
+    if merge not in MERGES:
+        raise ValueError(f"merge: must be one of {MERGES}, got {merge!r}")
     feats, conf = enc.features[partners], enc.confidence[partners]
     poses = poses_in_ego.to(feats.device).float()
     grid, dtype = model.cfg.grid, warp_dtype(feats)
@@ -46,6 +87,11 @@ def partner_messages(
     for t, tau in enumerate(taus):  # one tau's dense sparse-features map at a time
         msg = make_message(feats, conf, tau)
         at = sent[:, t].contiguous()
+        if merge == "boxes":
+            boxes = message_detections(model, msg.features, msg.mask, poses)
+            own = ego_detections(model, enc, [ego])[0]
+            out.append(PartnerMessages(enc.features[ego], None, at, msg.bits, boxes, own))
+            continue
         warped = warp_to_ego_at(msg.features, poses, grid, at, sample)  # fusion reads the sent cells only
         out.append(PartnerMessages(enc.features[ego], warped, at, msg.bits))
     return out
@@ -144,6 +190,11 @@ class SubsetFuser:
         return self.table.index_select(0, rows).view(H, W, D).permute(2, 0, 1)
 
     @torch.no_grad()
+    def detections(self, include: torch.Tensor) -> list[Detections]:
+        """Decoded detections of the subsets ``include`` [B, K] (bool)."""
+        return self.model.decode(self.heads(include).float())
+
+    @torch.no_grad()
     def heads(self, include: torch.Tensor) -> torch.Tensor:
         """Head outputs [B, 9, H, W] of the subsets ``include`` [B, K] (bool)."""
         _, H, W = self.shape
@@ -218,13 +269,15 @@ def subset_aps(fuser: SubsetFuser, include: torch.Tensor, gt_boxes: torch.Tensor
 
 
 @torch.no_grad()
-def many_subset_aps(jobs: list[tuple[SubsetFuser, torch.Tensor, torch.Tensor]], chunk: int = 8) -> list[torch.Tensor]:
+def many_subset_aps(
+    jobs: list[tuple[SubsetFuser | BoxMerger, torch.Tensor, torch.Tensor]], chunk: int = 8
+) -> list[torch.Tensor]:
     """``subset_aps`` of several fusers (the slots of several worlds, or several taus) at once: ``jobs`` of
     (fuser, include [B_j, K], ground truth [G_j, 7]) -> AP@0.5 [B_j] each, or with ground truths
     [D, G_j, 7] (the same vehicles at D instants: ``agcp_mj.env.delivery``) -> AP@0.5 [B_j, D] of the same
     detections against each. The subsets of all jobs are decoded ``chunk`` at a time, so a chunk's NMS and
     matching are one IoU call each whatever job its subsets come from; a subset's AP does not depend on what
-    it is decoded with."""
+    it is decoded with (``BoxMerger`` jobs: merged instead of decoded)."""
     pairs, inverses = [], []  # (job, subset row) to decode; each job's rows of its unique effective subsets
     for j, (fuser, include, _) in enumerate(jobs):
         unique, inverse = torch.unique(subset_codes(include) & fuser.senders, return_inverse=True)
@@ -235,13 +288,16 @@ def many_subset_aps(jobs: list[tuple[SubsetFuser, torch.Tensor, torch.Tensor]], 
     aps: list[list[list[float]]] = [[] for _ in jobs]
     for i in range(0, len(pairs), chunk):
         part = pairs[i : i + chunk]
-        heads, owner = [], []
+        heads, owner, merged = [], [], {}
         for j in sorted({j for j, _ in part}):
             rows = torch.stack([row for jj, row in part if jj == j])
-            heads.append(jobs[j][0].heads(rows).float().cpu())
+            if isinstance(jobs[j][0], BoxMerger):
+                merged[j] = iter(jobs[j][0].detections(rows))
+            else:
+                heads.append(jobs[j][0].heads(rows).float().cpu())
             owner += [j] * len(rows)
-        fuser = jobs[owner[0]][0]
-        dets = [(d.boxes, d.scores) for d in fuser.model.decode(torch.cat(heads))]
+        decoded = iter(jobs[owner[0]][0].model.decode(torch.cat(heads)) if heads else [])
+        dets = [(d.boxes, d.scores) for d in (next(merged[j]) if j in merged else next(decoded) for j in owner)]
         flat = [(det, gt) for det, j in zip(dets, owner, strict=True) for gt in gts[j]]
         values = iter(frame_aps([det for det, _ in flat], [gt for _, gt in flat]))
         for j in owner:

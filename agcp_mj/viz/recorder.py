@@ -14,7 +14,8 @@ Entities (world frame, Z up, metres; timelines ``slot`` (sequence) and ``sim_tim
 - ``/world/links``: a line from each fused partner to the ego, UAV-CAV orange, CAV-CAV blue, RSU-CAV red
   (the paper's Fig. 1), labelled with rate and payload;
 - ``/bev/<agent>/confidence`` and ``/bev/<agent>/mask`` (each partner's confidence map and the cells it
-  sends at the env's tau), ``/bev/fused`` (the fused confidence of the chosen set), as images (rows = y);
+  sends at the env's tau), ``/bev/fused`` (the fused confidence of the chosen set; not with box merging),
+  as images (rows = y);
 - ``/metrics/...``: AP, Tchebycheff distance, k, partners fused and the latency components (ms);
 - ``/log``: one line per low-level decision.
 """
@@ -33,7 +34,7 @@ import torch
 from agcp_mj.agents import AGENT_TYPES
 from agcp_mj.perception.ap import match_frame
 from agcp_mj.perception.model import model_heights_to_world
-from agcp_mj.perception.subsets import SubsetFuser
+from agcp_mj.perception.subsets import SubsetFuser, make_fuser
 from agcp_mj.scene.junctions import GREEN, RED, YELLOW
 from agcp_mj.scene.world import quat_to_mat
 from agcp_mj.viz.config import ViewCfg
@@ -194,9 +195,9 @@ class EpisodeRecorder:
         msgs = live.messages[self.source.tau]
         fused = entry["fused"][0].to(msgs.sent.device)
         with torch.no_grad():
-            fuser = live.fusers.get(self.source.tau) or SubsetFuser(model, msgs)
-            head = fuser.heads(fused[None]).float().cpu()
-        det = model.decode(head)[0]
+            fuser = live.fusers.get(self.source.tau) or make_fuser(model, msgs)
+            head = fuser.heads(fused[None]).float().cpu() if isinstance(fuser, SubsetFuser) else None
+            det = model.decode(head)[0] if head is not None else fuser.detections(fused[None])[0]
         keep = det.scores >= self.cfg.score_min
         boxes, scores = det.boxes[keep], det.scores[keep]
         gt = live.gt[0].cpu()  # at the scans' time
@@ -213,7 +214,8 @@ class EpisodeRecorder:
         for c, name in enumerate(self.names[1:]):
             rec.log(f"/bev/{name}/confidence", rr.Image(_image(conf[c + 1]), color_model="L"))
             rec.log(f"/bev/{name}/mask", rr.Image(_image(sent[c].float()), color_model="L"))
-        rec.log("/bev/fused", rr.Image(_image(torch.sigmoid(head[0, 0])), color_model="L"))
+        if head is not None:  # box merging makes no fused map
+            rec.log("/bev/fused", rr.Image(_image(torch.sigmoid(head[0, 0])), color_model="L"))
 
     def _log_links(self, entry: dict, pos: np.ndarray) -> None:
         rr = self.rr

@@ -1,10 +1,11 @@
 """``agcp traces record``: one recorded episode carries the fingerprint of its detector; a rerun resumes, and
-a folder of other settings is refused naming them."""
+a folder of other settings is refused naming them; a box-merged trace replays its live episode."""
 
 import dataclasses
 
 import numpy as np
 import pytest
+import torch
 
 from agcp_mj.env.config import EnvCfg, TraceGenCfg
 from agcp_mj.env.record import generate_traces
@@ -54,3 +55,27 @@ def test_the_suite_records_held_out_sets_first_on_each_presets_world_and_env(tmp
         TraceSuiteCfg(out=tmp_path, train_seed=1995)
     with pytest.raises(ValueError, match="one count per preset"):
         TraceSuiteCfg(out=tmp_path, test_episodes=(8,))
+
+
+def test_a_box_merged_trace_replays_its_live_episode(shipped, tmp_path):
+    from agcp_mj.env import DecisionCore, TraceSource, load_trace_set
+    from agcp_mj.env.record import record_episode
+    from agcp_mj.env.trace import save_trace
+    from tests.env.conftest import ENV, live_source
+
+    # box merging, delivery delays and pose errors on together: what the urban preset runs
+    cfg = dataclasses.replace(ENV, merge="boxes", delivery_delay=True, episode_slots=3, pose_error_m=0.2)
+    data = record_episode(live_source(shipped, cfg, delays=True), 3, chunk=8)
+    data.update(fusion=np.array("attention"), model_sha256=np.array("test"))
+    assert str(data["merge"]) == "boxes"
+    save_trace(tmp_path / "episode_000003.npz", data)
+    traces = load_trace_set(tmp_path)
+    assert traces.merge == "boxes"
+    live = DecisionCore(cfg, live_source(shipped, cfg))
+    replay = DecisionCore(cfg, TraceSource(traces, cfg, 1, params="recorded", random_windows=False))
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        k, x = torch.tensor([int(rng.integers(5))]), torch.tensor(rng.random((1, 3)) < 0.6)
+        r_live, _, _ = live.step(k, x)
+        r_replay, _, _ = replay.step(k, x)
+        assert torch.equal(r_live, r_replay)
