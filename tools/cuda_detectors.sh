@@ -8,7 +8,8 @@
 #
 #   bash tools/cuda_detectors.sh LIMIT_S PACK_DIR
 #   environment: EPISODES=24 TEST_EPISODES=4 PRETRAIN=2000 COOP=1500 WORKERS=16 LIDAR=cuda:0 DEVICE=cuda
-#                SLOTS=100 ROOT=outputs   (small values and LIDAR=cpu DEVICE=cpu try it on a CPU)
+#                SLOTS=100 ROOT=outputs CONFIGS="full cpu" (the configs to train; small values and LIDAR=cpu
+#                DEVICE=cpu try it on a CPU)
 set -u
 export PYTHONUNBUFFERED=1
 T0=$(date +%s)
@@ -47,9 +48,10 @@ if [ ! -f "$FULL/datasets.done" ]; then
 fi
 [ -f "$FULL/datasets.done" ] || { pack; exit 1; }
 
+CONFIGS=${CONFIGS:-full cpu}
 # 2. the CPU config reads the same episodes: only the pillar size of its grid differs in meta.json, and the
 #    recording does not depend on it (the ground truth uses the grid's extent)
-python - "$FULL" "$CPU" "$CPU_PILLAR_M" <<'PY'
+case " $CONFIGS " in *" cpu "*) python - "$FULL" "$CPU" "$CPU_PILLAR_M" <<'PY'
 import json, os, sys
 from pathlib import Path
 full, cpu, pillar_m = Path(sys.argv[1]), Path(sys.argv[2]), float(sys.argv[3])
@@ -64,26 +66,32 @@ for split in ("train", "test"):
             if not (dst / f.name).exists():
                 os.symlink(f.resolve(), dst / f.name)
 PY
+;; esac
 
-# 3. both configs at once, each training both fusions in parallel. The threads of the machine are shared out:
-#    two pipelines with torch's default (every core each) spent 390 s loading the 1,440 frames a training
-#    reads, one alone with 8 threads 40 s.
-export OMP_NUM_THREADS=${OMP_NUM_THREADS:-$(( $(nproc) / 4 > 0 ? $(nproc) / 4 : 1 ))}
+# 3. the configs at once, each training both fusions in parallel. The threads of the machine are shared out
+#    (two processes per config): two pipelines with torch's default (every core each) spent 390 s loading the
+#    1,440 frames a training reads, one alone with 8 threads 40 s.
+N=$(echo $CONFIGS | wc -w)
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-$(( $(nproc) / (2 * N) > 0 ? $(nproc) / (2 * N) : 1 ))}
 L=$(left)
-echo "trainings from $(elapsed) s, $L s left"
-# shellcheck disable=SC2086
-timeout $((L - 15)) $AGCP perception pipeline --root $FULL --export $FULL/export $COMMON --deadline-s $((L - 75)) \
-  >>"$ROOT/detectors_full.log" 2>&1 &
-# shellcheck disable=SC2086
-timeout $((L - 15)) $AGCP perception pipeline --root $CPU --export $CPU/export $COMMON $CPU_MODEL --deadline-s $((L - 75)) \
-  >>"$ROOT/detectors_cpu.log" 2>&1 &
+echo "trainings of $CONFIGS from $(elapsed) s, $L s left, $OMP_NUM_THREADS threads per process"
+case " $CONFIGS " in *" full "*)
+  # shellcheck disable=SC2086
+  timeout $((L - 15)) $AGCP perception pipeline --root $FULL --export $FULL/export $COMMON --deadline-s $((L - 75)) \
+    >>"$ROOT/detectors_full.log" 2>&1 &
+;; esac
+case " $CONFIGS " in *" cpu "*)
+  # shellcheck disable=SC2086
+  timeout $((L - 15)) $AGCP perception pipeline --root $CPU --export $CPU/export $COMMON $CPU_MODEL \
+    --deadline-s $((L - 75)) >>"$ROOT/detectors_cpu.log" 2>&1 &
+;; esac
 while [ -n "$(jobs -r)" ]; do
   sleep 20
   pack
 done
 wait
 echo "end at $(elapsed) s"
-grep -h "\[pipeline\]" "$ROOT/detectors_full.log" "$ROOT/detectors_cpu.log" | tail -n 12
-tail -n 2 "$ROOT/detectors_full.log" "$ROOT/detectors_cpu.log"
+grep -h "\[pipeline\]" "$ROOT"/detectors_{full,cpu}.log 2>/dev/null | tail -n 12
+tail -n 2 "$ROOT"/detectors_{full,cpu}.log 2>/dev/null
 pack
 ls -la "$PACK"

@@ -1,6 +1,10 @@
 """Held-out evaluation of a trained detector (``agcp perception eval``): AP by partner set, mask ratio,
 payload and AP against the threshold tau, and encode / fuse time.
 
+Every AP by partner set and tau is given twice: with the partners' messages fused into the ego's map (the
+detector's fusion, ``partner_sets``) and merged at box level (``agcp_mj.perception.boxmerge``,
+``partner_sets_boxes``; the ``ap@..._boxes`` columns of the sweep): the two ways ``EnvCfg.merge`` offers.
+
 Per test frame the dataset's ego (agent 0) is the ego; the ground truth is its cooperative ground truth
 (vehicles other than itself centred in its grid that any agent of the frame hit, ``Frame.coop_targets`` over
 all agents), the same for every partner set, so that AP shows what each set recovers. AP uses the global
@@ -22,10 +26,13 @@ from tqdm import tqdm
 
 from agcp_mj.output import write_text_atomic
 from agcp_mj.perception.ap import APAccumulator
+from agcp_mj.perception.boxmerge import merge_detections, message_detections
 from agcp_mj.perception.config import BevGridCfg, PerceptionEvalCfg
+from agcp_mj.perception.message import make_message
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
 from agcp_mj.perception.runtime import device_name, load_model, resolve_device
 from agcp_mj.perception.samples import Frame, episode_paths, load_frames, relative_poses
+from agcp_mj.perception.subsets import ego_detections
 from agcp_mj.plain import to_plain
 
 PARTNER_SETS: dict[str, tuple[str, ...]] = {
@@ -76,6 +83,22 @@ def fused_detections(
     head, msgs = model.fuse_agents(enc, ego, partners, [tau] * len(partners), poses)
     det = model.decode(head)[0]
     return det.boxes, det.scores, msgs
+
+
+def merged_detections(
+    model: CoopDetector, frame: Frame, enc: AgentFeatures, partners: list[int], tau: float, ego: int = 0
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ego's own detections merged with the boxes of ``partners``' messages masked at ``tau`` (box-level
+    merging, ``agcp_mj.perception.boxmerge``): boxes [K, 7] and scores [K] on the CPU (score them against a
+    ground truth there)."""
+    sets = ego_detections(model, enc, [ego])
+    if partners:
+        msg = make_message(enc.features[partners], enc.confidence[partners], tau)
+        sets += message_detections(
+            model, msg.features, msg.mask, relative_poses(frame.poses[ego], frame.poses[partners])
+        )
+    det = merge_detections(sets)
+    return det.boxes, det.scores
 
 
 def single_agent_ap(model: CoopDetector, frames: list[Frame], min_hits: int = 1, progress: bool = False) -> dict:
@@ -145,6 +168,7 @@ def _cooperative_results(
 ) -> dict:
     grid = model.cfg.grid
     sets = {name: APAccumulator() for name in PARTNER_SETS}
+    boxed = {name: APAccumulator() for name in PARTNER_SETS}
     samples = []
     gts = [f.coop_targets(0, list(range(len(f.types))), grid, cfg.min_hits).float() for f in frames]
     for f, gt in tqdm(list(zip(frames, gts, strict=True)), desc="eval pass 1", disable=not cfg.progress):
@@ -152,18 +176,20 @@ def _cooperative_results(
         for name, types in PARTNER_SETS.items():
             boxes, scores, _ = fused_detections(model, f, enc, partners_of(f, types), cfg.tau)
             sets[name].add(boxes, scores, gt)
+            boxed[name].add(*merged_detections(model, f, enc, partners_of(f, types), cfg.tau), gt.cpu())
         conf = enc.confidence[1:].float().flatten(1)
         samples.append(conf[:, :: max(1, conf.shape[1] // CONF_SAMPLES)].flatten().cpu())
     values = torch.cat(samples)
     tau_for = {r: tau_for_mask_ratio(values, r) for r in cfg.mask_ratio_targets}
     taus = sorted(set(cfg.taus) | set(tau_for.values()))
-    sweep = {t: {"ap": APAccumulator(), "ratio": [], "bits": []} for t in taus}
+    sweep = {t: {"ap": APAccumulator(), "boxes": APAccumulator(), "ratio": [], "bits": []} for t in taus}
     for f, gt in tqdm(list(zip(frames, gts, strict=True)), desc="eval pass 2", disable=not cfg.progress):
         enc = model.encode(f.points, f.types)
         partners = partners_of(f, PARTNER_SETS["all partners"])
         for t in taus:
             boxes, scores, msgs = fused_detections(model, f, enc, partners, t)
             sweep[t]["ap"].add(boxes, scores, gt)
+            sweep[t]["boxes"].add(*merged_detections(model, f, enc, partners, t), gt.cpu())
             sweep[t]["ratio"] += [float(m.mask_ratio[0]) for m in msgs]
             sweep[t]["bits"] += [float(m.bits[0]) for m in msgs]
     return {
@@ -171,6 +197,7 @@ def _cooperative_results(
         "gt_footprint_fraction": sum(footprint_fraction(g, grid) for g in gts) / max(len(gts), 1),
         "config": to_plain(cfg, portable=True),
         "partner_sets": {name: {f"ap@{k}": v for k, v in acc.ap().items()} for name, acc in sets.items()},
+        "partner_sets_boxes": {name: {f"ap@{k}": v for k, v in acc.ap().items()} for name, acc in boxed.items()},
         "tau_for_mask_ratio": {str(r): t for r, t in tau_for.items()},
         "tau_sweep": [
             {
@@ -178,6 +205,7 @@ def _cooperative_results(
                 "mask_ratio": sum(s["ratio"]) / max(len(s["ratio"]), 1),
                 "payload_bits": sum(s["bits"]) / max(len(s["bits"]), 1),
                 **{f"ap@{k}": v for k, v in s["ap"].ap().items()},
+                **{f"ap@{k}_boxes": v for k, v in s["boxes"].ap().items()},
             }
             for t, s in sweep.items()
         ],
@@ -204,14 +232,22 @@ def report_table(result: dict) -> str:
             f"{result['gt_footprint_fraction'] * 100:.2f} % of the grid",
             "",
         ]
-    lines += ["| partners | AP@0.3 | AP@0.5 | AP@0.7 |", "|---|---|---|---|"]
+    boxed = result.get("partner_sets_boxes")  # evaluations written before box merging lack it
+    head = " boxes AP@0.3 | boxes AP@0.5 | boxes AP@0.7 |" if boxed else ""
+    lines += ["| partners | AP@0.3 | AP@0.5 | AP@0.7 |" + head, "|---|---|---|---|" + ("---|---|---|" if boxed else "")]
     for name, ap in result["partner_sets"].items():
-        lines.append(f"| {name} | {ap['ap@0.3']:.3f} | {ap['ap@0.5']:.3f} | {ap['ap@0.7']:.3f} |")
-    lines += ["", "| tau | mask ratio | payload (Mbit / partner) | AP@0.5 | AP@0.7 |", "|---|---|---|---|---|"]
+        row = f"| {name} | {ap['ap@0.3']:.3f} | {ap['ap@0.5']:.3f} | {ap['ap@0.7']:.3f} |"
+        if boxed:
+            b = boxed[name]
+            row += f" {b['ap@0.3']:.3f} | {b['ap@0.5']:.3f} | {b['ap@0.7']:.3f} |"
+        lines.append(row)
+    head = " boxes AP@0.5 |" if boxed else ""
+    lines += ["", "| tau | mask ratio | payload (Mbit / partner) | AP@0.5 | AP@0.7 |" + head,
+              "|---|---|---|---|---|" + ("---|" if boxed else "")]  # fmt: skip
     for row in result["tau_sweep"]:
         lines.append(
             f"| {row['tau']:.4g} | {row['mask_ratio'] * 100:.1f} % | {row['payload_bits'] / 1e6:.2f} | "
-            f"{row['ap@0.5']:.3f} | {row['ap@0.7']:.3f} |"
+            f"{row['ap@0.5']:.3f} | {row['ap@0.7']:.3f} |" + (f" {row['ap@0.5_boxes']:.3f} |" if boxed else "")
         )
     return "\n".join([*lines, "", *timing_lines])
 
