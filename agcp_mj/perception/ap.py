@@ -126,17 +126,17 @@ def frame_aps(
         gt[i, : len(g)] = g.detach().cpu().double()
     iou = bev_iou(dets, gt).numpy()  # [N, D, G]
     return [
-        _one_frame_ap(b, s, g, iou[i, : len(b), : len(g)], iou_threshold)
+        one_frame_ap(b, s, g, iou[i, : len(b), : len(g)], iou_threshold)
         for i, ((b, s), g) in enumerate(zip(detections, gts, strict=True))
     ]
 
 
-def _one_frame_ap(
-    boxes: torch.Tensor, scores: torch.Tensor, gt_boxes: torch.Tensor, iou: np.ndarray, iou_threshold: float
+def one_frame_ap(
+    boxes: torch.Tensor, scores: torch.Tensor, gt_boxes: torch.Tensor, iou: np.ndarray | None, iou_threshold: float
 ) -> float:
-    """``APAccumulator`` of one frame given its ``iou`` [D, G]: ``match_frame``, then the sort and ``voc_ap``
-    in numpy, without the accumulator's per-call tensor overhead (a trace scores up to 2^C subsets x delays
-    per slot this way)."""
+    """``APAccumulator`` of one frame given its ``iou`` [D, G] (None: no ground truth): ``match_frame``, then
+    the sort and ``voc_ap`` in numpy, without the accumulator's per-call tensor overhead (a trace scores up to
+    2^C subsets x delays per slot this way)."""
     num_gt = len(gt_boxes)
     if num_gt == 0 or len(scores) == 0:
         return 1.0 if num_gt == 0 and len(scores) == 0 else 0.0

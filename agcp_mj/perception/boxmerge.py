@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from agcp_mj.perception.ap import one_frame_ap
 from agcp_mj.perception.boxes import bev_iou, greedy_nms
 from agcp_mj.perception.detector import Detections
 from agcp_mj.perception.samples import centres_in_grid
@@ -42,17 +43,75 @@ def boxes_to_ego(boxes: torch.Tensor, pose_in_ego: torch.Tensor) -> torch.Tensor
     return out
 
 
+SPARSE_BLOCK = 65536
+"""Cells per batch of ``message_heads``'s sparse evaluation (bounds its memory)."""
+
+
+@torch.no_grad()
+def message_heads(
+    head: torch.nn.Module, features: torch.Tensor, mask: torch.Tensor, full: torch.Tensor | None = None
+) -> torch.Tensor:
+    """The head's output [K, 9, H, W] on sparse maps [K, D, H, W] (zero where ``mask`` [K, H, W] sent nothing)
+    at the cells they sent, the heatmap logit -1e4 (no peak) elsewhere. A map that sent every cell takes
+    ``full`` [K, 9, H, W] (the head on the sender's whole map, which the sender computed anyway), if given;
+    one that sent at most half its cells is evaluated at those cells only (the ``CenterHead``: a 3 x 3
+    convolution over the zero-padded map, ReLU, a 1 x 1 convolution, as matrix products of the cells'
+    neighbourhoods); any other head runs on the whole map."""
+    K, _, H, W = features.shape
+    net = getattr(head, "net", None)
+    sparse_ok = isinstance(net, torch.nn.Sequential) and len(net) == 3 and net[0].kernel_size == (3, 3)
+    out = []
+    for k in range(K):
+        if full is not None and bool(mask[k].all()):
+            o = full[k].float().clone()
+        elif sparse_ok and float(mask[k].float().mean()) <= 0.5:
+            o = _sparse_head(net, features[k], mask[k])
+        else:
+            o = head(features[k : k + 1])[0].float()
+        o[0] = o[0].masked_fill(~mask[k].to(o.device), -1e4)  # sigmoid 0: no peak where nothing came
+        out.append(o)
+    return torch.stack(out) if out else features.new_zeros(0, 9, H, W)
+
+
+def _sparse_head(net: torch.nn.Sequential, features: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``net`` (3 x 3 conv, ReLU, 1 x 1 conv) on one map [D, H, W] at its cells ``mask`` [H, W] only: [9, H, W],
+    zero at the other cells."""
+    conv, _, last = net
+    D, H, W = features.shape
+    table = torch.cat([features.permute(1, 2, 0).reshape(H * W, D), features.new_zeros(1, D)])  # + off the map
+    cells = torch.nonzero(mask.reshape(-1)).flatten()
+    y, x = cells // W, cells % W
+    w1 = conv.weight.permute(2, 3, 1, 0).reshape(9 * D, conv.out_channels)  # neighbour (dy, dx) major, as below
+    w2 = last.weight.flatten(1).T
+    dense = torch.zeros(H * W, w2.shape[1], dtype=w1.dtype, device=features.device)
+    for i in range(0, len(cells), SPARSE_BLOCK):
+        cy, cx, c = y[i : i + SPARSE_BLOCK], x[i : i + SPARSE_BLOCK], cells[i : i + SPARSE_BLOCK]
+        nbrs = []
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                inside = (cy + dy >= 0) & (cy + dy < H) & (cx + dx >= 0) & (cx + dx < W)
+                nbrs.append(torch.where(inside, c + dy * W + dx, H * W))
+        gathered = table.index_select(0, torch.stack(nbrs, 1).flatten()).view(len(c), 9 * D).to(w1.dtype)
+        hidden = torch.relu(torch.addmm(conv.bias, gathered, w1))
+        dense[c] = torch.addmm(last.bias, hidden, w2)
+    return dense.T.reshape(-1, H, W).float()
+
+
 @torch.no_grad()
 def message_detections(
-    model: torch.nn.Module, features: torch.Tensor, mask: torch.Tensor, poses_in_ego: torch.Tensor
+    model: torch.nn.Module,
+    features: torch.Tensor,
+    mask: torch.Tensor,
+    poses_in_ego: torch.Tensor,
+    full: torch.Tensor | None = None,
 ) -> list[Detections]:
-    """The boxes of partners' messages in the ego frame: ``model.head`` on their sparse maps [K, D, H, W]
-    (each in its sender's frame), heatmap peaks only where ``mask`` [K, H, W] sent, decoded, moved through
-    ``poses_in_ego`` [K, 3] and cropped to the ego's grid. Float32 boxes on the CPU."""
+    """The boxes of partners' messages in the ego frame: ``message_heads`` on their sparse maps [K, D, H, W]
+    (each in its sender's frame; heatmap peaks only where ``mask`` [K, H, W] sent; ``full``: the senders'
+    whole-map head outputs), decoded, moved through ``poses_in_ego`` [K, 3] and cropped to the ego's grid.
+    Float32 boxes on the CPU."""
     if len(features) == 0:
         return []
-    head = model.head(features).float()
-    head[:, 0] = head[:, 0].masked_fill(~mask.to(head.device), -1e4)  # sigmoid 0: no peak where nothing came
+    head = message_heads(model.head, features, mask, full)
     out = []
     poses = poses_in_ego.detach().cpu().float()
     for det, pose in zip(model.decode(head), poses, strict=True):
@@ -92,5 +151,27 @@ class BoxMerger:
         return [merge_detections([self.ego] + [d for d, on in zip(self.partners, row, strict=True) if on])
                 for row in np.atleast_2d(rows)]  # fmt: skip
 
+    def aps(self, include: torch.Tensor, gts: torch.Tensor, iou_threshold: float = 0.5) -> list[list[float]]:
+        """AP [B][D] of the subsets ``include`` [B, K] against each ground truth of ``gts`` [D, G, 7]: the same
+        values as ``frame_aps`` of ``detections``, but every box of every partner is ordered, overlapped
+        and matched against the ground truths once, and each subset takes the rows of its members (a
+        pair's IoU does not depend on the others: ``bev_iou``)."""
+        sets = [self.ego, *self.partners]
+        boxes, scores = torch.cat([d.boxes for d in sets]), torch.cat([d.scores for d in sets])
+        owner = np.concatenate([np.full(len(d.boxes), i) for i, d in enumerate(sets)])
+        order = torch.argsort(scores, descending=True, stable=True)  # as merge_detections: ties by set
+        boxes, scores, owner = boxes[order], scores[order], owner[order.numpy()]
+        over = (bev_iou(boxes, boxes) > NMS_IOU).numpy()
+        ious = [bev_iou(boxes.double(), g.double()).numpy() if len(g) else None for g in gts.cpu()]
+        out = []
+        for row in np.atleast_2d(include.cpu().numpy().astype(bool)):
+            members = np.concatenate([[True], row])
+            sel = np.nonzero(members[owner])[0]
+            keep = sel[greedy_nms(over[np.ix_(sel, sel)])]
+            kept = torch.as_tensor(keep, dtype=torch.long)
+            out.append([one_frame_ap(boxes[kept], scores[kept], g, None if iou is None else iou[keep], iou_threshold)
+                        for g, iou in zip(gts.cpu(), ious, strict=True)])  # fmt: skip
+        return out
 
-__all__ = ["BoxMerger", "boxes_to_ego", "merge_detections", "message_detections"]
+
+__all__ = ["BoxMerger", "boxes_to_ego", "merge_detections", "message_detections", "message_heads"]

@@ -88,7 +88,7 @@ def partner_messages(
         msg = make_message(feats, conf, tau)
         at = sent[:, t].contiguous()
         if merge == "boxes":
-            boxes = message_detections(model, msg.features, msg.mask, poses)
+            boxes = message_detections(model, msg.features, msg.mask, poses, enc.head[partners])
             own = ego_detections(model, enc, [ego])[0]
             out.append(PartnerMessages(enc.features[ego], None, at, msg.bits, boxes, own))
             continue
@@ -277,27 +277,27 @@ def many_subset_aps(
     [D, G_j, 7] (the same vehicles at D instants: ``agcp_mj.env.delivery``) -> AP@0.5 [B_j, D] of the same
     detections against each. The subsets of all jobs are decoded ``chunk`` at a time, so a chunk's NMS and
     matching are one IoU call each whatever job its subsets come from; a subset's AP does not depend on what
-    it is decoded with (``BoxMerger`` jobs: merged instead of decoded)."""
+    it is decoded with. ``BoxMerger`` jobs are merged instead (``BoxMerger.aps``), with the same APs as
+    ``frame_aps`` of their ``detections``."""
     pairs, inverses = [], []  # (job, subset row) to decode; each job's rows of its unique effective subsets
+    gts = [gt.cpu() if gt.dim() == 3 else gt.cpu()[None] for _, _, gt in jobs]  # [D, G, 7] each
+    aps: list[list[list[float]]] = [[] for _ in jobs]
     for j, (fuser, include, _) in enumerate(jobs):
         unique, inverse = torch.unique(subset_codes(include) & fuser.senders, return_inverse=True)
         rows = all_subsets(fuser.num_partners, unique.device)[unique]
-        pairs += [(j, row) for row in rows]
+        if isinstance(fuser, BoxMerger):  # merged and scored with the slot's IoUs computed once
+            aps[j] = fuser.aps(rows, gts[j])
+        else:
+            pairs += [(j, row) for row in rows]
         inverses.append(inverse.cpu())
-    gts = [gt.cpu() if gt.dim() == 3 else gt.cpu()[None] for _, _, gt in jobs]  # [D, G, 7] each
-    aps: list[list[list[float]]] = [[] for _ in jobs]
     for i in range(0, len(pairs), chunk):
         part = pairs[i : i + chunk]
-        heads, owner, merged = [], [], {}
+        heads, owner = [], []
         for j in sorted({j for j, _ in part}):
             rows = torch.stack([row for jj, row in part if jj == j])
-            if isinstance(jobs[j][0], BoxMerger):
-                merged[j] = iter(jobs[j][0].detections(rows))
-            else:
-                heads.append(jobs[j][0].heads(rows).float().cpu())
+            heads.append(jobs[j][0].heads(rows).float().cpu())
             owner += [j] * len(rows)
-        decoded = iter(jobs[owner[0]][0].model.decode(torch.cat(heads)) if heads else [])
-        dets = [(d.boxes, d.scores) for d in (next(merged[j]) if j in merged else next(decoded) for j in owner)]
+        dets = [(d.boxes, d.scores) for d in jobs[owner[0]][0].model.decode(torch.cat(heads))]
         flat = [(det, gt) for det, j in zip(dets, owner, strict=True) for gt in gts[j]]
         values = iter(frame_aps([det for det, _ in flat], [gt for _, gt in flat]))
         for j in owner:

@@ -7,7 +7,7 @@ import math
 import torch
 
 from agcp_mj.perception.ap import frame_aps
-from agcp_mj.perception.boxmerge import BoxMerger, boxes_to_ego, merge_detections, message_detections
+from agcp_mj.perception.boxmerge import BoxMerger, boxes_to_ego, merge_detections, message_detections, message_heads
 from agcp_mj.perception.config import BevGridCfg, PerceptionCfg
 from agcp_mj.perception.detector import Detections
 from agcp_mj.perception.model import CoopDetector
@@ -33,7 +33,8 @@ def test_nms_keeps_the_higher_scored_of_overlapping_boxes_and_every_separate_one
     ego = Detections(torch.tensor([_car(0.0, 0.0), _car(10.0, 0.0)]), torch.tensor([0.6, 0.5]))
     partner = Detections(torch.tensor([_car(0.3, 0.1), _car(-10.0, 3.0)]), torch.tensor([0.9, 0.4]))
     merged = merge_detections([ego, partner])
-    assert torch.allclose(merged.scores, torch.tensor([0.9, 0.5, 0.4])) and torch.equal(merged.boxes[0], partner.boxes[0])
+    assert torch.allclose(merged.scores, torch.tensor([0.9, 0.5, 0.4]))
+    assert torch.equal(merged.boxes[0], partner.boxes[0])
 
 
 def _peaked_model() -> CoopDetector:
@@ -74,3 +75,37 @@ def test_merged_subsets_score_what_their_members_see():
     direct = frame_aps([(d.boxes, d.scores) for d in merger.detections(include)], gt)
     assert aps.tolist() == direct
     assert aps[0] < aps[1] == 1.0 and aps[2] == aps[0] and aps[3] == aps[1]
+
+
+def test_the_head_at_the_sent_cells_only_equals_the_head_on_the_whole_sparse_map():
+    torch.manual_seed(0)
+    model = CoopDetector(PerceptionCfg(grid=GRID, channels=8, widths=(8, 16), up_channels=8, features=8)).eval()
+    H, W = GRID.ny, GRID.nx
+    mask = torch.rand(3, H, W) < torch.tensor([0.1, 0.4, 1.0])[:, None, None]  # sparse, sparse, every cell
+    mask[0, 0, :] = True  # cells on the map's edge: their neighbourhoods leave it
+    features = torch.randn(3, 8, H, W) * mask[:, None]
+    dense = model.head(features)
+    fast = message_heads(model.head, features, mask, full=dense)
+    sent = mask[:, None].expand_as(dense)
+    assert torch.allclose(fast[sent], dense[sent], atol=1e-5)
+    assert bool((fast[:, 0][~mask] == -1e4).all())  # no peak where nothing was sent
+
+
+def test_scoring_every_subset_with_shared_ious_gives_each_subsets_own_ap():
+    gen = torch.Generator().manual_seed(3)
+
+    def cars(n: int) -> Detections:
+        xy = torch.rand(n, 2, generator=gen) * torch.tensor([30.0, 14.0]) - torch.tensor([15.0, 7.0])
+        boxes = torch.tensor([_car(float(x), float(y), 0.3) for x, y in xy])
+        return Detections(boxes, torch.rand(n, generator=gen).round(decimals=1))  # ties among the scores
+
+    ego, partners = cars(4), [cars(5), cars(3), cars(6)]
+    merger = BoxMerger(_peaked_model(), ego, partners)
+    found = torch.cat([ego.boxes[:2], partners[0].boxes[:3], partners[2].boxes[:2], cars(3).boxes])
+    moved = found + torch.tensor([0.8, 0.3, 0, 0, 0, 0, 0])
+    gts = torch.stack([found, moved])  # two delivery delays: the vehicles where they were, and moved on
+    include = all_subsets(3)
+    shared = merger.aps(include, gts)
+    for row, dets in zip(shared, merger.detections(include), strict=True):
+        assert row == [frame_aps([(dets.boxes, dets.scores)], g)[0] for g in gts]
+    assert len({a for row in shared for a in row}) > 4  # the subsets and delays differ
