@@ -362,15 +362,21 @@ def without_preset(argv: list[str]) -> list[str]:
 
 
 def with_preset(cfg: object, world: object, preset: str) -> object:
-    """``cfg`` (a config dataclass) with every ``WorldCfg`` inside it, at any depth, replaced by ``world``
-    and every ``EnvCfg`` given preset ``preset``'s env settings (``agcp_mj.presets.env_preset``)."""
+    """``cfg`` (a config dataclass) with every ``WorldCfg`` inside it, at any depth, replaced by ``world``,
+    every ``EnvCfg`` given preset ``preset``'s env settings (``agcp_mj.presets.env_preset``) and every
+    detector left at the shipped default (a ``model`` or ``live_model`` field) the preset's
+    (``agcp_mj.presets.preset_model``)."""
     from agcp_mj.env.config import EnvCfg
-    from agcp_mj.presets import env_preset
+    from agcp_mj.paths import asset_path
+    from agcp_mj.presets import env_preset, preset_model
 
     changes = {}
+    default_model = asset_path("models", "perception_attention.pt")
     for f in dataclasses.fields(cfg):
         value = getattr(cfg, f.name)
-        if type(value) is type(world):
+        if f.name in ("model", "live_model") and value == default_model:
+            changes[f.name] = preset_model(preset)
+        elif type(value) is type(world):
             changes[f.name] = world
         elif isinstance(value, EnvCfg):
             changes[f.name] = env_preset(preset, value)

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from pathlib import Path
 
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.paths import asset_path
@@ -110,6 +111,22 @@ ENV_PRESETS: dict[str, dict[str, object]] = {
 """Preset name -> its ``EnvCfg`` settings that differ from the defaults (``env_preset``)."""
 
 
+PRESET_MODELS: dict[str, str] = {
+    "expressway": "perception_attention.pt",
+    "expressway-dense": "perception_mixed_axis_attention.pt",
+    "urban": "perception_mixed_axis_attention.pt",
+}
+"""Preset name -> the shipped detector (``assets/models``) a command's ``--model`` defaults to under it: the
+expressway keeps the paper's reproduction model; the new presets take the CPU-config detector trained on
+every preset with every agent at every heading (its full-config twin, ``perception_full_attention.pt``, is
+the one to pass on a GPU)."""
+
+
+def preset_model(name: str) -> Path:
+    """The default detector of preset ``name`` (``PRESET_MODELS``)."""
+    return asset_path("models", PRESET_MODELS[name])
+
+
 def env_preset(name: str, base: EnvCfg | None = None, **changes: object) -> EnvCfg:
     """The decision env of preset ``name`` (``ENV_PRESETS``) on top of ``base`` (default ``EnvCfg()``), with
     some fields changed."""
@@ -125,6 +142,6 @@ def world_preset(name: str, **changes: object) -> WorldCfg:
     return dataclasses.replace(PRESETS[name](), **changes)
 
 
-assert tuple(PRESETS) == tuple(PRESET_SUMMARIES) == tuple(ENV_PRESETS) == PRESET_NAMES, (
+assert tuple(PRESETS) == tuple(PRESET_SUMMARIES) == tuple(ENV_PRESETS) == tuple(PRESET_MODELS) == PRESET_NAMES, (
     "agcp_mj.scene.config.PRESET_NAMES lists the presets"
 )

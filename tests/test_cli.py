@@ -93,6 +93,16 @@ def test_a_preset_sets_the_env_of_trace_commands_and_an_option_still_wins():
     assert not parse("rl eval", []).env.delivery_delay
 
 
+def test_a_preset_picks_its_detector_unless_one_is_given():
+    from agcp_mj.paths import asset_path
+
+    urban = parse("traces record", ["--world.preset", "urban"])
+    assert urban.model == asset_path("models", "perception_mixed_axis_attention.pt") and urban.env.merge == "boxes"
+    assert parse("traces record", ["--world.preset", "expressway"]).model.name == "perception_attention.pt"
+    given = parse("traces record", ["--world.preset", "urban", "--model", "assets/models/perception_max.pt"])
+    assert given.model.name == "perception_max.pt"
+
+
 def test_extra_output_is_quiet_unless_verbose(capsys):
     import warp
 

@@ -160,15 +160,12 @@ def test_the_high_level_history_keeps_the_states_of_past_decision_points(tmp_pat
     assert bool(done.all()) and bool((obs["high_hist"][:, :2] == 0).all())  # a new episode starts empty
 
 
-URBAN_WORLDS = 8
-"""Held-out urban worlds shipped (seeds 2000, 2001, ...)."""
-
 SHIPPED_TRACE_SETS = [
     ("attention", "attention", [0.0, 0.78, 0.98], 8, "perception_attention"),
     ("attention_test", "attention", [0.0, 0.78, 0.98], 4, "perception_attention"),
     ("max", "max", [0.78, 0.98], 8, "perception_max"),
     ("max_test", "max", [0.78, 0.98], 4, "perception_max"),
-    ("urban_attention_test", "attention", [0.0, 0.78, 0.98], URBAN_WORLDS, "perception_mixed_attention"),
+    ("urban_boxes_attention_test", "attention", [0.0, 0.78, 0.98], 8, "perception_mixed_axis_attention"),
     ("urban_axis_attention_test", "attention", [0.0, 0.78, 0.98], 7, "perception_mixed_axis_attention"),
 ]
 """The expressway's training and held-out set per fusion and the urban held-out set: (folder, fusion,
@@ -180,7 +177,9 @@ def test_the_shipped_trace_sets_are_all_checked():
 
     shipped = {p.name for p in asset_path("traces").iterdir() if p.is_dir()}
     assert shipped == {folder for folder, *_ in SHIPPED_TRACE_SETS}
-    assert load_trace_set(asset_path("traces", "urban_attention_test")).delays_s.tolist() == [0.0, 0.05, 0.1, 0.2, 0.3]
+    urban = load_trace_set(asset_path("traces", "urban_boxes_attention_test"))
+    assert urban.delays_s.tolist() == [0.0, 0.05, 0.1, 0.2, 0.3] and urban.merge == "boxes"
+    assert load_trace_set(asset_path("traces", "urban_axis_attention_test")).merge == "features"  # version 2
 
 
 @pytest.mark.parametrize("folder, fusion, ratios, worlds, model", SHIPPED_TRACE_SETS)

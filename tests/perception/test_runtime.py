@@ -102,8 +102,8 @@ def test_the_fingerprint_of_shipped_checkpoints_is_what_their_traces_recorded(tm
     and counts where it is set otherwise."""
     import json
 
-    meta = json.loads(asset_path("traces", "urban_attention_test", "meta.json").read_text())
-    assert weights_sha256(asset_path("models", "perception_mixed_attention.pt")) == meta["model_sha256"]
+    meta = json.loads(asset_path("traces", "attention_test", "meta.json").read_text())
+    assert weights_sha256(asset_path("models", "perception_attention.pt")) == meta["model_sha256"]
     model = CoopDetector(SMALL)
     save_checkpoint(tmp_path / "a.pt", model=model.state_dict(), model_cfg=SMALL)
     axis = dataclasses.replace(SMALL, yaw="axis")
