@@ -112,19 +112,20 @@ ENV_PRESETS: dict[str, dict[str, object]] = {
 
 
 PRESET_MODELS: dict[str, str] = {
-    "expressway": "perception_attention.pt",
-    "expressway-dense": "perception_mixed_axis_attention.pt",
-    "urban": "perception_mixed_axis_attention.pt",
+    "expressway": "perception",
+    "expressway-dense": "perception_mixed_axis",
+    "urban": "perception_mixed_axis",
 }
-"""Preset name -> the shipped detector (``assets/models``) a command's ``--model`` defaults to under it: the
-expressway keeps the paper's reproduction model; the new presets take the CPU-config detector trained on
-every preset with every agent at every heading (its full-config twin, ``perception_full_attention.pt``, is
-the one to pass on a GPU)."""
+"""Preset name -> the stem of the shipped detectors (``assets/models/<stem>_<fusion>.pt``) a command's
+``--model`` defaults to under it (``agcp traces suite``: the file names it looks for in ``--models``): the
+expressway keeps the paper's reproduction models; the new presets take the CPU-config pair trained on every
+preset with every agent at every heading (its full-config twin, ``perception_full_*.pt``, is the one to
+pass on a GPU)."""
 
 
-def preset_model(name: str) -> Path:
-    """The default detector of preset ``name`` (``PRESET_MODELS``)."""
-    return asset_path("models", PRESET_MODELS[name])
+def preset_model(name: str, fusion: str = "attention") -> Path:
+    """The default detector of preset ``name`` and ``fusion`` (``PRESET_MODELS``)."""
+    return asset_path("models", f"{PRESET_MODELS[name]}_{fusion}.pt")
 
 
 def env_preset(name: str, base: EnvCfg | None = None, **changes: object) -> EnvCfg:

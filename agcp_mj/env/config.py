@@ -174,12 +174,14 @@ class TraceGenCfg(RecordingCfg):
 class TraceSuiteCfg:
     """The benchmark's trace sets (``agcp traces suite``): for each preset and fusion a training set
     ``<preset>_<fusion>`` and a held-out set ``<preset>_<fusion>_test`` under ``out``, each an ``agcp traces
-    record`` of the preset's world and env with ``<models>/perception_<fusion>.pt``. Held-out sets first
+    record`` of the preset's world and env with the preset's detector of that fusion from ``models``
+    (``<models>/<stem>_<fusion>.pt``, ``agcp_mj.presets.PRESET_MODELS``). Held-out sets first
     (they are what a table is scored on); resumable like every recording (rerun to go on)."""
 
     out: Path = Path("outputs/traces/benchmark")
     models: Path = field(default_factory=lambda: asset_path("models"))
-    """Folder holding ``perception_attention.pt`` and ``perception_max.pt``."""
+    """Folder holding the presets' detectors (the urban and dense presets':
+    ``perception_mixed_axis_attention.pt`` and ``perception_mixed_axis_max.pt``)."""
     presets: tuple[str, ...] = ("urban", "expressway-dense")
     fusions: tuple[str, ...] = ("attention", "max")
     train_episodes: tuple[int, ...] = (16, 8)

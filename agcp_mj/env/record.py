@@ -102,7 +102,7 @@ def _record(job: tuple[TraceGenCfg, int, Path]) -> int:
 
 def suite_sets(cfg: TraceSuiteCfg) -> list[TraceGenCfg]:
     """The recordings of ``agcp traces suite``, held-out sets first."""
-    from agcp_mj.presets import env_preset, world_preset
+    from agcp_mj.presets import env_preset, preset_model, world_preset
 
     sets = []
     for test in (True, False):
@@ -112,7 +112,7 @@ def suite_sets(cfg: TraceSuiteCfg) -> list[TraceGenCfg]:
                 sets.append(TraceGenCfg(
                     out=cfg.out / f"{preset}_{fusion}{'_test' if test else ''}", episodes=episodes,
                     seed=cfg.test_seed if test else cfg.train_seed, world=world_preset(preset),
-                    env=env_preset(preset), model=cfg.models / f"perception_{fusion}.pt", slots=cfg.slots,
+                    env=env_preset(preset), model=cfg.models / preset_model(preset, fusion).name, slots=cfg.slots,
                     device=cfg.device, lidar=cfg.lidar, workers=cfg.workers, threads=cfg.threads,
                     progress=cfg.progress,
                 ))  # fmt: skip

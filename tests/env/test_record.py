@@ -45,7 +45,7 @@ def test_the_suite_records_held_out_sets_first_on_each_presets_world_and_env(tmp
     assert [s.episodes for s in sets] == [8, 8, 4, 4, 16, 16, 8, 8]
     assert {s.seed for s in sets[:4]} == {2000} and {s.seed for s in sets[4:]} == {1000}
     assert sets[0].world.preset == "urban" and sets[0].env == env_preset("urban")
-    assert sets[1].model == tmp_path / "m" / "perception_max.pt"
+    assert sets[1].model == tmp_path / "m" / "perception_mixed_axis_max.pt"  # the preset's detectors
     # agcp rl reproduce finds the suite's other three sets from the attention training set
     rep = ReproduceCfg(traces=tmp_path / "urban_attention")
     assert [rep.folder(f, t).name for f, t in [("attention", True), ("max", False), ("max", True)]] == [
