@@ -8,7 +8,7 @@ and once with the interval held at each ``--intervals`` k, the low level unchang
 latency, Tchebycheff distance and mean k, with the paired difference in Tchebycheff distance to the first
 group's own policy; writes the same as JSON.
 
-    python tools/high_level_ablation.py --test-traces assets/traces/urban_attention_test \
+    python tools/high_level_ablation.py --test-traces assets/traces/urban_boxes_attention_test \
         --group hppo-at RUN_S0 RUN_S1 RUN_S2 --group hppo RUN_S0 RUN_S1 RUN_S2 --intervals 1 \
         --out docs/experiments/.../high_level_ablation.json
 """
