@@ -100,10 +100,10 @@ def test_the_weights_fingerprint_ignores_the_files_other_contents(tmp_path):
 def test_the_fingerprint_of_shipped_checkpoints_is_what_their_traces_recorded(tmp_path):
     """A config field added later (the yaw encoding) leaves older checkpoints' fingerprints as they were,
     and counts where it is set otherwise."""
-    import json
+    import numpy as np
 
-    meta = json.loads(asset_path("traces", "attention_test", "meta.json").read_text())
-    assert weights_sha256(asset_path("models", "perception_attention.pt")) == meta["model_sha256"]
+    recorded = np.load(asset_path("traces", "attention_test", "episode_100000.npz"))["model_sha256"]
+    assert weights_sha256(asset_path("models", "perception_attention.pt")) == str(recorded)  # before the field
     model = CoopDetector(SMALL)
     save_checkpoint(tmp_path / "a.pt", model=model.state_dict(), model_cfg=SMALL)
     axis = dataclasses.replace(SMALL, yaw="axis")
