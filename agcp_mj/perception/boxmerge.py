@@ -24,7 +24,7 @@ import torch
 
 from agcp_mj.perception.ap import one_frame_ap
 from agcp_mj.perception.boxes import bev_iou, greedy_nms
-from agcp_mj.perception.detector import Detections
+from agcp_mj.perception.detector import Detections, is_center_head, neighbours_3x3
 from agcp_mj.perception.samples import centres_in_grid
 
 NMS_IOU = 0.1
@@ -58,14 +58,13 @@ def message_heads(
     convolution over the zero-padded map, ReLU, a 1 x 1 convolution, as matrix products of the cells'
     neighbourhoods); any other head runs on the whole map."""
     K, _, H, W = features.shape
-    net = getattr(head, "net", None)
-    sparse_ok = isinstance(net, torch.nn.Sequential) and len(net) == 3 and net[0].kernel_size == (3, 3)
+    sparse_ok = is_center_head(head)
     out = []
     for k in range(K):
         if full is not None and bool(mask[k].all()):
             o = full[k].float().clone()
         elif sparse_ok and float(mask[k].float().mean()) <= 0.5:
-            o = _sparse_head(net, features[k], mask[k])
+            o = _sparse_head(head.net, features[k], mask[k])
         else:
             o = head(features[k : k + 1])[0].float()
         o[0] = o[0].masked_fill(~mask[k].to(o.device), -1e4)  # sigmoid 0: no peak where nothing came
@@ -80,18 +79,12 @@ def _sparse_head(net: torch.nn.Sequential, features: torch.Tensor, mask: torch.T
     D, H, W = features.shape
     table = torch.cat([features.permute(1, 2, 0).reshape(H * W, D), features.new_zeros(1, D)])  # + off the map
     cells = torch.nonzero(mask.reshape(-1)).flatten()
-    y, x = cells // W, cells % W
-    w1 = conv.weight.permute(2, 3, 1, 0).reshape(9 * D, conv.out_channels)  # neighbour (dy, dx) major, as below
+    w1 = conv.weight.permute(2, 3, 1, 0).reshape(9 * D, conv.out_channels)  # neighbour-major, as neighbours_3x3
     w2 = last.weight.flatten(1).T
     dense = torch.zeros(H * W, w2.shape[1], dtype=w1.dtype, device=features.device)
     for i in range(0, len(cells), SPARSE_BLOCK):
-        cy, cx, c = y[i : i + SPARSE_BLOCK], x[i : i + SPARSE_BLOCK], cells[i : i + SPARSE_BLOCK]
-        nbrs = []
-        for dy in (-1, 0, 1):
-            for dx in (-1, 0, 1):
-                inside = (cy + dy >= 0) & (cy + dy < H) & (cx + dx >= 0) & (cx + dx < W)
-                nbrs.append(torch.where(inside, c + dy * W + dx, H * W))
-        gathered = table.index_select(0, torch.stack(nbrs, 1).flatten()).view(len(c), 9 * D).to(w1.dtype)
+        c = cells[i : i + SPARSE_BLOCK]
+        gathered = table.index_select(0, neighbours_3x3(c, H, W).flatten()).view(len(c), 9 * D).to(w1.dtype)
         hidden = torch.relu(torch.addmm(conv.bias, gathered, w1))
         dense[c] = torch.addmm(last.bias, hidden, w2)
     return dense.T.reshape(-1, H, W).float()

@@ -95,6 +95,25 @@ class CenterHead(nn.Module):
         return self.net(features)
 
 
+def is_center_head(head: nn.Module) -> bool:
+    """Whether ``head`` is a ``CenterHead``-shaped net (3 x 3 convolution, ReLU, 1 x 1 convolution), whose
+    output at a cell depends only on the features of the cell's 3 x 3 neighbourhood."""
+    net = getattr(head, "net", None)
+    return isinstance(net, nn.Sequential) and len(net) == 3 and net[0].kernel_size == (3, 3)
+
+
+def neighbours_3x3(cells: torch.Tensor, H: int, W: int) -> torch.Tensor:
+    """The flat indices [n, 9] of the 3 x 3 neighbourhood of each cell of ``cells`` [n] (flat indices of an
+    H x W map) in the order of a 3 x 3 convolution's weights (dy, then dx); off the map: H * W."""
+    y, x = cells // W, cells % W
+    out = []
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            inside = (y + dy >= 0) & (y + dy < H) & (x + dx >= 0) & (x + dx < W)
+            out.append(torch.where(inside, cells + dy * W + dx, H * W))
+    return torch.stack(out, dim=1)
+
+
 @dataclass(frozen=True)
 class Detections:
     boxes: torch.Tensor

@@ -94,9 +94,8 @@ def merged_detections(
     sets = ego_detections(model, enc, [ego])
     if partners:
         msg = make_message(enc.features[partners], enc.confidence[partners], tau)
-        sets += message_detections(
-            model, msg.features, msg.mask, relative_poses(frame.poses[ego], frame.poses[partners])
-        )
+        poses = relative_poses(frame.poses[ego], frame.poses[partners])
+        sets += message_detections(model, msg.features, msg.mask, poses, enc.head[partners])
     det = merge_detections(sets)
     return det.boxes, det.scores
 

@@ -13,7 +13,7 @@ import torch
 
 from agcp_mj.perception.ap import frame_aps
 from agcp_mj.perception.boxmerge import BoxMerger, message_detections
-from agcp_mj.perception.detector import Detections
+from agcp_mj.perception.detector import Detections, is_center_head, neighbours_3x3
 from agcp_mj.perception.fusion import AttentionFusion, sampling_grid, warp_dtype, warp_to_ego, warp_to_ego_at
 from agcp_mj.perception.message import make_message, send_mask
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
@@ -84,12 +84,12 @@ def partner_messages(
     masks = torch.stack([send_mask(conf, tau) for tau in taus], dim=1).to(feats.dtype)  # [K, T, H, W]
     sent = warp_to_ego(masks, poses, grid, sample) > 0.5
     out = []
+    own = ego_detections(model, enc, [ego])[0] if merge == "boxes" else None  # the same at every tau
     for t, tau in enumerate(taus):  # one tau's dense sparse-features map at a time
         msg = make_message(feats, conf, tau)
         at = sent[:, t].contiguous()
         if merge == "boxes":
             boxes = message_detections(model, msg.features, msg.mask, poses, enc.head[partners])
-            own = ego_detections(model, enc, [ego])[0]
             out.append(PartnerMessages(enc.features[ego], None, at, msg.bits, boxes, own))
             continue
         warped = warp_to_ego_at(msg.features, poses, grid, at, sample)  # fusion reads the sent cells only
@@ -125,8 +125,7 @@ class SubsetFuser:
         self.codes = subset_codes(sent.T)  # [N] which partners sent a cell
         self.senders = int(subset_codes(sent.any(1)))  # partners that sent anything
         self.base, self.table, self.index = self._fused_table()
-        net = getattr(model.head, "net", None)  # CenterHead: 3 x 3 conv, ReLU, 1 x 1 conv
-        self._tabulated_head = isinstance(net, torch.nn.Sequential) and len(net) == 3 and net[0].kernel_size == (3, 3)
+        self._tabulated_head = is_center_head(model.head)
         self._head_table: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def _submask_pairs(self, codes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -216,15 +215,7 @@ class SubsetFuser:
             N, dev = H * W, self.codes.device
             conv, _, last = self.model.head.net
             base = self.model.head(self.base.view(H, W, D).permute(2, 0, 1)[None])[0].flatten(1).T  # [N, 9]
-            # The 9 neighbours of every cell (conv weight order: dy, then dx); off the map: a zero feature.
-            yx = torch.arange(N, device=dev)
-            y, x = yx // W, yx % W
-            nbrs = []
-            for dy in (-1, 0, 1):
-                for dx in (-1, 0, 1):
-                    inside = (y + dy >= 0) & (y + dy < H) & (x + dx >= 0) & (x + dx < W)
-                    nbrs.append(torch.where(inside, yx + dy * W + dx, N))
-            nbr = torch.stack(nbrs, dim=1)  # [N, 9], N = off the map
+            nbr = neighbours_3x3(torch.arange(N, device=dev), H, W)  # [N, 9], N = off the map: a zero feature
             codes = torch.cat([self.codes, self.codes.new_zeros(1)])
             reach = torch.zeros_like(self.codes)
             for o in range(9):
