@@ -15,7 +15,8 @@
 Every preset keeps Table I's agent counts (5 CAVs, 2 UAVs, 1 RSU), so the decision env's candidates are
 the same on all of them. Each preset also has a decision env (``ENV_PRESETS``): the expressway keeps the
 paper's model; the urban and dense presets deliver detections L_total late (latency costs AP), give the
-partners' poses V2XSet's errors and allow L_max = 0.25 s. On the command line, ``--world.preset NAME``
+partners' poses V2XSet's errors, allow L_max = 0.25 s, merge the partners' messages at box level and
+observe what each candidate detects that the ego does not. On the command line, ``--world.preset NAME``
 makes the preset's values the defaults of every other ``--world.*`` and ``--env.*`` option
 (``agcp demo --world.preset urban --world.traffic.num-parked 100``).
 """
@@ -98,11 +99,13 @@ PHYSICAL_ENV: dict[str, object] = {
     "pose_error_m": 0.2,
     "pose_error_deg": 0.2,
     "l_max_s": 0.25,
+    "observe_novelty": True,
 }
 """The decision env of the new presets: the ego merges its partners' messages at box level (its feature
 fusion loses most of what only a partner sees: ``agcp_mj.perception.boxmerge``), latency costs AP (the
 detections are delivered L_total late), the partners' poses are off by V2XSet's noisy setting (0.2 m,
-0.2 deg), and L_max admits the paper's 0 % mask-ratio latencies (235 ms)."""
+0.2 deg), L_max admits the paper's 0 % mask-ratio latencies (235 ms), and the state tells what each
+candidate detects that the ego does not (``agcp_mj.perception.novelty``)."""
 ENV_PRESETS: dict[str, dict[str, object]] = {
     "expressway": {},  # the paper's model: messages fused as if they arrived at once, exact poses, L_max 0.1 s
     "expressway-dense": PHYSICAL_ENV,

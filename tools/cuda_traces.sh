@@ -4,7 +4,9 @@
 # recording stops LIMIT_S seconds after the start; the finished episodes of each preset are packed into
 # PACK_DIR/traces_<preset>.tgz, also every 20 s while it runs.
 #
-#   bash tools/cuda_traces.sh LIMIT_S PACK_DIR MODELS   (environment: WORKERS=12 OUT=outputs/traces/benchmark)
+#   bash tools/cuda_traces.sh LIMIT_S PACK_DIR MODELS
+#   environment: WORKERS=12 OUT=outputs/traces/benchmark SUITE_ARGS="" (more `agcp traces suite` options, e.g.
+#                "--fusions attention --test-episodes 0 0 --slots 100" for the training sets of one fusion)
 set -u
 export PYTHONUNBUFFERED=1
 T0=$(date +%s)
@@ -21,7 +23,7 @@ pack() {
   cp -f "$T/suite.log" "$PACK/" 2>/dev/null
 }
 timeout $((LIMIT - 20)) python -m agcp_mj.cli traces suite --out "$T" --models "$MODELS" --device cuda \
-  --lidar.device cuda:0 --workers "${WORKERS:-12}" --threads 1 --no-progress >>"$T/suite.log" 2>&1 &
+  --lidar.device cuda:0 --workers "${WORKERS:-12}" --threads 1 --no-progress ${SUITE_ARGS:-} >>"$T/suite.log" 2>&1 &
 while [ -n "$(jobs -r)" ]; do
   sleep 20
   pack

@@ -69,6 +69,11 @@ class EnvCfg:
     delays_s: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2, 0.3)
     """Live mode and recording: the delivery delays (s, ascending, from 0, whole physics steps) at which each
     subset's AP is computed; traces record them (a trace replays its own)."""
+    observe_novelty: bool = False
+    """The low-level state's G gains, per candidate, D_n = 4 entries of what it detects that the ego does not
+    (``agcp_mj.perception.novelty``), so that a policy can tell a partner that adds vehicles from one that
+    sees what the ego sees. Off: the paper's G (confidence summaries only). On in the ``urban`` and
+    ``expressway-dense`` presets; traces record it from version 4 (older ones cannot replay it)."""
     merge: str = "features"
     """Live mode and recording: how the ego combines the partners' messages (the same messages and payloads
     either way): ``features``, fused into its feature map by the detector's fusion (Eq. 3, the paper's

@@ -21,7 +21,7 @@ import torch
 
 from agcp_mj.env.config import EnvCfg
 from agcp_mj.env.core import INFO_COUNTS, INFO_SUMS, DecisionCore
-from agcp_mj.env.observations import D_F, D_G, D_HIGH, D_R
+from agcp_mj.env.observations import D_F, D_R, dims
 from agcp_mj.env.replay import TraceSource
 from agcp_mj.env.trace import TraceSet, load_trace_set
 
@@ -37,14 +37,15 @@ class AgcpEnv(gym.Env):
         self.cfg, self.source = cfg, source
         self.core = DecisionCore(cfg, source)
         C = source.num_candidates
+        d_g, d_high = dims(cfg.observe_novelty)
         box = lambda low, high, shape: gym.spaces.Box(low, high, shape, dtype=np.float32)  # noqa: E731
         self.observation_space = gym.spaces.Dict(
             {
                 "F": box(-1e3, 1e3, (C, D_F)),  # positions / 100 m: 100 km either way
-                "G": box(0.0, 1.0, (C, D_G)),
+                "G": box(0.0, 1e3, (C, d_g)),  # the novelty's counts / 10 may pass 1
                 "M": box(0.0, 1e3, (C, D_R)),
                 "available": gym.spaces.MultiBinary(C),
-                "high": box(-1e3, 1e3, (D_HIGH,)),
+                "high": box(-1e3, 1e3, (d_high,)),
                 "high_turn": gym.spaces.Discrete(2),
                 "k": gym.spaces.Discrete(max(cfg.intervals) + 1),
             }

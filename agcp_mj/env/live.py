@@ -27,10 +27,11 @@ from agcp_mj.env.slot import SlotInputs, link_geometry
 from agcp_mj.env.trace import confidence_features
 from agcp_mj.lidar import WorldLidar
 from agcp_mj.lidar.config import LidarCfg
-from agcp_mj.perception.boxmerge import BoxMerger
+from agcp_mj.perception.boxmerge import BoxMerger, detections_in_ego
 from agcp_mj.perception.dataset import record_frame
 from agcp_mj.perception.message import confidence_map
 from agcp_mj.perception.model import AgentFeatures, CoopDetector
+from agcp_mj.perception.novelty import novelty_features
 from agcp_mj.perception.operating_points import operating_point
 from agcp_mj.perception.pillars import crop
 from agcp_mj.perception.samples import Frame, frame_from_record, relative_poses
@@ -90,6 +91,7 @@ class LiveSlot:
     bits: torch.Tensor  # [T, C] each candidate's payload per tau (CPU)
     conf_feat: torch.Tensor  # [C, D_g]
     conf_peak: torch.Tensor  # [C]
+    novelty: torch.Tensor  # [C, D_n] (``agcp_mj.perception.novelty``)
     cav_state: torch.Tensor  # [C]
     pos: torch.Tensor  # [A, 3]
     yaw_roll: torch.Tensor  # [A, 2]
@@ -258,13 +260,15 @@ class LiveSource:
             poses = torch.cat([self._known_poses(e, raw, f) for e, raw, f in zip(envs, raws, frames, strict=True)])
             partners = [i * A + k for i in range(n) for k in range(1, A)]
             batched = partner_messages(model, enc, 0, partners, self.taus, poses, self.cfg.merge)
-            egos = [i * A for i in range(n)]
-            ego_boxes = ego_detections(model, enc, egos) if self.cfg.merge == "boxes" else [None] * n
+        with stage("own detections"):
+            ego_boxes = ego_detections(model, enc, [i * A for i in range(n)])
+            seen = detections_in_ego(model, enc.head[partners], poses)  # each partner's own boxes, ego frame
         for i, (e, raw, frame) in enumerate(zip(envs, raws, frames, strict=True)):
             own, theirs = slice(i * A, (i + 1) * A), slice(i * (A - 1), (i + 1) * (A - 1))
             msgs = [m.of_world(enc.features[i * A], ego_boxes[i], theirs) for m in batched]
             world_enc = AgentFeatures(enc.features[own], enc.head[own], enc.confidence[own])
-            self.slots[e] = self._slot(e, raw, frame, world_enc, msgs)
+            novelty = novelty_features(ego_boxes[i], seen[theirs])
+            self.slots[e] = self._slot(e, raw, frame, world_enc, msgs, novelty)
 
     def _known_poses(self, e: int, raw: dict, frame: Frame) -> torch.Tensor:
         """The partners' poses [A - 1, 3] (x, y, yaw) in the ego's frame as the ego knows them: exact, or with
@@ -280,8 +284,11 @@ class LiveSource:
         scale = torch.tensor([std_m, std_m, math.radians(std_deg)], dtype=torch.float64)
         return poses + (noise * scale).to(poses)
 
-    def _slot(self, e: int, raw: dict, frame: Frame, enc: AgentFeatures, msgs: list[PartnerMessages]) -> LiveSlot:
-        """Env ``e``'s slot state from its frame, its agents' features and its messages at every tau."""
+    def _slot(
+        self, e: int, raw: dict, frame: Frame, enc: AgentFeatures, msgs: list[PartnerMessages], novelty: torch.Tensor
+    ) -> LiveSlot:
+        """Env ``e``'s slot state from its frame, its agents' features, its messages at every tau and its
+        candidates' novelty summaries [C, D_n]."""
         world, lidar, stage = self.worlds[e], self.lidars[e], self.timer
         with stage("ground truth"):
             keep = frame.coop_mask(0, list(range(len(frame.types))), self.model.cfg.grid)
@@ -300,6 +307,7 @@ class LiveSource:
                 bits=torch.stack([m.bits.cpu() for m in msgs]),
                 conf_feat=confidence_features(conf).cpu(),
                 conf_peak=conf.flatten(1).amax(1).float().cpu(),
+                novelty=novelty.float(),
                 cav_state=cav.cpu().long(),
                 pos=torch.as_tensor(pos, dtype=torch.float32).double(),  # as a trace stores it
                 yaw_roll=self._yaw_roll(agents),
@@ -366,7 +374,8 @@ class LiveSource:
         )
 
     def conf_features(self) -> torch.Tensor:
-        return torch.stack([s.conf_feat for s in self.slots])
+        g = torch.stack([s.conf_feat for s in self.slots])
+        return torch.cat([g, torch.stack([s.novelty for s in self.slots])], -1) if self.cfg.observe_novelty else g
 
     def subset_ap(self, env: int, codes: list[int], tau: int | None = None) -> list[tuple[float, ...]]:
         """AP of the subsets ``codes`` at env ``env``'s current slot, at each of ``delays_s`` (cached per slot,

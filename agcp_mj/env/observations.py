@@ -3,12 +3,14 @@
 Scales (so that every entry is O(1); the one-hot and flag entries are left as they are):
 - F [C, D_f = 9]: type one-hot (CAV, RSU, UAV); position relative to the ego / 100 m (x, y, z); speed /
   30 m/s; yaw relative to the ego's / pi; roll / pi.
-- G [C, D_g = 8]: ``agcp_mj.env.trace.CONF_FEATURES`` of the candidate's confidence map (already in [0, 1]).
+- G [C, D_g = 8]: ``agcp_mj.env.trace.CONF_FEATURES`` of the candidate's confidence map (already in [0, 1]);
+  with ``EnvCfg.observe_novelty`` D_g = 12, followed by the candidate's ``NOVELTY_FEATURES``
+  (``agcp_mj.perception.novelty``: counts / 10, scores).
 - M [C, D_r = 7]: computing capability / 100 TFLOPS; P(LoS), P(NLoS), P(NLoSv); the bandwidth pool of its
   type / 200 MHz; the number of partners in the current cooperation set / C; the availability flag A_n.
-- high [D_h = 27]: the means over candidates of F, G and M (24), k_prev / max K, R^l_prev and R^h_prev
-  (the last low-level and high-level returns, each divided by the slots they cover: a mean reward in
-  [-1, 0]).
+- high [D_h = 27, 31 with the novelty]: the means over candidates of F, G and M (24; 28), k_prev / max K,
+  R^l_prev and R^h_prev (the last low-level and high-level returns, each divided by the slots they cover:
+  a mean reward in [-1, 0]).
 """
 
 from __future__ import annotations
@@ -19,8 +21,14 @@ import torch
 
 from agcp_mj.agents import AGENT_TYPES
 
-D_F, D_G, D_R = 9, 8, 7
+D_F, D_G, D_R, D_N = 9, 8, 7, 4
 D_HIGH = D_F + D_G + D_R + 3
+
+
+def dims(observe_novelty: bool) -> tuple[int, int]:
+    """(D_g, D_h) of the state with or without the candidates' novelty summaries."""
+    extra = D_N if observe_novelty else 0
+    return D_G + extra, D_HIGH + extra
 
 
 def wrap(angle: torch.Tensor) -> torch.Tensor:

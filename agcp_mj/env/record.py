@@ -1,6 +1,6 @@
 """Recording traces from live mode (``agcp traces record``): per slot, the AP of every one of the 2^C partner
 subsets at every operating point of tau and delivery delay (``EnvCfg.delays_s``), the payloads, confidence
-features, geometry and FLOP counts.
+features, novelty summaries, geometry and FLOP counts.
 
 Seeded (episode e is the world of seed ``seed + e``), resumable (finished episodes are skipped; each is
 written to a temporary file and renamed when complete), with a progress bar. Needs 2^C fusions per slot
@@ -38,8 +38,9 @@ def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.n
     include = all_subsets(source.num_candidates).to(source.model_device)
     rec: dict[str, list] = {
         k: []
-        for k in ("pos", "yaw_roll", "speed", "cav_state", "conf_feat", "conf_peak", "payload_bits", "ap", "num_gt")
-    }
+        for k in ("pos", "yaw_roll", "speed", "cav_state", "conf_feat", "conf_peak", "novelty", "payload_bits", "ap",
+                  "num_gt")
+    }  # fmt: skip
     for n in range(slots):
         s = source.slots[0]
         rec["pos"].append(s.pos.numpy().astype(np.float32))
@@ -48,6 +49,7 @@ def record_episode(source: LiveSource, slots: int, chunk: int) -> dict[str, np.n
         rec["cav_state"].append(s.cav_state.numpy().astype(np.int8))
         rec["conf_feat"].append(s.conf_feat.numpy())
         rec["conf_peak"].append(s.conf_peak.numpy())
+        rec["novelty"].append(s.novelty.numpy())
         rec["payload_bits"].append(np.stack([m.bits.cpu().numpy() for m in s.messages]))
         aps = [subset_aps(make_fuser(source.model, m), include, s.gt, chunk).T.numpy() for m in s.messages]
         rec["ap"].append(np.stack(aps).astype(np.float32))  # [T, D, S]

@@ -41,6 +41,11 @@ class TraceSource:
             raise ValueError(
                 f"trace episodes have {traces.num_slots} slots, fewer than EnvCfg.episode_slots={cfg.episode_slots}"
             )
+        if cfg.observe_novelty and bool(torch.isnan(traces.novelty).any()):
+            raise ValueError(
+                "EnvCfg.observe_novelty: these traces were recorded without the novelty summaries (trace version "
+                "< 4); record them again, or pass --env.no-observe-novelty"
+            )
         self.traces, self.cfg, self.num_envs = traces, cfg, num_envs
         self.device = traces.pos.device
         self.num_candidates = traces.num_candidates
@@ -128,7 +133,8 @@ class TraceSource:
 
     def conf_features(self) -> torch.Tensor:
         ep, n = self._slot()
-        return self.traces.conf_feat[ep, n]
+        g = self.traces.conf_feat[ep, n]
+        return torch.cat([g, self.traces.novelty[ep, n]], -1) if self.cfg.observe_novelty else g
 
     def ap(self, codes: torch.Tensor) -> torch.Tensor:
         ep, n = self._slot()

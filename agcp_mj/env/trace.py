@@ -16,7 +16,8 @@ A agents (agent 0 the ego, agents 1..C the candidates, C = A - 1), T operating p
 - ``cav_state`` int8 [N, C]: CAV-CAV link state to the ego from the scene geometry (LoS 0, NLoSv 1,
   NLoS 2; 0 for non-CAV candidates).
 - ``conf_feat`` float32 [N, C, D_g]: summary of each candidate's confidence map (``CONF_FEATURES``);
-  ``conf_peak`` float32 [N, C]: max C_k (C6).
+  ``conf_peak`` float32 [N, C]: max C_k (C6); ``novelty`` float32 [N, C, D_n]: what each candidate detects
+  that the ego does not (``agcp_mj.perception.novelty``; NaN in traces of versions 1-3, which lack it).
 - ``payload_bits`` float64 [N, T, C]: what each candidate would send at each tau.
 - ``delays_s`` float64 [D]: the delivery delays of ``ap`` (ascending, the first 0; ``agcp_mj.env.delivery``).
 - ``ap`` float32 [N, T, D, 2^C]: AP@0.5 of the ego's detections fused with subset s (bit i-1 of s set =
@@ -40,9 +41,10 @@ import numpy as np
 import torch
 
 from agcp_mj.paths import episode_files, read_npz
+from agcp_mj.perception.novelty import NOVELTY_FEATURES
 from agcp_mj.perception.operating_points import OperatingPoints, operating_point
 
-TRACE_VERSION = 3
+TRACE_VERSION = 4
 CONF_FEATURES = ("max", "mean", "std", "frac>0.05", "frac>0.1", "frac>0.2", "frac>0.3", "frac>0.5")
 """The D_g = 8 entries of a candidate's confidence summary g_i."""
 CONF_LEVELS = (0.05, 0.1, 0.2, 0.3, 0.5)
@@ -66,6 +68,7 @@ FIELDS = {
     "cav_state": ("i", ("N", "C")),
     "conf_feat": ("f", ("N", "C", "G")),
     "conf_peak": ("f", ("N", "C")),
+    "novelty": ("f", ("N", "C", "Q")),
     "payload_bits": ("f", ("N", "T", "C")),
     "delays_s": ("f", ("D",)),
     "ap": ("f", ("N", "T", "D", "S")),
@@ -106,6 +109,7 @@ def validate(data: dict[str, np.ndarray], source: str = "trace") -> None:
     sizes = {"N": data["pos"].shape[0], "A": A, "C": A - 1, "T": len(data["taus"]), "S": 2 ** (A - 1)}
     sizes["D"] = len(data["delays_s"])
     sizes["G"] = len(CONF_FEATURES)
+    sizes["Q"] = len(NOVELTY_FEATURES)
     for name, (kind, shape) in FIELDS.items():
         arr = np.asarray(data[name])
         want = tuple(sizes[s] if isinstance(s, str) else s for s in shape)
@@ -129,9 +133,16 @@ def validate(data: dict[str, np.ndarray], source: str = "trace") -> None:
 
 def upgrade(data: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The fields that make a trace of an earlier version one of this version: version 1 (AP at delay 0
-    only, exact poses) and 2 (no ``merge``: feature fusion, the only one then)."""
+    only, exact poses), 2 (no ``merge``: feature fusion, the only one then) and 3 (no ``novelty``: NaN,
+    which ``EnvCfg.observe_novelty`` refuses)."""
     version = int(data["version"])
-    out: dict[str, np.ndarray] = {"version": np.array(TRACE_VERSION), "merge": np.array("features")}
+    shape = np.asarray(data["conf_peak"]).shape
+    out: dict[str, np.ndarray] = {
+        "version": np.array(TRACE_VERSION),
+        "novelty": np.full((*shape, len(NOVELTY_FEATURES)), np.nan, dtype=np.float32),
+    }
+    if version <= 2:
+        out["merge"] = np.array("features")
     if version == 1:
         out |= {"delays_s": np.zeros(1), "ap": np.asarray(data["ap"])[:, :, None, :], "pose_error": np.zeros(2)}
     return out
@@ -151,7 +162,7 @@ def save_trace(path: str | Path, data: dict[str, np.ndarray]) -> Path:
 def load_trace(path: str | Path) -> dict[str, np.ndarray]:
     """One validated episode (a file of an earlier version upgraded: ``upgrade``)."""
     data = read_npz(path, "a trace", TraceError)
-    if "version" in data and int(data["version"]) in (1, 2) and "ap" in data:
+    if "version" in data and int(data["version"]) in (1, 2, 3) and "ap" in data:
         data.update(upgrade(data))
     validate(data, str(path))
     return data
@@ -179,6 +190,7 @@ class TraceSet:
     cav_state: torch.Tensor  # [E, N, C] long
     conf_feat: torch.Tensor  # [E, N, C, G]
     conf_peak: torch.Tensor  # [E, N, C]
+    novelty: torch.Tensor  # [E, N, C, Q] (NaN: recorded without it)
     payload_bits: torch.Tensor  # [E, N, T, C]
     delays_s: torch.Tensor  # [D]
     pose_error: tuple[float, float]  # (m, deg) it was recorded with
@@ -246,6 +258,7 @@ def load_trace_set(paths: list[Path] | str | Path, device: str | torch.device = 
         cav_state=stack("cav_state", torch.long),
         conf_feat=stack("conf_feat", f32),
         conf_peak=stack("conf_peak", f32),
+        novelty=stack("novelty", f32),
         payload_bits=stack("payload_bits", f64),
         ap=stack("ap", f32),
         flops_light=stack("flops_light", f64),
@@ -261,7 +274,7 @@ def load_trace_set(paths: list[Path] | str | Path, device: str | torch.device = 
 
 PER_TAU = {name: shape.index("T") for name, (_, shape) in FIELDS.items() if "T" in shape}
 """Fields with an operating-point axis: {field: that axis}."""
-MODEL_OUTPUTS = ("conf_feat", "conf_peak")
+MODEL_OUTPUTS = ("conf_feat", "conf_peak", "novelty")
 """tau-independent fields computed by the perception model: equal up to the rounding of the device."""
 
 
@@ -277,7 +290,9 @@ def merge_traces(first: dict[str, np.ndarray], second: dict[str, np.ndarray], co
             continue
         a, b = np.asarray(first[key]), np.asarray(second[key])
         same = a.shape == b.shape and (
-            np.allclose(a, b, rtol=0.0, atol=conf_atol) if key in MODEL_OUTPUTS else np.array_equal(a, b)
+            np.allclose(a, b, rtol=0.0, atol=conf_atol, equal_nan=True)
+            if key in MODEL_OUTPUTS
+            else np.array_equal(a, b)
         )
         if not same:
             raise TraceError(f"'{key}' differs between the traces: not one episode of one model recorded twice")
@@ -319,6 +334,7 @@ def synthetic_trace(seed: int = 0, slots: int = 12, candidates: int = 3, taus: i
         "cav_state": rng.integers(0, 3, (N, candidates)).astype(np.int8),
         "conf_feat": rng.uniform(0, 1, (N, candidates, len(CONF_FEATURES))).astype(np.float32),
         "conf_peak": rng.uniform(0.05, 0.9, (N, candidates)).astype(np.float32),
+        "novelty": rng.uniform(0, 1, (N, candidates, len(NOVELTY_FEATURES))).astype(np.float32),
         "payload_bits": rng.uniform(1e5, 5e6, (N, T, candidates)),
         "delays_s": np.array([0.0, 0.1, 0.3]),
         "ap": np.sort(rng.uniform(0.2, 1.0, (N, T, 3, S)), axis=2)[:, :, ::-1].astype(np.float32),

@@ -104,7 +104,13 @@ def message_detections(
     Float32 boxes on the CPU."""
     if len(features) == 0:
         return []
-    head = message_heads(model.head, features, mask, full)
+    return detections_in_ego(model, message_heads(model.head, features, mask, full), poses_in_ego)
+
+
+@torch.no_grad()
+def detections_in_ego(model: torch.nn.Module, head: torch.Tensor, poses_in_ego: torch.Tensor) -> list[Detections]:
+    """The boxes of head outputs ``head`` [K, 9, H, W] (each in its agent's frame) decoded, moved into the
+    ego frame through ``poses_in_ego`` [K, 3] (x, y, yaw) and cropped to the ego's grid. Float32 on the CPU."""
     out = []
     poses = poses_in_ego.detach().cpu().float()
     for det, pose in zip(model.decode(head), poses, strict=True):

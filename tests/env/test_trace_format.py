@@ -137,3 +137,30 @@ def test_merging_folders_of_different_episodes_is_refused(tmp_path):
         merge_trace_sets(TraceMergeCfg(sets=(tmp_path / "a", tmp_path / "b"), out=tmp_path / "c"))
     with pytest.raises(ValueError, match="at least two"):
         TraceMergeCfg(sets=(tmp_path / "a",), out=tmp_path / "c")
+
+
+def test_a_trace_before_the_novelty_summaries_replays_but_cannot_be_observed_with_them(tmp_path):
+    import torch
+
+    from agcp_mj.env.config import EnvCfg
+    from agcp_mj.env.replay import TraceSource
+
+    data = synthetic_trace(slots=12)
+    old = {k: v for k, v in data.items() if k != "novelty"}
+    old.update(version=np.array(3))
+    np.savez_compressed(tmp_path / "episode_000000.npz", **old)
+    assert np.isnan(load_trace(tmp_path / "episode_000000.npz")["novelty"]).all()
+    traces = load_trace_set(tmp_path)
+    cfg = EnvCfg(episode_slots=10, mask_ratio=0.78)
+    assert TraceSource(traces, cfg, num_envs=2).conf_features().shape[-1] == 8
+    with pytest.raises(ValueError, match="recorded without the novelty summaries"):
+        TraceSource(traces, EnvCfg(episode_slots=10, mask_ratio=0.78, observe_novelty=True), num_envs=2)
+
+    save_trace(tmp_path / "new" / "episode_000000.npz", data)
+    observing = EnvCfg(episode_slots=10, mask_ratio=0.78, observe_novelty=True)
+    source = TraceSource(load_trace_set(tmp_path / "new"), observing, num_envs=2)
+    g = source.conf_features()
+    ep, n = source._slot()
+    assert g.shape[-1] == 12
+    assert torch.equal(g[..., 8:], torch.as_tensor(data["novelty"])[n])
+    assert torch.equal(g[..., :8], source.traces.conf_feat[ep, n])
