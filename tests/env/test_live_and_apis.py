@@ -179,6 +179,7 @@ def test_the_shipped_trace_sets_are_all_checked():
     assert shipped == {folder for folder, *_ in SHIPPED_TRACE_SETS}
     urban = load_trace_set(asset_path("traces", "urban_boxes_attention_test"))
     assert urban.delays_s.tolist() == [0.0, 0.05, 0.1, 0.2, 0.3] and urban.merge == "boxes"
+    assert not bool(urban.novelty.isnan().any())  # version 4: the preset's env observes it
     assert load_trace_set(asset_path("traces", "urban_axis_attention_test")).merge == "features"  # version 2
 
 

@@ -133,16 +133,23 @@ def drive_urban(world: World, slots: int) -> dict:
     return out
 
 
-def check_traffic_rules(world: World, seen: dict) -> None:
+def check_traffic_rules(world: World, seen: dict, turns: bool = True) -> None:
     assert seen["contacts"] == set(), f"contacts: {sorted(seen['contacts'])[:5]}"
     assert world.controller.stop_lines.red_crossings == []  # no vehicle entered a junction on red
     assert seen["turn_lateral"] < 0.5
     assert world.max_standing_s.max() < world.signals.max_cycle_s  # nobody stuck for a whole cycle
     assert world.warnings() == {}
     assert np.all(np.isfinite(world.data.qpos))
-    assert seen["turns"][1] > 0 and seen["turns"][-1] > 0  # left and right turns completed
+    if turns:
+        assert seen["turns"][1] > 0 and seen["turns"][-1] > 0  # left and right turns completed
 
 
+def test_urban_traffic_for_16_s_keeps_the_rules():
+    world = urban(num_background=50, num_parked=60)
+    check_traffic_rules(world, drive_urban(world, 80), turns=False)  # too short for every turn to finish
+
+
+@pytest.mark.slow
 def test_urban_traffic_for_40_s_keeps_the_rules():
     world = urban(num_background=50, num_parked=60)
     seen = drive_urban(world, 200)
