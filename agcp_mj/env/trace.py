@@ -317,7 +317,7 @@ def synthetic_trace(seed: int = 0, slots: int = 12, candidates: int = 3, taus: i
         [[0.0, 0.0, 2.0]] + [[20.0 * (i + 1), 3.0 * i, 2.0 + 30.0 * (types[i + 1] == 2)] for i in range(candidates)]
     )
     pos = base[None] + np.arange(N)[:, None, None] * np.array([4.0, 0.0, 0.0]) + rng.normal(0, 0.5, (N, A, 3))
-    return {
+    data = {
         "version": np.array(TRACE_VERSION),
         "fusion": np.array("attention"),
         "merge": np.array("features"),
@@ -334,7 +334,6 @@ def synthetic_trace(seed: int = 0, slots: int = 12, candidates: int = 3, taus: i
         "cav_state": rng.integers(0, 3, (N, candidates)).astype(np.int8),
         "conf_feat": rng.uniform(0, 1, (N, candidates, len(CONF_FEATURES))).astype(np.float32),
         "conf_peak": rng.uniform(0.05, 0.9, (N, candidates)).astype(np.float32),
-        "novelty": rng.uniform(0, 1, (N, candidates, len(NOVELTY_FEATURES))).astype(np.float32),
         "payload_bits": rng.uniform(1e5, 5e6, (N, T, candidates)),
         "delays_s": np.array([0.0, 0.1, 0.3]),
         "ap": np.sort(rng.uniform(0.2, 1.0, (N, T, 3, S)), axis=2)[:, :, ::-1].astype(np.float32),
@@ -348,3 +347,6 @@ def synthetic_trace(seed: int = 0, slots: int = 12, candidates: int = 3, taus: i
         "tflops": np.full(candidates, 10.0),
         "ego_tflops": np.array(10.0),
     }
+    # drawn last: no other field depends on it
+    data["novelty"] = rng.uniform(0, 1, (N, candidates, len(NOVELTY_FEATURES))).astype(np.float32)
+    return data
