@@ -26,15 +26,15 @@ from pathlib import Path
 import torch
 
 from agcp_mj.env.policies import FixedRulePolicy, OraclePolicy
-from agcp_mj.env.trace import CONF_FEATURES, load_trace_set, trace_paths
+from agcp_mj.env.trace import CONF_FEATURES, TraceSet, load_trace_set, trace_paths
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.output import print_table
 from agcp_mj.perception.novelty import NOVELTY_FEATURES
 from agcp_mj.presets import env_preset
 from agcp_mj.rl.evaluate import episode_means, rule_policy, run_episodes
 
-NOVELTY_AT = 8
-"""Index of the first novelty entry in G (after the 8 confidence summaries)."""
+NOVELTY_AT = len(CONF_FEATURES)
+"""Index of the first novelty entry in G (after the confidence summaries)."""
 
 
 def _features(obs: dict) -> torch.Tensor:
@@ -58,20 +58,21 @@ def main() -> None:
     paths = trace_paths(args.traces)
     k1 = list(cfg.intervals).index(1)
 
-    def score(worlds: list[Path], act_of, seed: int) -> dict[str, float]:
-        env = AgcpVecEnv.from_traces(load_trace_set(worlds), cfg, num_envs=args.envs, seed=seed)
+    def score(worlds: TraceSet, act_of, seed: int) -> dict[str, float]:
+        env = AgcpVecEnv.from_traces(worlds, cfg, num_envs=args.envs, seed=seed)
         return episode_means(run_episodes(env, act_of(env)))
 
     def rule(name: str):
         return lambda env: rule_policy(name, env, args.seed)
 
-    correlations = _correlations(load_trace_set(paths), args.mask_ratio)
+    everything, held_out = load_trace_set(paths), load_trace_set(paths[args.clone_worlds :])
+    correlations = _correlations(everything, args.mask_ratio)
     columns = ["entry", "with AP added alone", "with AP lost from all"]
     print_table([dict(zip(columns, (k, f"{a:.3f}", f"{b:.3f}"), strict=True)) for k, (a, b) in correlations.items()],
                 columns)  # fmt: skip
     rows: dict[str, dict[str, float]] = {}
-    C = load_trace_set(paths[:1]).num_candidates
-    for part, worlds, seed in (("all worlds", paths, args.seed), ("held-out part", paths[args.clone_worlds :], 99)):
+    C = everything.num_candidates
+    for part, worlds, seed in (("all worlds", everything, args.seed), ("held-out part", held_out, 99)):
         here = {name: score(worlds, rule(name), seed) for name in ("full-coop", "oracle")}
         if part == "all worlds":
             fixed = {}
@@ -85,8 +86,8 @@ def main() -> None:
                 for threshold in (0.0, 0.1, 0.2, 0.3):
                     here[f"{name} > {threshold}"] = score(worlds, _novelty_rule(entry, threshold, k1), seed)
         else:
-            here["cloned oracle"] = score(worlds, _cloned(_clone_oracle(cfg, paths[: args.clone_worlds], args.envs,
-                                                                     args.seed), k1), seed)  # fmt: skip
+            teacher = load_trace_set(paths[: args.clone_worlds])
+            here["cloned oracle"] = score(worlds, _cloned(_clone_oracle(cfg, teacher, args.envs, args.seed), k1), seed)
         gap = here["full-coop"]["tchebycheff"] - here["oracle"]["tchebycheff"]
         for name, r in here.items():
             rows[f"{name} ({part})"] = r | {"headroom": (here["full-coop"]["tchebycheff"] - r["tchebycheff"]) / gap}
@@ -151,11 +152,11 @@ def _cloned(net: torch.nn.Module, k1: int):
     return policy
 
 
-def _clone_oracle(cfg, worlds: list[Path], envs: int, seed: int) -> torch.nn.Module:
+def _clone_oracle(cfg, worlds: TraceSet, envs: int, seed: int) -> torch.nn.Module:
     """The per-candidate classifier of the oracle's choices on ``worlds`` (6 replay seeds x ``envs``)."""
     xs, ys = [], []
     for s in range(6):
-        env = AgcpVecEnv.from_traces(load_trace_set(worlds), cfg, num_envs=envs, seed=seed + s)
+        env = AgcpVecEnv.from_traces(worlds, cfg, num_envs=envs, seed=seed + s)
         oracle = OraclePolicy(env.core)
 
         def act(obs, env=env, oracle=oracle):

@@ -43,7 +43,11 @@ class SlotSource(Protocol):
         ...
 
     def conf_features(self) -> torch.Tensor:
-        """G [E, C, D_g] of the current slot."""
+        """The confidence summaries [E, C, D_g] of the current slot."""
+        ...
+
+    def novelty(self) -> torch.Tensor:
+        """The candidates' novelty summaries [E, C, D_n] of the current slot (``agcp_mj.perception.novelty``)."""
         ...
 
     delays_s: torch.Tensor  # [D] the delivery delays its APs are given at (``agcp_mj.env.delivery``)
@@ -141,6 +145,8 @@ class DecisionCore:
         pos, yaw_roll, speed = src.kinematics()
         f = obs_lib.spatial_features(src.link_type, pos, yaw_roll, speed)
         g = src.conf_features()
+        if self.cfg.observe_novelty:
+            g = torch.cat([g, src.novelty()], -1)
         m = obs_lib.resource_features(
             inp.tflops, inp.state_prob, inp.pool_hz, src.link_type, self.previous.sum(-1), avail.available
         )

@@ -374,8 +374,10 @@ class LiveSource:
         )
 
     def conf_features(self) -> torch.Tensor:
-        g = torch.stack([s.conf_feat for s in self.slots])
-        return torch.cat([g, torch.stack([s.novelty for s in self.slots])], -1) if self.cfg.observe_novelty else g
+        return torch.stack([s.conf_feat for s in self.slots])
+
+    def novelty(self) -> torch.Tensor:
+        return torch.stack([s.novelty for s in self.slots])
 
     def subset_ap(self, env: int, codes: list[int], tau: int | None = None) -> list[tuple[float, ...]]:
         """AP of the subsets ``codes`` at env ``env``'s current slot, at each of ``delays_s`` (cached per slot,

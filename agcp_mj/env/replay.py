@@ -133,8 +133,11 @@ class TraceSource:
 
     def conf_features(self) -> torch.Tensor:
         ep, n = self._slot()
-        g = self.traces.conf_feat[ep, n]
-        return torch.cat([g, self.traces.novelty[ep, n]], -1) if self.cfg.observe_novelty else g
+        return self.traces.conf_feat[ep, n]
+
+    def novelty(self) -> torch.Tensor:
+        ep, n = self._slot()
+        return self.traces.novelty[ep, n]
 
     def ap(self, codes: torch.Tensor) -> torch.Tensor:
         ep, n = self._slot()

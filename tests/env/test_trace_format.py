@@ -143,6 +143,7 @@ def test_a_trace_before_the_novelty_summaries_replays_but_cannot_be_observed_wit
     import torch
 
     from agcp_mj.env.config import EnvCfg
+    from agcp_mj.env.core import DecisionCore
     from agcp_mj.env.replay import TraceSource
 
     data = synthetic_trace(slots=12)
@@ -152,14 +153,14 @@ def test_a_trace_before_the_novelty_summaries_replays_but_cannot_be_observed_wit
     assert np.isnan(load_trace(tmp_path / "episode_000000.npz")["novelty"]).all()
     traces = load_trace_set(tmp_path)
     cfg = EnvCfg(episode_slots=10, mask_ratio=0.78)
-    assert TraceSource(traces, cfg, num_envs=2).conf_features().shape[-1] == 8
+    assert DecisionCore(cfg, TraceSource(traces, cfg, num_envs=2)).observe()["G"].shape[-1] == 8
     with pytest.raises(ValueError, match="recorded without the novelty summaries"):
         TraceSource(traces, EnvCfg(episode_slots=10, mask_ratio=0.78, observe_novelty=True), num_envs=2)
 
     save_trace(tmp_path / "new" / "episode_000000.npz", data)
     observing = EnvCfg(episode_slots=10, mask_ratio=0.78, observe_novelty=True)
     source = TraceSource(load_trace_set(tmp_path / "new"), observing, num_envs=2)
-    g = source.conf_features()
+    g = DecisionCore(observing, source).observe()["G"]
     ep, n = source._slot()
     assert g.shape[-1] == 12
     assert torch.equal(g[..., 8:], torch.as_tensor(data["novelty"])[n])
