@@ -200,7 +200,8 @@ def _c7_table(link_type: tuple[int, ...], device: str) -> tuple[torch.Tensor, to
     onehot = (torch.tensor(link_type, device=device)[:, None] == torch.arange(types, device=device)).long()
     totals = onehot.sum(0)  # [types]
     strides = torch.cumprod(torch.cat([totals.new_ones(1), totals[:-1] + 1]), 0)
-    counts = all_subsets(len(link_type), device).long() @ onehot  # [S, types]
+    # counted in float32 (exact for these small integers): CUDA has no integer matmul
+    counts = (all_subsets(len(link_type), device).float() @ onehot.float()).long()  # [S, types]
     grid = torch.cartesian_prod(*[torch.arange(int(n) + 1, device=device) for n in totals]).reshape(-1, types)
     order = (grid * strides).sum(-1).argsort()  # rows in the order of their index
     table = (counts[None] <= grid[order][:, None, :]).all(-1)

@@ -8,7 +8,9 @@ end-to-end latency and Tchebycheff distance with 95 % confidence intervals over 
 t), next to the paper's numbers. NoFusionAT is HPPO-AT trained and evaluated on the max-fusion traces.
 
 Resumable: finished trainings (their ``last.pt`` at ``iterations``) and evaluations (their JSON) are kept;
-rerun with the same ``out`` after an interruption. ``workers`` trains several runs at once.
+rerun with the same ``out`` after an interruption. A row whose evaluation is stored (over the same training
+runs) is not trained again, so evaluations made on another machine can be copied into ``out/evals`` without
+the checkpoints. ``workers`` trains several runs at once.
 """
 
 from __future__ import annotations
@@ -60,6 +62,21 @@ def _train_job(cfg: TrainCfg) -> int:
 def _finished(run: Path, iterations: int) -> bool:
     last = run / "last.pt"
     return last.exists() and read_policy(last)["iteration"] >= iterations
+
+
+def _runs(cfg: ReproduceCfg, cell: Cell) -> list[Path]:
+    """The training runs behind a row, one per training seed (none for a rule)."""
+    return [cfg.out / "runs" / cell.run_key(s) for s in cfg.train_seeds] if cell.algo else []
+
+
+def _stored_eval(cfg: ReproduceCfg, cell: Cell) -> dict | None:
+    """The row's evaluation stored by an earlier run over the same training runs, or None (other training
+    seeds: scored again). Rows scored elsewhere come back as their JSON, without the checkpoints."""
+    path = cfg.out / "evals" / f"{cell.eval_key()}.json"
+    stored = json.loads(path.read_text()) if path.exists() else None
+    if stored is not None and stored.get("runs") == [str(r) for r in _runs(cfg, cell)]:
+        return stored
+    return None
 
 
 def score_episodes(traces: TraceSet, env_cfg: EnvCfg, eval_seeds: int, envs: int, policies: list) -> dict:
@@ -115,10 +132,11 @@ def run_reproduce(cfg: ReproduceCfg) -> dict[str, dict]:
     skipped = [(c, f"missing traces {sorted(missing)}") for c in rows if c.fusion == "max" and missing]
     skipped += unrecorded_points(cfg, [c for c in rows if not (c.fusion == "max" and missing)])
     rows = [c for c in rows if c not in {s for s, _ in skipped}]
-    # trainings
+    # trainings: those of the rows not scored before (a stored evaluation needs no checkpoints)
+    stored = {c.eval_key(): _stored_eval(cfg, c) for c in rows}
     jobs, seen = [], set()
     for c in rows:
-        for seed in cfg.train_seeds if c.algo else ():
+        for seed in cfg.train_seeds if c.algo and stored[c.eval_key()] is None else ():
             key = c.run_key(seed)
             out = cfg.out / "runs" / key
             if key in seen or _finished(out, cfg.iterations):
@@ -137,15 +155,11 @@ def run_reproduce(cfg: ReproduceCfg) -> dict[str, dict]:
     (cfg.out / "evals").mkdir(parents=True, exist_ok=True)
     for c in tqdm(rows, desc="evaluations", disable=not cfg.progress):
         key = c.eval_key()
-        path = cfg.out / "evals" / f"{key}.json"
         if key not in evals:
-            runs = [cfg.out / "runs" / c.run_key(s) for s in cfg.train_seeds] if c.algo else []
-            stored = json.loads(path.read_text()) if path.exists() else None
-            if stored is not None and stored.get("runs") == [str(r) for r in runs]:
-                evals[key] = stored  # the same trainings scored before (other training seeds: scored again)
-            else:
-                evals[key] = evaluate_cell(c, cfg, runs)
-                write_text_atomic(path, json.dumps(evals[key]))
+            evals[key] = stored[key]
+            if evals[key] is None:
+                evals[key] = evaluate_cell(c, cfg, _runs(cfg, c))
+                write_text_atomic(cfg.out / "evals" / f"{key}.json", json.dumps(evals[key]))
     meta = {"train_s": train_s, "total_s": time.monotonic() - t0, "machine": machine(),
             "missing": {k: str(v) for k, v in missing.items()}}  # fmt: skip
     write_report(cfg, rows, skipped, evals, meta)

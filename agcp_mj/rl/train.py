@@ -106,6 +106,8 @@ def train_hierarchical(cfg: TrainCfg) -> list[dict]:
         cfg.out.mkdir(parents=True, exist_ok=True)
         if resuming:
             check_resume(cfg)
+        else:  # a run killed before its first checkpoint starts again: its logged rows go with it
+            (cfg.out / "metrics.jsonl").unlink(missing_ok=True)
         write_text_atomic(cfg.out / "config.json", json.dumps(to_plain(cfg), indent=2))
     env_seed = cfg.seed + RANK_SEED * info.rank
     runner_cfg = algo_cfg(cfg)

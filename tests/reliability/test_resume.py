@@ -34,6 +34,13 @@ def test_a_resume_drops_the_rows_logged_after_its_checkpoint(run):
     assert _iterations(run) == [0, 1, 2]
 
 
+def test_a_run_killed_before_its_first_checkpoint_starts_its_log_again(run):
+    run.out.mkdir(parents=True)
+    (run.out / "metrics.jsonl").write_text('{"iteration": 0}\n{"iteration": 1}\n')  # no last.pt
+    train_hierarchical(run)
+    assert _iterations(run) == [0, 1]
+
+
 def test_a_resume_with_another_objective_is_refused_naming_it(run):
     train_hierarchical(run)
     other = dataclasses.replace(run, iterations=3, env=dataclasses.replace(run.env, weights=(1.0, 5.0)))

@@ -47,6 +47,11 @@ def test_reproduce_writes_tables_with_intervals_and_skips_missing_max_traces(tmp
     again = run_reproduce(cfg)
     assert json.dumps(again, sort_keys=True) == json.dumps(evals, sort_keys=True)
     assert {p: p.stat().st_mtime for p in (tmp_path / "out" / "evals").iterdir()} == before
+    # evaluations copied from another machine without the checkpoints: nothing is trained or scored again
+    for last in (tmp_path / "out" / "runs").glob("*/last.pt"):
+        last.unlink()
+    assert json.dumps(run_reproduce(cfg), sort_keys=True) == json.dumps(evals, sort_keys=True)
+    assert not list((tmp_path / "out" / "runs").glob("*/last.pt"))
     # another training seed: the learned row is scored again over both seeds' runs, not read from before
     more = dataclasses.replace(cfg, tables=("III",), train_seeds=(0, 1))
     ev2 = run_reproduce(more)["hppo-at_attention_mr0.98_w5-1_cav-rsu-uav"]
