@@ -138,6 +138,9 @@ class EnvCfg:
 POLICIES = ("no-coop", "full-coop", "frequent-random", "infrequent-random", "all-random", "fix-all")
 ORACLE = "oracle"
 """The hindsight ceiling (``agcp_mj.env.policies.OraclePolicy``): not one of the paper's policies."""
+NOVELTY_RULE = "novelty-rule"
+"""Every slot, the candidates that see a vehicle the ego does not (``agcp_mj.env.policies.NoveltyRulePolicy``;
+needs ``EnvCfg.observe_novelty``): not one of the paper's policies, the simplest one that reads the state."""
 
 
 @dataclass(frozen=True, kw_only=True)

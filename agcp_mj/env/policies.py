@@ -10,6 +10,10 @@ they return (interval index [E], partner mask [E, C]).
 
 Random partners are drawn among the available candidates, each with probability 1/2, from the policy's
 own generator (seeded).
+
+Beside them, not the paper's: ``OraclePolicy``, the best decision of each slot in hindsight (the ceiling),
+and ``NoveltyRulePolicy``, a one-line rule on the novelty summary (the floor a learner that reads the state
+should clear).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import torch
 
 from agcp_mj.env.config import POLICIES, EnvCfg
 from agcp_mj.env.reward import tchebycheff_distance
+from agcp_mj.env.trace import CONF_FEATURES
 from agcp_mj.perception.subsets import all_subsets
 
 
@@ -99,3 +104,23 @@ class OraclePolicy:
             best = torch.where(better, t, best)
             choice = torch.where(better[:, None], selection, choice)
         return torch.full((E,), self.k_index, dtype=torch.long, device=core.device), choice
+
+
+class NoveltyRulePolicy:
+    """Re-plans every slot (k = 1) and takes each available candidate that has at least one confident box
+    (score >= ``novelty.CONFIDENT``) matching none of the ego's own: the novelty summary's first entry
+    (``EnvCfg.observe_novelty``) above 0. It reads the state only, so it is the floor of what a learner of
+    this env should reach; it ignores latency, links and the boxes the ego already has."""
+
+    def __init__(self, cfg: EnvCfg):
+        if not cfg.observe_novelty:
+            raise ValueError("the novelty rule reads the novelty summary: needs --env.observe-novelty")
+        if 1 not in cfg.intervals:
+            raise ValueError(f"the novelty rule re-plans every slot: EnvCfg.intervals {cfg.intervals} lacks 1")
+        self.k_index = list(cfg.intervals).index(1)
+
+    def __call__(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """``obs``: ``DecisionCore.observe``'s G [E, C, 12] and availability [E, C]."""
+        novel = obs["G"][..., len(CONF_FEATURES)] > 0
+        take = novel & obs["available"].bool()
+        return torch.full((take.shape[0],), self.k_index, dtype=torch.long, device=take.device), take

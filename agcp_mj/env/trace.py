@@ -347,6 +347,8 @@ def synthetic_trace(seed: int = 0, slots: int = 12, candidates: int = 3, taus: i
         "tflops": np.full(candidates, 10.0),
         "ego_tflops": np.array(10.0),
     }
-    # drawn last: no other field depends on it
-    data["novelty"] = rng.uniform(0, 1, (N, candidates, len(NOVELTY_FEATURES))).astype(np.float32)
+    # drawn last: no other field depends on it; the unmatched confident boxes (/ 10) are often none
+    novelty = rng.uniform(0, 1, (N, candidates, len(NOVELTY_FEATURES)))
+    novelty[..., 0] = rng.integers(0, 3, (N, candidates)) / 10
+    data["novelty"] = novelty.astype(np.float32)
     return data

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from agcp_mj.agents import AGENT_NAMES
 from agcp_mj.checks import check, check_min
-from agcp_mj.env.config import ORACLE, POLICIES, EnvCfg
+from agcp_mj.env.config import NOVELTY_RULE, ORACLE, POLICIES, EnvCfg
 from agcp_mj.lidar.config import LidarCfg
 from agcp_mj.paths import asset_path
 from agcp_mj.scene.config import WorldCfg
@@ -377,8 +377,9 @@ class EvalCfg:
     """An ``agcp rl train`` run's ``last.pt`` (HPPO-AT, HPPO or Fix-Frequency); none: only the non-learning
     policies."""
     policies: tuple[str, ...] = (*POLICIES, ORACLE)
-    """Non-learning policies (``POLICIES``) and ``oracle``, the best decision of each slot in hindsight
-    (``agcp_mj.env.policies.OraclePolicy``)."""
+    """Non-learning policies (``POLICIES``), ``oracle``, the best decision of each slot in hindsight
+    (``agcp_mj.env.policies.OraclePolicy``), and ``novelty-rule`` (``NoveltyRulePolicy``; needs an env that
+    observes the novelty summary)."""
     envs: int = 8
     """Replays (one episode each) per policy."""
     seed: int = 123
@@ -390,7 +391,7 @@ class EvalCfg:
     def __post_init__(self) -> None:
         check_min(self, ("envs",), 1)
         check_min(self, ("seed",), 0)
-        known = (*POLICIES, ORACLE)
+        known = (*POLICIES, ORACLE, NOVELTY_RULE)
         unknown = [p for p in self.policies if p not in known]
         check(not unknown, self, "policies", f"unknown {unknown}; known: {', '.join(known)}")
 

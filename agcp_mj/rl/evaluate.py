@@ -14,8 +14,8 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.env.config import ORACLE
-from agcp_mj.env.policies import FixedRulePolicy, OraclePolicy
+from agcp_mj.env.config import NOVELTY_RULE, ORACLE
+from agcp_mj.env.policies import FixedRulePolicy, NoveltyRulePolicy, OraclePolicy
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.output import print_table, write_text_atomic
@@ -73,10 +73,14 @@ def learned_policy(checkpoint: Path, env: AgcpVecEnv) -> tuple[str, Callable]:
 
 
 def rule_policy(name: str, env: AgcpVecEnv, seed: int) -> Callable:
-    """A non-learning policy of ``POLICIES``, or the hindsight ``oracle`` (``OraclePolicy``), on ``env``."""
+    """A non-learning policy of ``POLICIES``, the hindsight ``oracle`` (``OraclePolicy``) or the
+    ``novelty-rule`` (``NoveltyRulePolicy``), on ``env``."""
     if name == ORACLE:
         oracle = OraclePolicy(env.core)
         return lambda obs: oracle()
+    if name == NOVELTY_RULE:
+        rule = NoveltyRulePolicy(env.cfg)
+        return lambda obs: rule(env.core.observe())
     policy = FixedRulePolicy(name, env.cfg, env.num_candidates, seed=seed)
     return lambda obs: policy({"available": obs["available"] > 0.5})
 

@@ -68,7 +68,8 @@ def hppo_at_best(t3: dict[float, Table]) -> Finding:
         return _missing(claim, "Table III with HPPO-AT")
     ok, parts = True, []
     for mr in mrs:
-        other, t = min(((_t(p), m) for m, p in t3[mr].items() if m not in ("hppo-at", "oracle")))
+        paper_rows = ((_t(p), m) for m, p in t3[mr].items() if m not in ("hppo-at", "oracle", "novelty-rule"))
+        other, t = min(paper_rows)  # the rows the paper has: not the hindsight ceiling, not the novelty rule
         ok &= _t(t3[mr]["hppo-at"]) < other
         parts.append(f"{mr:g}: HPPO-AT {_t(t3[mr]['hppo-at']):.4f}, best other {NAMES[t]} {other:.4f}")
     return Finding(claim, _verdict(ok), "; ".join(parts))

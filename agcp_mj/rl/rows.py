@@ -8,19 +8,21 @@ from dataclasses import dataclass
 
 import torch
 
-from agcp_mj.env.config import ORACLE, EnvCfg
+from agcp_mj.env.config import NOVELTY_RULE, ORACLE, EnvCfg
 from agcp_mj.rl.config import ALGOS, ALL_TYPES, ReproduceCfg
 
 RULES = ("frequent-random", "infrequent-random", "full-coop", "no-coop", "all-random", ORACLE)
 """The non-learning rows of Table III (Fix-All is Table V's); ``oracle``: the best decision of each slot in
-hindsight (``agcp_mj.env.policies.OraclePolicy``), the ceiling the other rows are measured against."""
+hindsight (``agcp_mj.env.policies.OraclePolicy``), the ceiling the other rows are measured against. Where
+the env observes the novelty summary, Table III also has the ``novelty-rule`` row (before the oracle): the
+floor a learner that reads the state should clear."""
 
 
 NAMES = {"hdqn": "HDQN", "himpala": "HIMPALA", "hsac": "HSAC", "hddpg": "HDDPG", "htd3": "HTD3",
          "hppo-at": "HPPO-AT", "hppo-gru": "HPPO-GRU", "hppo": "HPPO", "fix-frequency": "Fix-Frequency",
          "nofusion-at": "NoFusionAT", "fix-all": "Fix-All", "frequent-random": "Frequent-Random",
          "infrequent-random": "Infrequent-Random", "full-coop": "Full-Coop", "no-coop": "No-Coop",
-         "all-random": "All-Random", "oracle": "Oracle"}  # fmt: skip
+         "all-random": "All-Random", "novelty-rule": "Novelty-Rule", "oracle": "Oracle"}  # fmt: skip
 """Display names of the rows' methods."""
 
 EVAL_SEED = 10_000
@@ -68,9 +70,10 @@ class Cell:
 def cells(cfg: ReproduceCfg) -> list[Cell]:
     """Every row of the requested tables."""
     rows: list[Cell] = []
+    rules = (*RULES[:-1], NOVELTY_RULE, RULES[-1]) if cfg.env.observe_novelty else RULES
     for mr in cfg.mask_ratios:
         if "III" in cfg.tables:
-            rows += [Cell("III", m, m, mr) for m in (*cfg.learners, *RULES)]
+            rows += [Cell("III", m, m, mr) for m in (*cfg.learners, *rules)]
         if "V" in cfg.tables:
             rows += [Cell("V", m, m, mr) for m in ("hppo-at", "hppo", "nofusion-at", "fix-frequency", "fix-all")]
     if "IV" in cfg.tables:

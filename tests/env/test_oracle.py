@@ -1,4 +1,5 @@
-"""The hindsight oracle: the best selection of every slot, below every rule's Tchebycheff distance."""
+"""The hindsight oracle: the best selection of every slot, below every rule's Tchebycheff distance; the
+novelty rule: the candidates that see a vehicle the ego does not."""
 
 import dataclasses
 
@@ -7,7 +8,7 @@ import torch
 
 from agcp_mj.env.config import POLICIES, EnvCfg
 from agcp_mj.env.core import DecisionCore
-from agcp_mj.env.policies import FixedRulePolicy, OraclePolicy
+from agcp_mj.env.policies import FixedRulePolicy, NoveltyRulePolicy, OraclePolicy
 from agcp_mj.env.replay import TraceSource
 from agcp_mj.env.trace import load_trace_set, save_trace, synthetic_trace
 
@@ -21,8 +22,8 @@ def traces(tmp_path):
     return load_trace_set(tmp_path)
 
 
-def _mean_t(traces, policy_of) -> float:
-    core = DecisionCore(CFG, TraceSource(traces, CFG, 4, seed=1, params="recorded", random_windows=False))
+def _mean_t(traces, policy_of, cfg: EnvCfg = CFG) -> float:
+    core = DecisionCore(cfg, TraceSource(traces, cfg, 4, seed=1, params="recorded", random_windows=False))
     policy, total, slots = policy_of(core), 0.0, 0
     done = torch.zeros(4, dtype=torch.bool)
     while not done.all():
@@ -57,3 +58,17 @@ def test_the_oracle_needs_an_interval_of_one_slot(traces):
     cfg = dataclasses.replace(CFG, intervals=(2, 3))
     with pytest.raises(ValueError, match="lacks 1"):
         OraclePolicy(DecisionCore(cfg, TraceSource(traces, cfg, 1)))
+
+
+def test_the_novelty_rule_takes_the_candidates_with_a_box_the_ego_lacks(traces):
+    cfg = dataclasses.replace(CFG, observe_novelty=True)
+    core = DecisionCore(cfg, TraceSource(traces, cfg, 4, seed=1, params="recorded", random_windows=False))
+    obs = core.observe()
+    k, take = NoveltyRulePolicy(cfg)(obs)
+    unmatched = core.source.novelty()[..., 0]  # confident boxes that match none of the ego's
+    assert k.tolist() == [0] * 4  # every slot
+    assert torch.equal(take, (unmatched > 0) & obs["available"].bool())
+    assert take.any() and not take.all()
+    assert _mean_t(traces, OraclePolicy, cfg) <= _mean_t(traces, lambda core: NoveltyRulePolicy(cfg), cfg)
+    with pytest.raises(ValueError, match=r"needs --env\.observe-novelty"):
+        NoveltyRulePolicy(CFG)

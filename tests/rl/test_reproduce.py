@@ -70,3 +70,13 @@ def test_rows_at_an_operating_point_the_traces_lack_are_reported_not_run(tmp_pat
     skipped = unrecorded_points(cfg, rows)
     assert [c.label for c, _ in skipped] == ["mask ratio 0"]  # Table IV's uncompressed row, and only it
     assert "records mask ratios [0.78, 0.98] only" in skipped[0][1]
+
+
+def test_table_iii_has_the_novelty_rule_where_the_env_observes_the_summary():
+    from agcp_mj.rl.config import ReproduceCfg
+    from agcp_mj.rl.rows import cells
+
+    cfg = ReproduceCfg(tables=("III",), mask_ratios=(0.78,), progress=False)
+    assert "novelty-rule" not in [c.method for c in cells(cfg)]  # the paper's env shows no novelty summary
+    methods = [c.method for c in cells(dataclasses.replace(cfg, env=EnvCfg(observe_novelty=True)))]
+    assert methods[-2:] == ["novelty-rule", "oracle"]
