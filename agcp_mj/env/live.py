@@ -256,13 +256,13 @@ class LiveSource:
         A, n = len(frames[0].types), len(envs)
         with stage("encode all agents"):
             enc = model.encode([p for f in frames for p in f.points], [t for f in frames for t in f.types])
-        with stage("messages"):
-            poses = torch.cat([self._known_poses(e, raw, f) for e, raw, f in zip(envs, raws, frames, strict=True)])
-            partners = [i * A + k for i in range(n) for k in range(1, A)]
-            batched = partner_messages(model, enc, 0, partners, self.taus, poses, self.cfg.merge)
+        partners = [i * A + k for i in range(n) for k in range(1, A)]
         with stage("own detections"):
+            poses = torch.cat([self._known_poses(e, raw, f) for e, raw, f in zip(envs, raws, frames, strict=True)])
             ego_boxes = ego_detections(model, enc, [i * A for i in range(n)])
             seen = detections_in_ego(model, enc.head[partners], poses)  # each partner's own boxes, ego frame
+        with stage("messages"):  # the worlds' messages in one batch (each world takes its own ego's boxes)
+            batched = partner_messages(model, enc, 0, partners, self.taus, poses, self.cfg.merge, ego_boxes[0])
         for i, (e, raw, frame) in enumerate(zip(envs, raws, frames, strict=True)):
             own, theirs = slice(i * A, (i + 1) * A), slice(i * (A - 1), (i + 1) * (A - 1))
             msgs = [m.of_world(enc.features[i * A], ego_boxes[i], theirs) for m in batched]

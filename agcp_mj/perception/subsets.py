@@ -69,12 +69,13 @@ def partner_messages(
     taus: Sequence[float],
     poses_in_ego: torch.Tensor,
     merge: str = "features",
+    ego_boxes: Detections | None = None,
 ) -> list[PartnerMessages]:
     """Messages of ``partners`` masked at each tau of ``taus`` (Eqs. 1-2) and warped to the ego (Eq. 3's W)
     at the cells they send (a cell is sent where the warped mask exceeds 1/2); the partners' maps are
     gathered, their sampling grid made and the masks of all taus warped once. ``merge`` ``boxes``: each
     message decoded into its boxes in the ego frame instead of its features warped (``MERGES``), and the
-    ego's own detections."""
+    ego's own detections (``ego_boxes`` where the caller has them, else decoded here)."""
     if merge not in MERGES:
         raise ValueError(f"merge: must be one of {MERGES}, got {merge!r}")
     feats, conf = enc.features[partners], enc.confidence[partners]
@@ -84,7 +85,9 @@ def partner_messages(
     masks = torch.stack([send_mask(conf, tau) for tau in taus], dim=1).to(feats.dtype)  # [K, T, H, W]
     sent = warp_to_ego(masks, poses, grid, sample) > 0.5
     out = []
-    own = ego_detections(model, enc, [ego])[0] if merge == "boxes" else None  # the same at every tau
+    own = ego_boxes  # the same at every tau
+    if merge == "boxes" and own is None:
+        own = ego_detections(model, enc, [ego])[0]
     for t, tau in enumerate(taus):  # one tau's dense sparse-features map at a time
         msg = make_message(feats, conf, tau)
         at = sent[:, t].contiguous()

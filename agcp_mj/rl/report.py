@@ -13,7 +13,7 @@ from agcp_mj.output import write_text_atomic
 from agcp_mj.rl import paper
 from agcp_mj.rl.config import ReproduceCfg
 from agcp_mj.rl.findings import Point, paper_findings
-from agcp_mj.rl.rows import NAMES, Cell, headroom_share, paired_difference, summarize, world_spread
+from agcp_mj.rl.rows import NAMES, Cell, headroom_share, paired_difference, run_means, summarize, world_spread
 
 POINTS = {0.98: "high compression, mask ratio 0.98 (paper tau = 0.9818)",
           0.78: "medium compression, mask ratio 0.78 (paper tau = 0.981)"}  # fmt: skip
@@ -33,13 +33,16 @@ def _stats(ev: dict) -> dict[str, tuple[float, float]]:
     return {k: summarize(ev["episodes"][k]) for k in ("ap", "latency_s", "tchebycheff", "partners", "k")}
 
 
-def _table(lines: list[str], rows: list[tuple], with_t: bool = True) -> None:
-    """A table of ``rows`` (label, statistics, the paper's row, the evaluation) with, where they exist, each
-    row's paired difference to HPPO-AT and the share of the oracle's headroom over Full-Coop it captures."""
+def _table(lines: list[str], rows: list[tuple], eval_seeds: int, with_t: bool = True) -> None:
+    """A table of ``rows`` (label, statistics, the paper's row, the evaluation) with, where they exist, the
+    range of the training runs' own means, each row's paired difference to HPPO-AT and the share of the
+    oracle's headroom over Full-Coop it captures."""
     evals = {label: ev for label, _, _, ev in rows}
     ref = evals.get("HPPO-AT") if with_t else None
     room = with_t and "Full-Coop" in evals and "Oracle" in evals
+    seeds = with_t and any(len(ev["runs"]) > 1 for ev in evals.values())
     head = ["row", "AP", "latency (ms)"] + (["Tchebycheff"] if with_t else []) + ["partners", "mean k"]
+    head += ["Tchebycheff by training seed"] if seeds else []
     head += ["Δ Tchebycheff to HPPO-AT (paired)", "by world"] if ref is not None else []
     head += ["oracle headroom captured"] if room else []
     head += ["paper AP", "paper latency (ms)"] + (["paper Tchebycheff"] if with_t else [])
@@ -51,6 +54,10 @@ def _table(lines: list[str], rows: list[tuple], with_t: bool = True) -> None:
             t = f"**{t}**"
         cols = [label, _fmt(*s["ap"]), _fmt(*s["latency_s"], scale=1e3, digits=2)] + ([t] if with_t else [])
         cols += [f"{s['partners'][0]:.2f}", f"{s['k'][0]:.2f}"]
+        if seeds:
+            runs = len(ev["runs"])
+            per = run_means(ev["episodes"]["tchebycheff"], eval_seeds, runs) if runs > 1 else []
+            cols += [f"{min(per):.4f} .. {max(per):.4f}" if per else ""]
         if ref is not None:
             if ev is ref or "paired" not in ev or "paired" not in ref:
                 cols += ["", ""]
@@ -176,7 +183,9 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
         f"{cfg.env.episode_slots} slots (radio and compute parameters drawn per episode from Table I; the same "
         "episodes for every row of a setting); learned policies act deterministically. Cells: per-slot mean "
         "± 95 % confidence half-width over the test episodes (Student t). Bold: the smallest Tchebycheff "
-        "distance of the table. Δ to HPPO-AT: the mean and 95 % interval of the per-episode difference (each "
+        "distance of the table. By training seed: the smallest and largest of the row's runs' own mean "
+        "distances (the intervals are over test episodes and do not hold this spread). "
+        "Δ to HPPO-AT: the mean and 95 % interval of the per-episode difference (each "
         "test episode scored under both rows, learned rows averaged over their training seeds), and its range "
         "over the test worlds; oracle headroom captured: (T_Full-Coop - T_row) / (T_Full-Coop - T_Oracle), the "
         "oracle being the best decision of each slot in hindsight.",
@@ -194,13 +203,13 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
             data = [(NAMES[c.method], _stats(evals[c.eval_key()]), paper.TABLE_III[mr].get(c.method),
                      evals[c.eval_key()]) for c in sel]  # fmt: skip
             lines += [f"## Table III — {POINTS.get(mr, f'mask ratio {mr:g}')}", ""]
-            _table(lines, data)
+            _table(lines, data, cfg.eval_seeds)
             lines += ["", _outcome(data, f"mask ratio {mr:g}"), ""]
     if "IV" in by_table:
         data = [(c.label, _stats(evals[c.eval_key()]), paper.TABLE_IV.get(c.label), evals[c.eval_key()])
                 for c in by_table["IV"]]  # fmt: skip
         lines += ["## Table IV — sensitivity of HPPO-AT (medium compression unless the row says otherwise)", ""]
-        _table(lines, data, with_t=False)
+        _table(lines, data, cfg.eval_seeds, with_t=False)
         lines += [""]
     for mr in cfg.mask_ratios:
         if "V" in by_table:
@@ -208,7 +217,7 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
             data = [(NAMES[c.method], _stats(evals[c.eval_key()]), paper.TABLE_V[mr].get(c.method),
                      evals[c.eval_key()]) for c in sel]  # fmt: skip
             lines += [f"## Table V — ablations, {POINTS.get(mr, f'mask ratio {mr:g}')}", ""]
-            _table(lines, data)
+            _table(lines, data, cfg.eval_seeds)
             lines += [""]
     lines += _findings(by_table, evals)
     if skipped:

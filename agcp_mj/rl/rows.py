@@ -110,6 +110,13 @@ def paired_difference(a: list[float], b: list[float]) -> tuple[float, float]:
     return summarize([x - y for x, y in zip(a, b, strict=True)])
 
 
+def run_means(per_episode: list[float], eval_seeds: int, runs: int) -> list[float]:
+    """Each training run's own mean of a row's per-episode values (``score_episodes``' order: evaluation
+    seed, run, test episode): the spread a single training seed could have reported."""
+    x = torch.tensor(per_episode, dtype=torch.float64).view(eval_seeds, runs, -1)
+    return x.mean(dim=(0, 2)).tolist()
+
+
 def world_spread(a: list[float], b: list[float], worlds: list[float]) -> tuple[float, float]:
     """(smallest, largest) over the trace worlds of the mean paired difference a - b of a world's episodes."""
     per: dict[int, list[float]] = {}
