@@ -49,11 +49,6 @@ def test_reproduce_writes_tables_with_intervals_and_skips_missing_max_traces(tmp
     again = run_reproduce(cfg)
     assert json.dumps(again, sort_keys=True) == json.dumps(evals, sort_keys=True)
     assert {p: p.stat().st_mtime for p in (tmp_path / "out" / "evals").iterdir()} == before
-    # evaluations copied from another machine without the checkpoints: nothing is trained or scored again
-    for last in (tmp_path / "out" / "runs").glob("*/last.pt"):
-        last.unlink()
-    assert json.dumps(run_reproduce(cfg), sort_keys=True) == json.dumps(evals, sort_keys=True)
-    assert not list((tmp_path / "out" / "runs").glob("*/last.pt"))
     # another training seed: the learned row is scored again over both seeds' runs, not read from before
     more = dataclasses.replace(cfg, tables=("III",), train_seeds=(0, 1))
     ev2 = run_reproduce(more)["hppo-at_attention_mr0.98_w5-1_cav-rsu-uav"]
@@ -62,6 +57,12 @@ def test_reproduce_writes_tables_with_intervals_and_skips_missing_max_traces(tmp
     assert sum(per_run) / 2 == pytest.approx(sum(ev2["paired"]["tchebycheff"]) / 4)  # 2 seeds x 2 envs
     line = next(x for x in (tmp_path / "docs" / "RESULTS.md").read_text().splitlines() if x.startswith("| HPPO-AT"))
     assert f"{min(per_run):.4f} .. {max(per_run):.4f}" in line
+    # evaluations copied from another machine without the checkpoints: nothing is trained or scored again
+    for last in (tmp_path / "out" / "runs").glob("*/last.pt"):
+        last.unlink()
+    again = run_reproduce(more)["hppo-at_attention_mr0.98_w5-1_cav-rsu-uav"]
+    assert json.dumps(again, sort_keys=True) == json.dumps(ev2, sort_keys=True)
+    assert not list((tmp_path / "out" / "runs").glob("*/last.pt"))
 
 
 def test_rows_at_an_operating_point_the_traces_lack_are_reported_not_run(tmp_path):
