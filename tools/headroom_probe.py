@@ -25,16 +25,13 @@ from pathlib import Path
 
 import torch
 
-from agcp_mj.env.policies import FixedRulePolicy, OraclePolicy
+from agcp_mj.env.policies import FixedRulePolicy, NoveltyRulePolicy, OraclePolicy
 from agcp_mj.env.trace import CONF_FEATURES, TraceSet, load_trace_set, trace_paths
 from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.output import print_table
 from agcp_mj.perception.novelty import NOVELTY_FEATURES
 from agcp_mj.presets import env_preset
 from agcp_mj.rl.evaluate import episode_means, rule_policy, run_episodes
-
-NOVELTY_AT = len(CONF_FEATURES)
-"""Index of the first novelty entry in G (after the confidence summaries)."""
 
 
 def _features(obs: dict) -> torch.Tensor:
@@ -84,7 +81,7 @@ def main() -> None:
             here[f"best fixed set {best}"] = fixed[best]
             for entry, name in ((0, "novel"), (1, "novel_score")) if cfg.observe_novelty else ():
                 for threshold in (0.0, 0.1, 0.2, 0.3):
-                    here[f"{name} > {threshold}"] = score(worlds, _novelty_rule(entry, threshold, k1), seed)
+                    here[f"{name} > {threshold}"] = score(worlds, _novelty_rule(cfg, entry, threshold), seed)
         else:
             teacher = load_trace_set(paths[: args.clone_worlds])
             here["cloned oracle"] = score(worlds, _cloned(_clone_oracle(cfg, teacher, args.envs, args.seed), k1), seed)
@@ -123,18 +120,10 @@ def _correlations(traces, mask_ratio: float) -> dict[str, tuple[float, float]]:
     return out
 
 
-def _novelty_rule(entry: int, threshold: float, k1: int):
+def _novelty_rule(cfg, entry: int, threshold: float):
     """Takes every available candidate whose novelty entry ``entry`` exceeds ``threshold``, every slot."""
-
-    def policy(env):
-        def act(obs):
-            o = env.core.observe()
-            x = (o["G"][..., NOVELTY_AT + entry] > threshold) & o["available"].bool()
-            return torch.full((len(x),), k1, dtype=torch.long), x
-
-        return act
-
-    return policy
+    rule = NoveltyRulePolicy(cfg, entry, threshold)
+    return lambda env: lambda obs: rule(env.core.observe())
 
 
 def _cloned(net: torch.nn.Module, k1: int):

@@ -31,6 +31,11 @@ def dims(observe_novelty: bool) -> tuple[int, int]:
     return D_G + extra, D_HIGH + extra
 
 
+def candidate_g(low: torch.Tensor) -> torch.Tensor:
+    """G [..., C, D_g] out of the low-level state F | G | M [..., C, D_f + D_g + D_r] (the env's ``low``)."""
+    return low[..., D_F : low.shape[-1] - D_R]
+
+
 def wrap(angle: torch.Tensor) -> torch.Tensor:
     return torch.remainder(angle + math.pi, 2 * math.pi) - math.pi
 

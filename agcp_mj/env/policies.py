@@ -21,8 +21,8 @@ from __future__ import annotations
 import torch
 
 from agcp_mj.env.config import POLICIES, EnvCfg
+from agcp_mj.env.observations import D_G
 from agcp_mj.env.reward import tchebycheff_distance
-from agcp_mj.env.trace import CONF_FEATURES
 from agcp_mj.perception.subsets import all_subsets
 
 
@@ -109,18 +109,20 @@ class OraclePolicy:
 class NoveltyRulePolicy:
     """Re-plans every slot (k = 1) and takes each available candidate that has at least one confident box
     (score >= ``novelty.CONFIDENT``) matching none of the ego's own: the novelty summary's first entry
-    (``EnvCfg.observe_novelty``) above 0. It reads the state only, so it is the floor of what a learner of
-    this env should reach; it ignores latency, links and the boxes the ego already has."""
+    (``EnvCfg.observe_novelty``) above 0 (``entry`` and ``threshold`` pick another entry of
+    ``NOVELTY_FEATURES`` or bound). It reads the state only, so it is the floor of what a learner of this env
+    should reach; it ignores latency, links and the boxes the ego already has."""
 
-    def __init__(self, cfg: EnvCfg):
+    def __init__(self, cfg: EnvCfg, entry: int = 0, threshold: float = 0.0):
         if not cfg.observe_novelty:
             raise ValueError("the novelty rule reads the novelty summary: needs --env.observe-novelty")
         if 1 not in cfg.intervals:
             raise ValueError(f"the novelty rule re-plans every slot: EnvCfg.intervals {cfg.intervals} lacks 1")
         self.k_index = list(cfg.intervals).index(1)
+        self.entry, self.threshold = entry, threshold
 
     def __call__(self, obs: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         """``obs``: ``DecisionCore.observe``'s G [E, C, 12] and availability [E, C]."""
-        novel = obs["G"][..., len(CONF_FEATURES)] > 0
+        novel = obs["G"][..., D_G + self.entry] > self.threshold
         take = novel & obs["available"].bool()
         return torch.full((take.shape[0],), self.k_index, dtype=torch.long, device=take.device), take

@@ -15,6 +15,7 @@ from pathlib import Path
 import torch
 
 from agcp_mj.env.config import NOVELTY_RULE, ORACLE
+from agcp_mj.env.observations import candidate_g
 from agcp_mj.env.policies import FixedRulePolicy, NoveltyRulePolicy, OraclePolicy
 from agcp_mj.env.trace import load_trace_set
 from agcp_mj.env.vec_env import AgcpVecEnv
@@ -80,7 +81,7 @@ def rule_policy(name: str, env: AgcpVecEnv, seed: int) -> Callable:
         return lambda obs: oracle()
     if name == NOVELTY_RULE:
         rule = NoveltyRulePolicy(env.cfg)
-        return lambda obs: rule(env.core.observe())
+        return lambda obs: rule({"G": candidate_g(obs["low"]), "available": obs["available"] > 0.5})
     policy = FixedRulePolicy(name, env.cfg, env.num_candidates, seed=seed)
     return lambda obs: policy({"available": obs["available"] > 0.5})
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from agcp_mj.env.config import NOVELTY_RULE, ORACLE
 from agcp_mj.rl.rows import NAMES
 
 Point = tuple[float, float, float | None]
@@ -68,7 +69,7 @@ def hppo_at_best(t3: dict[float, Table]) -> Finding:
         return _missing(claim, "Table III with HPPO-AT")
     ok, parts = True, []
     for mr in mrs:
-        paper_rows = ((_t(p), m) for m, p in t3[mr].items() if m not in ("hppo-at", "oracle", "novelty-rule"))
+        paper_rows = ((_t(p), m) for m, p in t3[mr].items() if m not in ("hppo-at", ORACLE, NOVELTY_RULE))
         other, t = min(paper_rows)  # the rows the paper has: not the hindsight ceiling, not the novelty rule
         ok &= _t(t3[mr]["hppo-at"]) < other
         parts.append(f"{mr:g}: HPPO-AT {_t(t3[mr]['hppo-at']):.4f}, best other {NAMES[t]} {other:.4f}")

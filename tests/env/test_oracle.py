@@ -11,6 +11,8 @@ from agcp_mj.env.core import DecisionCore
 from agcp_mj.env.policies import FixedRulePolicy, NoveltyRulePolicy, OraclePolicy
 from agcp_mj.env.replay import TraceSource
 from agcp_mj.env.trace import load_trace_set, save_trace, synthetic_trace
+from agcp_mj.env.vec_env import AgcpVecEnv
+from agcp_mj.rl.evaluate import rule_policy
 
 CFG = EnvCfg(episode_slots=10, delivery_delay=True, l_max_s=0.3)
 
@@ -70,5 +72,9 @@ def test_the_novelty_rule_takes_the_candidates_with_a_box_the_ego_lacks(traces):
     assert torch.equal(take, (unmatched > 0) & obs["available"].bool())
     assert take.any() and not take.all()
     assert _mean_t(traces, OraclePolicy, cfg) <= _mean_t(traces, lambda core: NoveltyRulePolicy(cfg), cfg)
+    # as the reports run it: from the vec env's flattened low-level state
+    env = AgcpVecEnv.from_traces(traces, cfg, num_envs=4, seed=1)
+    _, from_low = rule_policy("novelty-rule", env, seed=0)(env.get_observations())
+    assert torch.equal(from_low, NoveltyRulePolicy(cfg)(env.core.observe())[1])
     with pytest.raises(ValueError, match=r"needs --env\.observe-novelty"):
         NoveltyRulePolicy(CFG)
