@@ -440,6 +440,9 @@ class ReproduceCfg:
     eval_seeds: int = 5
     envs: int = 8
     """Test episodes per evaluation seed."""
+    rows: tuple[str, ...] = ()
+    """Only these rows of the tables (by label, e.g. ``"weights 1:1"`` or ``hppo-at``; all when empty): to
+    split the trainings between machines, or to add one row."""
     workers: int = 1
     """Trainings run at once (processes)."""
     threads: int = 0

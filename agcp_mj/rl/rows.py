@@ -68,7 +68,7 @@ class Cell:
 
 
 def cells(cfg: ReproduceCfg) -> list[Cell]:
-    """Every row of the requested tables."""
+    """Every row of the requested tables (those labelled in ``cfg.rows`` where it names any)."""
     rows: list[Cell] = []
     rules = (*RULES[:-1], NOVELTY_RULE, RULES[-1]) if cfg.env.observe_novelty else RULES
     for mr in cfg.mask_ratios:
@@ -84,6 +84,12 @@ def cells(cfg: ReproduceCfg) -> list[Cell]:
             rows.append(Cell("IV", f"partners {' '.join(types)}", "hppo-at", medium, partners=types))
         for mr in (0.0, 0.78, 0.98):
             rows.append(Cell("IV", f"mask ratio {mr:g}", "hppo-at", mr))
+    if cfg.rows:
+        unknown = set(cfg.rows) - {c.label for c in rows}
+        if unknown:
+            labels = ", ".join(dict.fromkeys(c.label for c in rows))
+            raise ValueError(f"ReproduceCfg.rows: no row {sorted(unknown)} in tables {cfg.tables}; rows: {labels}")
+        rows = [c for c in rows if c.label in cfg.rows]
     return rows
 
 

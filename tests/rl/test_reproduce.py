@@ -87,3 +87,14 @@ def test_table_iii_has_the_novelty_rule_where_the_env_observes_the_summary():
     assert "novelty-rule" not in [c.method for c in cells(cfg)]  # the paper's env shows no novelty summary
     methods = [c.method for c in cells(dataclasses.replace(cfg, env=EnvCfg(observe_novelty=True)))]
     assert methods[-2:] == ["novelty-rule", "oracle"]
+
+
+def test_rows_narrows_the_tables_to_the_named_rows_and_names_the_choices_when_one_is_unknown():
+    from agcp_mj.rl.config import ReproduceCfg
+    from agcp_mj.rl.rows import cells
+
+    cfg = ReproduceCfg(tables=("IV",), rows=("weights 1:1", "partners cav"), progress=False)
+    assert [(c.label, c.weights, c.partners) for c in cells(cfg)] == [
+        ("weights 1:1", (1.0, 1.0), ("cav", "rsu", "uav")), ("partners cav", (5.0, 1.0), ("cav",))]
+    with pytest.raises(ValueError, match=r"no row \['weights 2:1'\] in tables \('IV',\); rows: weights 5:1, "):
+        cells(dataclasses.replace(cfg, rows=("weights 2:1",)))
