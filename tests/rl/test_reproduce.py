@@ -95,6 +95,8 @@ def test_rows_narrows_the_tables_to_the_named_rows_and_names_the_choices_when_on
 
     cfg = ReproduceCfg(tables=("IV",), rows=("weights 1:1", "partners cav"), progress=False)
     assert [(c.label, c.weights, c.partners) for c in cells(cfg)] == [
-        ("weights 1:1", (1.0, 1.0), ("cav", "rsu", "uav")), ("partners cav", (5.0, 1.0), ("cav",))]
+        ("weights 1:1", (1.0, 1.0), ("cav", "rsu", "uav")),
+        ("partners cav", (5.0, 1.0), ("cav",)),
+    ]
     with pytest.raises(ValueError, match=r"no row \['weights 2:1'\] in tables \('IV',\); rows: weights 5:1, "):
         cells(dataclasses.replace(cfg, rows=("weights 2:1",)))
