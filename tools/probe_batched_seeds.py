@@ -17,6 +17,7 @@ import time
 
 import torch
 from torch.func import functional_call, stack_module_state, vmap
+from torch.nn.attention import SDPBackend, sdpa_kernel
 
 from agcp_mj.rl.models import CandidateEncoder, mlp
 
@@ -73,7 +74,10 @@ def probe(cls: type[torch.nn.Module], k: int, repeats: int, device: str) -> dict
 
     def batched():
         call = vmap(lambda p, b, xx: functional_call(template, (p, b), (xx,)), randomness="different")
-        out = call(params, buffers, x)
+        # the plain (math) attention kernel: CUDA's memory-efficient one fails its backward pass under vmap
+        # ("LSE is not correctly aligned")
+        with sdpa_kernel(SDPBackend.MATH):
+            out = call(params, buffers, x)
         out.square().mean(dim=(1, 2)).sum().backward()
 
     one_s, seq_s, bat_s = (timed(f, repeats, device) for f in (one, sequential, batched))
