@@ -200,7 +200,7 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
     for mr in cfg.mask_ratios:
         if "III" in by_table:
             sel = [c for c in by_table["III"] if c.mask_ratio == mr]
-            data = [(NAMES[c.method], _stats(evals[c.eval_key()]), paper.TABLE_III[mr].get(c.method),
+            data = [(NAMES[c.method], _stats(evals[c.eval_key()]), paper.TABLE_III.get(mr, {}).get(c.method),
                      evals[c.eval_key()]) for c in sel]  # fmt: skip
             lines += [f"## Table III — {POINTS.get(mr, f'mask ratio {mr:g}')}", ""]
             _table(lines, data, cfg.eval_seeds)
@@ -214,7 +214,7 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
     for mr in cfg.mask_ratios:
         if "V" in by_table:
             sel = [c for c in by_table["V"] if c.mask_ratio == mr]
-            data = [(NAMES[c.method], _stats(evals[c.eval_key()]), paper.TABLE_V[mr].get(c.method),
+            data = [(NAMES[c.method], _stats(evals[c.eval_key()]), paper.TABLE_V.get(mr, {}).get(c.method),
                      evals[c.eval_key()]) for c in sel]  # fmt: skip
             lines += [f"## Table V — ablations, {POINTS.get(mr, f'mask ratio {mr:g}')}", ""]
             _table(lines, data, cfg.eval_seeds)

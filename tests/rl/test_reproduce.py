@@ -100,3 +100,17 @@ def test_rows_narrows_the_tables_to_the_named_rows_and_names_the_choices_when_on
     ]
     with pytest.raises(ValueError, match=r"no row \['weights 2:1'\] in tables \('IV',\); rows: weights 5:1, "):
         cells(dataclasses.replace(cfg, rows=("weights 2:1",)))
+
+
+def test_a_table_at_an_operating_point_the_paper_lacks_is_written_without_its_columns(tmp_path):
+    from agcp_mj.rl.config import ReproduceCfg
+    from agcp_mj.rl.reproduce import run_reproduce
+
+    for name, seed in (("attention", 0), ("attention_test", 50)):
+        save_trace(tmp_path / name / "episode_000000.npz", synthetic_trace(seed, slots=30, candidates=7, taus=3))
+    cfg = ReproduceCfg(traces=tmp_path / "attention", out=tmp_path / "out", results=tmp_path / "RESULTS.md",
+                       tables=("III",), mask_ratios=(0.0,), learners=(), rows=("full-coop", "no-coop"),
+                       eval_seeds=1, envs=2, env=EnvCfg(episode_slots=20), progress=False)  # fmt: skip
+    run_reproduce(cfg)
+    text = (tmp_path / "RESULTS.md").read_text()
+    assert "## Table III — mask ratio 0" in text and "| Full-Coop | " in text and "| No-Coop | " in text
