@@ -204,7 +204,8 @@ def write_report(cfg: ReproduceCfg, rows: list[Cell], skipped: list[tuple[Cell, 
                      evals[c.eval_key()]) for c in sel]  # fmt: skip
             lines += [f"## Table III — {POINTS.get(mr, f'mask ratio {mr:g}')}", ""]
             _table(lines, data, cfg.eval_seeds)
-            lines += ["", _outcome(data, f"mask ratio {mr:g}"), ""]
+            outcome = _outcome(data, f"mask ratio {mr:g}")
+            lines += ["", outcome, ""] if outcome else [""]
     if "IV" in by_table:
         data = [(c.label, _stats(evals[c.eval_key()]), paper.TABLE_IV.get(c.label), evals[c.eval_key()])
                 for c in by_table["IV"]]  # fmt: skip
