@@ -31,7 +31,7 @@ from agcp_mj.env.vec_env import AgcpVecEnv
 from agcp_mj.output import print_table
 from agcp_mj.perception.novelty import NOVELTY_FEATURES
 from agcp_mj.presets import env_preset
-from agcp_mj.rl.evaluate import episode_means, rule_policy, run_episodes
+from agcp_mj.rl.evaluate import episode_means, novelty_rule_act, rule_policy, run_episodes
 
 
 def _features(obs: dict) -> torch.Tensor:
@@ -122,8 +122,8 @@ def _correlations(traces, mask_ratio: float) -> dict[str, tuple[float, float]]:
 
 def _novelty_rule(cfg, entry: int, threshold: float):
     """Takes every available candidate whose novelty entry ``entry`` exceeds ``threshold``, every slot."""
-    rule = NoveltyRulePolicy(cfg, entry, threshold)
-    return lambda env: lambda obs: rule(env.core.observe())
+    act = novelty_rule_act(NoveltyRulePolicy(cfg, entry, threshold))
+    return lambda env: act
 
 
 def _cloned(net: torch.nn.Module, k1: int):

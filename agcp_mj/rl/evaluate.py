@@ -73,6 +73,12 @@ def learned_policy(checkpoint: Path, env: AgcpVecEnv) -> tuple[str, Callable]:
     return runner.cfg.learner, act
 
 
+def novelty_rule_act(rule: NoveltyRulePolicy) -> Callable:
+    """``rule`` acting on the vec env's observations: G out of the low-level state, not a second observation
+    of the core."""
+    return lambda obs: rule({"G": candidate_g(obs["low"]), "available": obs["available"] > 0.5})
+
+
 def rule_policy(name: str, env: AgcpVecEnv, seed: int) -> Callable:
     """A non-learning policy of ``POLICIES``, the hindsight ``oracle`` (``OraclePolicy``) or the
     ``novelty-rule`` (``NoveltyRulePolicy``), on ``env``."""
@@ -80,8 +86,7 @@ def rule_policy(name: str, env: AgcpVecEnv, seed: int) -> Callable:
         oracle = OraclePolicy(env.core)
         return lambda obs: oracle()
     if name == NOVELTY_RULE:
-        rule = NoveltyRulePolicy(env.cfg)
-        return lambda obs: rule({"G": candidate_g(obs["low"]), "available": obs["available"] > 0.5})
+        return novelty_rule_act(NoveltyRulePolicy(env.cfg))
     policy = FixedRulePolicy(name, env.cfg, env.num_candidates, seed=seed)
     return lambda obs: policy({"available": obs["available"] > 0.5})
 
